@@ -1,0 +1,5 @@
+//! The `maps` binary.
+
+fn main() {
+    println!("maps");
+}
