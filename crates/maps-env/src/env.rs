@@ -49,7 +49,7 @@ pub trait Env: Send {
     fn step(&mut self, action: Action) -> Result<Step, EnvError>;
     /// An RGB picture of the current state for people (PNG output, galleries), if the
     /// environment can draw itself.
-    fn render(&self) -> Option<Observation> {
+    fn render(&mut self) -> Option<Observation> {
         None
     }
 }
@@ -70,7 +70,7 @@ impl Env for Box<dyn Env> {
     fn step(&mut self, action: Action) -> Result<Step, EnvError> {
         (**self).step(action)
     }
-    fn render(&self) -> Option<Observation> {
+    fn render(&mut self) -> Option<Observation> {
         (**self).render()
     }
 }
