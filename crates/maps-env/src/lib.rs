@@ -7,6 +7,7 @@
 pub mod env;
 pub mod grid;
 pub mod observation;
+pub mod rng;
 pub mod space;
 
 pub use env::{Action, Env, EnvError, Step};
