@@ -1,0 +1,101 @@
+//! Environment wrappers: behaviour layered over any [`Env`].
+
+use crate::env::{Action, Env, EnvError, Step};
+use crate::observation::Observation;
+use crate::space::{ActionSpace, ObservationSpace};
+
+/// Truncates episodes after `max_steps` steps, like Gymnasium's `TimeLimit`: the step that
+/// reaches the limit reports `truncated = true` (it may also be `terminated`).
+pub struct TimeLimit<E> {
+    inner: E,
+    max_steps: usize,
+    elapsed: usize,
+}
+
+impl<E: Env> TimeLimit<E> {
+    pub fn new(inner: E, max_steps: usize) -> Self {
+        TimeLimit { inner, max_steps, elapsed: 0 }
+    }
+
+    /// Steps taken in the current episode.
+    pub fn elapsed(&self) -> usize {
+        self.elapsed
+    }
+
+    pub fn inner(&self) -> &E {
+        &self.inner
+    }
+
+    pub fn into_inner(self) -> E {
+        self.inner
+    }
+}
+
+impl<E: Env> Env for TimeLimit<E> {
+    fn id(&self) -> &str {
+        self.inner.id()
+    }
+    fn observation_space(&self) -> ObservationSpace {
+        self.inner.observation_space()
+    }
+    fn action_space(&self) -> ActionSpace {
+        self.inner.action_space()
+    }
+    fn reset(&mut self, seed: Option<u64>) -> Observation {
+        self.elapsed = 0;
+        self.inner.reset(seed)
+    }
+    fn step(&mut self, action: Action) -> Result<Step, EnvError> {
+        let mut step = self.inner.step(action)?;
+        self.elapsed += 1;
+        if self.elapsed >= self.max_steps {
+            step.truncated = true;
+        }
+        Ok(step)
+    }
+    fn render(&mut self) -> Option<Observation> {
+        self.inner.render()
+    }
+}
+
+/// Checks actions before they reach the environment and refuses to step before the first
+/// reset, like Gymnasium's `OrderEnforcing` plus an action-space check.
+pub struct Checked<E> {
+    inner: E,
+    has_reset: bool,
+}
+
+impl<E: Env> Checked<E> {
+    pub fn new(inner: E) -> Self {
+        Checked { inner, has_reset: false }
+    }
+}
+
+impl<E: Env> Env for Checked<E> {
+    fn id(&self) -> &str {
+        self.inner.id()
+    }
+    fn observation_space(&self) -> ObservationSpace {
+        self.inner.observation_space()
+    }
+    fn action_space(&self) -> ActionSpace {
+        self.inner.action_space()
+    }
+    fn reset(&mut self, seed: Option<u64>) -> Observation {
+        self.has_reset = true;
+        self.inner.reset(seed)
+    }
+    fn step(&mut self, action: Action) -> Result<Step, EnvError> {
+        if !self.has_reset {
+            return Err(EnvError::NotReset);
+        }
+        let n = self.inner.action_space().n;
+        if action >= n {
+            return Err(EnvError::InvalidAction { action, n });
+        }
+        self.inner.step(action)
+    }
+    fn render(&mut self) -> Option<Observation> {
+        self.inner.render()
+    }
+}
