@@ -52,6 +52,10 @@ pub trait Env: Send {
     fn render(&mut self) -> Option<Observation> {
         None
     }
+    /// A text picture of the current state (Gymnasium's `ansi` render mode), if any.
+    fn render_text(&self) -> Option<String> {
+        None
+    }
 }
 
 impl Env for Box<dyn Env> {
@@ -72,5 +76,8 @@ impl Env for Box<dyn Env> {
     }
     fn render(&mut self) -> Option<Observation> {
         (**self).render()
+    }
+    fn render_text(&self) -> Option<String> {
+        (**self).render_text()
     }
 }

@@ -56,6 +56,9 @@ impl<E: Env> Env for TimeLimit<E> {
     fn render(&mut self) -> Option<Observation> {
         self.inner.render()
     }
+    fn render_text(&self) -> Option<String> {
+        self.inner.render_text()
+    }
 }
 
 /// Checks actions before they reach the environment and refuses to step before the first
@@ -97,5 +100,8 @@ impl<E: Env> Env for Checked<E> {
     }
     fn render(&mut self) -> Option<Observation> {
         self.inner.render()
+    }
+    fn render_text(&self) -> Option<String> {
+        self.inner.render_text()
     }
 }

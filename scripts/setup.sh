@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# Installs what maps needs beside the Rust toolchain: the pinned Python reference packages the
+# differential tests compare against. Idempotent; safe to re-run.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+PYTHON=${MAPS_PYTHON:-python3}
+if ! command -v "$PYTHON" >/dev/null; then
+  echo "error: $PYTHON not found (hint: install Python 3.10+ or set MAPS_PYTHON)" >&2
+  exit 2
+fi
+
+need_install() { ! "$PYTHON" - "$@" <<'PY' 2>/dev/null
+import sys, importlib.metadata as md
+for line in open(sys.argv[1]):
+    line = line.split('#')[0].strip()
+    if not line:
+        continue
+    name, version = line.split('==')
+    if md.version(name) != version:
+        sys.exit(1)
+PY
+}
+
+for req in python/requirements-minigrid.txt; do
+  if need_install "$req"; then
+    echo "setup: pip install -r $req" >&2
+    "$PYTHON" -m pip install --quiet --disable-pip-version-check -r "$req"
+  fi
+done

@@ -1,0 +1,20 @@
+#!/usr/bin/env bash
+# The test command of README.md: installs the pinned references, runs the whole test suite,
+# then the live differential tests against the real Python packages on fresh random seeds.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup.sh
+
+if cargo nextest --version >/dev/null 2>&1; then
+  cargo nextest run --workspace --no-fail-fast
+else
+  cargo test --workspace --no-fail-fast
+fi
+
+# Live differential test: fresh seeds every run, at least 200 episodes across sizes.
+live=$(mktemp -d)
+trap 'rm -rf "$live"' EXIT
+seed_base=${MAPS_LIVE_SEED:-$(( (RANDOM << 15 | RANDOM) ))}
+echo "live minigrid comparison, seed base $seed_base" >&2
+python3 python/minigrid_dump.py --out "$live/minigrid.jsonl" --episodes 240 --seed-base "$seed_base" --sizes 5,6,8,16
+MAPS_MINIGRID_LIVE="$live/minigrid.jsonl" cargo test -q -p maps-env --test differential -- --nocapture
