@@ -4,11 +4,14 @@
 //!
 //! This crate does no IO and knows no neural-network framework.
 
+pub mod conformance;
 pub mod env;
 pub mod grid;
 pub mod observation;
 pub mod rng;
 pub mod space;
+pub mod suggest;
+pub mod wrappers;
 
 pub use env::{Action, Env, EnvError, Step};
 pub use grid::{Color, DoorState, Grid, Object};
