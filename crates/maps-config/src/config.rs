@@ -1,0 +1,336 @@
+//! The typed configuration: one struct per TOML section.
+//!
+//! Field docs are short; `configs/defaults.toml` explains every key next to its default value.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::ConfigError;
+
+/// A whole run's configuration.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// Seed from which every random stream of the run is derived.
+    pub seed: u64,
+    pub env: EnvConfig,
+    pub train: TrainConfig,
+    pub agent: AgentConfig,
+}
+
+/// `[env]`: which task to train on.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EnvConfig {
+    /// A registered environment id.
+    pub task: String,
+}
+
+/// `[train]`: the training loop's budget and cadences, in agent steps.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Agent steps in total, the prefill included.
+    pub steps: u64,
+    /// Random-policy steps before the first update.
+    pub prefill: u64,
+    /// Updates made once right after the prefill.
+    pub pretrain: u64,
+    /// Agent steps between rounds of updates.
+    pub train_every: u64,
+    /// Updates per round.
+    pub train_steps: u64,
+    /// Sequences per batch.
+    pub batch: usize,
+    /// Steps per sequence.
+    pub length: usize,
+    /// Capacity of the replay in steps.
+    pub replay_size: usize,
+    /// Sample sequences ending at episode ends more often.
+    pub prioritize_ends: bool,
+    /// Agent steps between evaluations (0: never).
+    pub eval_every: u64,
+    /// Greedy episodes per evaluation.
+    pub eval_episodes: u64,
+    /// Agent steps between metric lines.
+    pub log_every: u64,
+    /// Agent steps between checkpoints (0: only at the end).
+    pub save_every: u64,
+    /// Environments stepped side by side.
+    pub envs: usize,
+}
+
+/// `[agent]`: DreamerV2's networks, losses and optimisers.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AgentConfig {
+    pub device: Device,
+    pub precision: Precision,
+    /// CPU threads of the network library (0: its default).
+    pub threads: usize,
+    pub rssm: RssmConfig,
+    pub encoder: EncoderConfig,
+    pub decoder: DecoderConfig,
+    pub heads: HeadsConfig,
+    pub loss: LossConfig,
+    pub behavior: BehaviorConfig,
+    pub optim: OptimConfig,
+}
+
+/// Where the networks run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Device {
+    /// A GPU when one is present, else the CPU.
+    Auto,
+    Cpu,
+    Cuda,
+}
+
+/// Number format of the networks' matrix products.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Precision {
+    F32,
+    Bf16,
+}
+
+/// `[agent.rssm]`: sizes of the recurrent state-space model.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RssmConfig {
+    pub hidden: usize,
+    pub deter: usize,
+    pub stoch: usize,
+    pub classes: usize,
+    pub layer_norm_eps: f64,
+}
+
+/// Encoder architecture; the decoder mirrors the encoder's kind.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EncoderKind {
+    /// Flattened symbolic observations through an MLP.
+    Mlp,
+    /// 64×64 images through stride-2 convolutions.
+    Conv,
+}
+
+/// `[agent.encoder]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EncoderConfig {
+    pub kind: EncoderKind,
+    pub mlp_layers: usize,
+    pub mlp_units: usize,
+    pub conv_depth: usize,
+    pub conv_kernels: Vec<usize>,
+}
+
+/// `[agent.decoder]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DecoderConfig {
+    /// Hidden layers of the MLP decoder; 0 means a single Linear layer.
+    pub mlp_layers: usize,
+    pub mlp_units: usize,
+    pub conv_depth: usize,
+    pub conv_kernels: Vec<usize>,
+}
+
+/// `[agent.heads]`: the reward, discount, actor and critic MLPs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HeadsConfig {
+    pub layers: usize,
+    pub units: usize,
+}
+
+/// How rewards are transformed before the reward head learns them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RewardTransform {
+    Tanh,
+    None,
+}
+
+/// `[agent.loss]`: world-model loss weights.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LossConfig {
+    pub kl_scale: f64,
+    pub kl_balance: f64,
+    pub kl_free: f64,
+    pub image_scale: f64,
+    pub reward_scale: f64,
+    pub discount_scale: f64,
+    pub reward_transform: RewardTransform,
+}
+
+/// Which actor-advantage alignment to use (spec §2, "Actor").
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ActorAlignment {
+    /// The May 2021 release: online critic baseline, advantage at index t.
+    Release,
+    /// The later TF code: slow-critic baseline, `target[1:]`.
+    Tf,
+}
+
+/// Gradient estimator of the actor.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ActorGrad {
+    Reinforce,
+}
+
+/// `[agent.behavior]`: the actor-critic learned in imagination.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BehaviorConfig {
+    pub horizon: usize,
+    pub discount: f64,
+    pub lambda: f64,
+    pub actor_entropy: f64,
+    pub slow_critic_update: usize,
+    pub actor_alignment: ActorAlignment,
+    pub actor_grad: ActorGrad,
+}
+
+/// How weight decay is applied.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum WeightDecayKind {
+    /// `p -= wd · lr · p` after the Adam step (the release code).
+    Decoupled,
+    None,
+}
+
+/// `[agent.optim]`: the three Adam optimisers.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OptimConfig {
+    pub model_lr: f64,
+    pub actor_lr: f64,
+    pub critic_lr: f64,
+    pub model_clip: f64,
+    pub actor_clip: f64,
+    pub critic_clip: f64,
+    pub eps: f64,
+    pub weight_decay: f64,
+    pub weight_decay_kind: WeightDecayKind,
+}
+
+impl Config {
+    /// Checks the relations between values that types cannot express.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let t = &self.train;
+        let mut checks: Vec<(&str, bool, String)> = vec![
+            ("env.task", !self.env.task.is_empty(), "must not be empty".into()),
+            ("train.steps", t.steps >= 1, "must be at least 1".into()),
+            ("train.train_every", t.train_every >= 1, "must be at least 1".into()),
+            ("train.batch", t.batch >= 1, "must be at least 1".into()),
+            ("train.length", t.length >= 2, "must be at least 2 (a sequence needs a transition)".into()),
+            (
+                "train.replay_size",
+                t.replay_size >= t.length,
+                format!("must be at least train.length ({})", t.length),
+            ),
+            ("train.log_every", t.log_every >= 1, "must be at least 1".into()),
+            ("train.envs", t.envs >= 1, "must be at least 1".into()),
+            (
+                "train.eval_episodes",
+                t.eval_every == 0 || t.eval_episodes >= 1,
+                "must be at least 1 when train.eval_every > 0 (set eval_every = 0 to never evaluate)".into(),
+            ),
+        ];
+        let a = &self.agent;
+        let unit = |x: f64| (0.0..=1.0).contains(&x);
+        checks.extend([
+            (
+                "agent.rssm.hidden",
+                a.rssm.hidden >= 1,
+                "must be at least 1".into(),
+            ),
+            (
+                "agent.rssm.deter",
+                a.rssm.deter >= 1,
+                "must be at least 1".into(),
+            ),
+            (
+                "agent.rssm.stoch",
+                a.rssm.stoch >= 1,
+                "must be at least 1".into(),
+            ),
+            (
+                "agent.rssm.classes",
+                a.rssm.classes >= 2,
+                "must be at least 2".into(),
+            ),
+            (
+                "agent.rssm.layer_norm_eps",
+                a.rssm.layer_norm_eps > 0.0,
+                "must be positive".into(),
+            ),
+            (
+                "agent.loss.kl_balance",
+                unit(a.loss.kl_balance),
+                "must be within [0, 1]".into(),
+            ),
+            (
+                "agent.behavior.discount",
+                a.behavior.discount > 0.0 && a.behavior.discount <= 1.0,
+                "must be within (0, 1]".into(),
+            ),
+            (
+                "agent.behavior.lambda",
+                unit(a.behavior.lambda),
+                "must be within [0, 1]".into(),
+            ),
+            (
+                "agent.behavior.horizon",
+                a.behavior.horizon >= 1,
+                "must be at least 1".into(),
+            ),
+            (
+                "agent.behavior.slow_critic_update",
+                a.behavior.slow_critic_update >= 1,
+                "must be at least 1".into(),
+            ),
+            (
+                "agent.encoder.conv_kernels",
+                !a.encoder.conv_kernels.is_empty(),
+                "must not be empty".into(),
+            ),
+            (
+                "agent.decoder.conv_kernels",
+                !a.decoder.conv_kernels.is_empty(),
+                "must not be empty".into(),
+            ),
+            (
+                "agent.optim.eps",
+                a.optim.eps > 0.0,
+                "must be positive".into(),
+            ),
+        ]);
+        for (key, name, lr) in [
+            ("agent.optim.model_lr", "model", a.optim.model_lr),
+            ("agent.optim.actor_lr", "actor", a.optim.actor_lr),
+            ("agent.optim.critic_lr", "critic", a.optim.critic_lr),
+        ] {
+            checks.push((
+                key,
+                lr >= 0.0,
+                format!("the {name} learning rate must not be negative"),
+            ));
+        }
+        for (key, ok, message) in checks {
+            if !ok {
+                return Err(ConfigError::InvalidValue {
+                    key: key.to_string(),
+                    message,
+                });
+            }
+        }
+        Ok(())
+    }
+}
