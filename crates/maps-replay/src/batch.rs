@@ -41,3 +41,73 @@ impl SequenceBatch {
         self.batch * self.length
     }
 }
+
+impl SequenceBatch {
+    /// A batch of no sequences of `length` steps, to [`push`](Self::push) sequences onto.
+    pub fn empty(obs_kind: ObsKind, obs_shape: [usize; 3], length: usize) -> Self {
+        SequenceBatch {
+            batch: 0,
+            length,
+            obs_kind,
+            obs_shape,
+            obs: Vec::new(),
+            action: Vec::new(),
+            reward: Vec::new(),
+            is_first: Vec::new(),
+            is_last: Vec::new(),
+            is_terminal: Vec::new(),
+            task: Vec::new(),
+        }
+    }
+
+    /// Reserves room for `more` further sequences.
+    pub fn reserve(&mut self, more: usize) {
+        let steps = more * self.length;
+        self.obs.reserve_exact(steps * self.obs_len());
+        self.action.reserve_exact(steps);
+        self.reward.reserve_exact(steps);
+        self.is_first.reserve_exact(steps);
+        self.is_last.reserve_exact(steps);
+        self.is_terminal.reserve_exact(steps);
+        self.task.reserve_exact(more);
+    }
+
+    /// Appends `more` zeroed sequences (to be filled in place).
+    pub fn grow(&mut self, more: usize) {
+        self.batch += more;
+        let steps = self.batch * self.length;
+        self.obs.resize(steps * self.obs_len(), 0);
+        self.action.resize(steps, 0);
+        self.reward.resize(steps, 0.0);
+        self.is_first.resize(steps, false);
+        self.is_last.resize(steps, false);
+        self.is_terminal.resize(steps, false);
+        self.task.resize(self.batch, 0);
+    }
+
+    /// Appends one sequence (its aux data, if any, is not part of a batch).
+    ///
+    /// Panics when the sequence's length or observation shape differs from the batch's.
+    pub fn push(&mut self, seq: &crate::Sequence) {
+        assert_eq!(
+            seq.length, self.length,
+            "sequence length differs from the batch's"
+        );
+        assert_eq!(
+            seq.obs_shape, self.obs_shape,
+            "observation shape differs from the batch's"
+        );
+        assert_eq!(
+            seq.obs_kind, self.obs_kind,
+            "observation kind differs from the batch's"
+        );
+        self.batch += 1;
+        self.obs.extend_from_slice(&seq.obs);
+        self.action.extend_from_slice(&seq.action);
+        self.reward.extend_from_slice(&seq.reward);
+        self.is_first.extend_from_slice(&seq.is_first);
+        self.is_last.extend_from_slice(&seq.is_last);
+        self.is_terminal.extend_from_slice(&seq.is_terminal);
+        self.task.push(seq.task);
+    }
+}

@@ -4,5 +4,13 @@
 //! This crate does no IO and knows no neural-network framework.
 
 pub mod batch;
+pub mod replay;
+pub mod rng;
+pub mod sequence;
+pub mod step;
 
 pub use batch::SequenceBatch;
+pub use replay::{Replay, ReplayConfig, ReplayError, StreamKey, TaskSampling, BLOCK_STEPS};
+pub use rng::Rng;
+pub use sequence::Sequence;
+pub use step::StepRecord;
