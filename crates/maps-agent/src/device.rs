@@ -1,0 +1,92 @@
+//! Choosing the device, and loading libtorch's CUDA backend when a GPU can be used.
+//!
+//! The PyPI torch wheel is a CUDA build, but the linker (`--as-needed`) drops
+//! `libtorch_cuda.so` from our binaries because no symbol of it is referenced directly. That is
+//! what we want: a binary that loads with only `libtorch_cpu.so` and its two small CUDA runtime
+//! libraries (`python/install_torch.sh --cpu-only`). When the configuration asks for CUDA (or
+//! `auto`), we `dlopen` the CUDA backend at run time; its static initialisers register the CUDA
+//! kernels with libtorch, after which `tch::Cuda::is_available()` tells the truth.
+
+use std::ffi::CString;
+use std::sync::OnceLock;
+
+/// Which device the configuration asks for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DeviceRequest {
+    /// The first CUDA GPU when one can be used, else the CPU.
+    Auto,
+    Cpu,
+    Cuda,
+}
+
+/// Errors choosing a device.
+#[derive(Debug, thiserror::Error)]
+pub enum DeviceError {
+    #[error("device \"cuda\" was requested but no CUDA GPU can be used ({reason})\nhint: install the full torch stack with python/install_torch.sh (not --cpu-only) on a machine with an NVIDIA driver, or set agent.device = \"cpu\"")]
+    CudaUnavailable { reason: String },
+}
+
+/// libtorch's `lib` directory, as found at build time (see build.rs).
+pub const TORCH_LIB_DIR: &str = env!("MAPS_TORCH_LIB_DIR");
+
+/// Loads `libtorch_cuda.so` once per process. `Err` carries the loader's message (typically a
+/// missing CUDA library after a `--cpu-only` install).
+pub fn load_cuda_backend() -> Result<(), String> {
+    static LOADED: OnceLock<Result<(), String>> = OnceLock::new();
+    LOADED
+        .get_or_init(|| {
+            let path = format!("{TORCH_LIB_DIR}/libtorch_cuda.so");
+            let c_path = CString::new(path.clone()).map_err(|e| e.to_string())?;
+            // SAFETY: dlopen with a valid NUL-terminated path; the handle is deliberately
+            // never closed, the library stays loaded for the life of the process.
+            let handle = unsafe { libc::dlopen(c_path.as_ptr(), libc::RTLD_NOW | libc::RTLD_GLOBAL) };
+            if handle.is_null() {
+                // SAFETY: dlerror returns a thread-local C string or null.
+                let err = unsafe { libc::dlerror() };
+                let msg = if err.is_null() {
+                    "unknown dlopen error".to_owned()
+                } else {
+                    unsafe { std::ffi::CStr::from_ptr(err) }.to_string_lossy().into_owned()
+                };
+                return Err(format!("cannot load {path}: {msg}"));
+            }
+            Ok(())
+        })
+        .clone()
+}
+
+/// Resolves a request to a concrete device.
+pub fn select_device(request: DeviceRequest) -> Result<tch::Device, DeviceError> {
+    match request {
+        DeviceRequest::Cpu => Ok(tch::Device::Cpu),
+        DeviceRequest::Auto => Ok(match cuda_status() {
+            Ok(()) => tch::Device::Cuda(0),
+            Err(_) => tch::Device::Cpu,
+        }),
+        DeviceRequest::Cuda => match cuda_status() {
+            Ok(()) => Ok(tch::Device::Cuda(0)),
+            Err(reason) => Err(DeviceError::CudaUnavailable { reason }),
+        },
+    }
+}
+
+fn cuda_status() -> Result<(), String> {
+    load_cuda_backend()?;
+    if tch::Cuda::is_available() {
+        Ok(())
+    } else {
+        Err("libtorch's CUDA backend loaded, but it sees no GPU".to_owned())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cpu_is_always_available_and_auto_never_fails() {
+        assert_eq!(select_device(DeviceRequest::Cpu).unwrap(), tch::Device::Cpu);
+        let auto = select_device(DeviceRequest::Auto).unwrap();
+        assert_eq!(auto.is_cuda(), select_device(DeviceRequest::Cuda).is_ok());
+    }
+}
