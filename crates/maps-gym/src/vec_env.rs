@@ -1,0 +1,157 @@
+//! Several Gymnasium environments stepped concurrently, one worker process each.
+
+use maps_env::{Action, ActionSpace, Env, Observation, ObservationSpace, Step};
+
+use crate::config::AtariConfig;
+use crate::error::GymError;
+use crate::gym_env::{GymEnv, Starting};
+
+/// One environment's result of [`VecEnv::step`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct VecStep {
+    /// The transition, with the episode's last observation when it ended.
+    pub step: Step,
+    /// When the step ended the episode: the first observation of the next one, which the
+    /// worker started at once (seeded by continuing its stream). The next action for this
+    /// environment applies to that new episode.
+    pub reset_obs: Option<Observation>,
+}
+
+/// `n` environments in `n` worker processes.
+///
+/// A step sends every action first and then reads every reply, so the workers emulate in
+/// parallel without a thread on this side; throughput grows with cores until the emulators
+/// saturate them.
+///
+/// Auto-reset: a step that ends an episode (terminated or truncated) is reported with its own
+/// final observation, and in the same round trip the worker resets that environment and sends
+/// the next episode's first observation as [`VecStep::reset_obs`]. No step is lost or
+/// invented; the caller marks `reset_obs` as `is_first`.
+pub struct VecEnv {
+    envs: Vec<GymEnv>,
+}
+
+/// The seed of environment `index` of a vector built with `seed` (SplitMix64 of both), so
+/// that environments differ and the whole vector is reproducible.
+pub fn env_seed(seed: u64, index: usize) -> u64 {
+    let mut z = seed ^ (index as u64 + 1).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+impl VecEnv {
+    /// `n` copies of `task`, environment `i` seeded with [`env_seed`]`(seed, i)`. The workers
+    /// start in parallel.
+    pub fn new(task: &str, config: &AtariConfig, n: usize, seed: u64) -> Result<VecEnv, GymError> {
+        let tasks = vec![task.to_string(); n];
+        VecEnv::with_tasks(&tasks, config, seed)
+    }
+
+    /// One environment per entry of `tasks` (a multi-task set such as
+    /// [`crate::task_group`]`("atari-similar-multi")`), seeded like [`VecEnv::new`]. All tasks
+    /// must share observation and action spaces (set `full_action_space` for games whose
+    /// minimal sets differ).
+    pub fn with_tasks(tasks: &[String], config: &AtariConfig, seed: u64) -> Result<VecEnv, GymError> {
+        let starting = tasks
+            .iter()
+            .enumerate()
+            .map(|(i, t)| Starting::new(t, config, env_seed(seed, i)))
+            .collect::<Result<Vec<_>, _>>()?;
+        let envs = starting.into_iter().map(Starting::finish).collect::<Result<Vec<_>, _>>()?;
+        VecEnv::from_envs(envs)
+    }
+
+    /// Wraps environments built elsewhere, checking that they share spaces.
+    pub fn from_envs(envs: Vec<GymEnv>) -> Result<VecEnv, GymError> {
+        let Some(first) = envs.first() else {
+            return Err(GymError::VecMismatch { detail: "a vector needs at least one environment".into() });
+        };
+        for e in &envs[1..] {
+            if e.observation_space() != first.observation_space() || e.action_space() != first.action_space() {
+                return Err(GymError::VecMismatch {
+                    detail: format!(
+                        "{} has {:?} and {} actions, but {} has {:?} and {} actions",
+                        e.id(),
+                        e.observation_space(),
+                        e.action_space().n,
+                        first.id(),
+                        first.observation_space(),
+                        first.action_space().n
+                    ),
+                });
+            }
+        }
+        Ok(VecEnv { envs })
+    }
+
+    pub fn len(&self) -> usize {
+        self.envs.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.envs.is_empty()
+    }
+
+    pub fn observation_space(&self) -> ObservationSpace {
+        self.envs[0].observation_space()
+    }
+
+    pub fn action_space(&self) -> ActionSpace {
+        self.envs[0].action_space()
+    }
+
+    /// The environments, for their ids, lives and handshakes.
+    pub fn envs(&self) -> &[GymEnv] {
+        &self.envs
+    }
+
+    /// Resets every environment; with `Some(seed)` environment `i` is reseeded with
+    /// [`env_seed`]`(seed, i)`, with `None` each continues its stream (the first time: its
+    /// build seed).
+    pub fn reset(&mut self, seed: Option<u64>) -> Result<Vec<Observation>, GymError> {
+        for (i, env) in self.envs.iter_mut().enumerate() {
+            env.send_reset(seed.map(|s| env_seed(s, i)))?;
+        }
+        let replies: Vec<_> = self.envs.iter_mut().map(GymEnv::recv_reset).collect();
+        replies.into_iter().collect()
+    }
+
+    /// Steps every environment with its action, concurrently; see the type's auto-reset rule.
+    pub fn step(&mut self, actions: &[Action]) -> Result<Vec<VecStep>, GymError> {
+        if actions.len() != self.envs.len() {
+            return Err(GymError::VecMismatch {
+                detail: format!("{} actions for {} environments", actions.len(), self.envs.len()),
+            });
+        }
+        // Validate everything before sending anything, so that a refusal leaves no reply unread.
+        for (env, &a) in self.envs.iter().zip(actions) {
+            env.check_step(a)?;
+        }
+        for (env, &a) in self.envs.iter_mut().zip(actions) {
+            env.send_step(a, true)?;
+        }
+        // Every reply is read even after a failure, so that the other workers stay in step.
+        let replies: Vec<_> = self.envs.iter_mut().map(GymEnv::recv_step).collect();
+        replies
+            .into_iter()
+            .map(|r| r.map(|(step, reset_obs)| VecStep { step, reset_obs }))
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn env_seeds_differ_by_index_and_seed() {
+        let a: Vec<u64> = (0..4).map(|i| env_seed(0, i)).collect();
+        let mut sorted = a.clone();
+        sorted.sort();
+        sorted.dedup();
+        assert_eq!(sorted.len(), 4);
+        assert_ne!(env_seed(1, 0), env_seed(0, 0));
+        assert_eq!(env_seed(7, 3), env_seed(7, 3));
+    }
+}
