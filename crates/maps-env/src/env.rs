@@ -56,6 +56,14 @@ pub trait Env: Send {
     fn render_text(&self) -> Option<String> {
         None
     }
+    /// A small per-step record of the world state that the observation does not show, stored
+    /// by the replay next to each observation so that augmentations can redraw it later (for
+    /// grid worlds a [`crate::grid_aux::GridAux`]: the grid, the agent's pose and what it
+    /// carries, ~200 bytes). Its length must be the same on every step of an environment.
+    /// `None` (the default) for environments that have none, e.g. Atari.
+    fn aux(&self) -> Option<Vec<u8>> {
+        None
+    }
 }
 
 impl Env for Box<dyn Env> {
@@ -79,5 +87,8 @@ impl Env for Box<dyn Env> {
     }
     fn render_text(&self) -> Option<String> {
         (**self).render_text()
+    }
+    fn aux(&self) -> Option<Vec<u8>> {
+        (**self).aux()
     }
 }

@@ -59,6 +59,9 @@ impl<E: Env> Env for TimeLimit<E> {
     fn render_text(&self) -> Option<String> {
         self.inner.render_text()
     }
+    fn aux(&self) -> Option<Vec<u8>> {
+        self.inner.aux()
+    }
 }
 
 /// Checks actions before they reach the environment and refuses to step before the first
@@ -103,5 +106,8 @@ impl<E: Env> Env for Checked<E> {
     }
     fn render_text(&self) -> Option<String> {
         self.inner.render_text()
+    }
+    fn aux(&self) -> Option<Vec<u8>> {
+        self.inner.aux()
     }
 }
