@@ -1,0 +1,119 @@
+//! Errors of run directories, checkpoints and the training loop.
+
+use std::path::PathBuf;
+
+use maps_config::Difference;
+
+/// Everything that can stop an experiment, with what the caller needs to explain it.
+#[derive(Debug, thiserror::Error)]
+pub enum ExperimentError {
+    /// A file operation failed.
+    #[error("{action} {}: {source}", .path.display())]
+    Io {
+        /// What was being done, e.g. "cannot write".
+        action: &'static str,
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+
+    /// The run directory holds a run with a different configuration.
+    #[error("{} holds a run with a different configuration:\n{}\nhint: re-run with the same presets and --set values to resume, or pass a new --run-dir to start another run", .dir.display(), format_diff(.differences))]
+    ConfigChanged {
+        dir: PathBuf,
+        differences: Vec<Difference>,
+    },
+
+    /// A non-empty directory that is not a run directory.
+    #[error("{} is not empty and is not a maps run directory (it has no config.toml)\nhint: pass a new or empty directory as --run-dir", .dir.display())]
+    NotARunDir { dir: PathBuf },
+
+    /// A run directory whose config.toml does not load.
+    #[error("the configuration stored in {} does not load: {source}", .path.display())]
+    StoredConfig {
+        path: PathBuf,
+        #[source]
+        source: Box<maps_config::ConfigError>,
+    },
+
+    /// A checkpoint that is damaged or belongs to something else.
+    #[error("checkpoint {} is unusable: {reason}\nhint: {hint}", .path.display())]
+    BadCheckpoint {
+        path: PathBuf,
+        reason: String,
+        hint: String,
+    },
+
+    /// A run directory without a checkpoint where one is needed (e.g. `maps eval`).
+    #[error("{} has no checkpoint yet\nhint: a run writes its first checkpoint after train.save_every steps; wait for it or train longer", .dir.display())]
+    NoCheckpoint { dir: PathBuf },
+
+    /// The environment factory failed.
+    #[error("cannot make environment `{task}`: {source}")]
+    MakeEnv {
+        task: String,
+        #[source]
+        source: anyhow::Error,
+    },
+
+    /// An environment rejected a step.
+    #[error("environment `{task}` failed: {source}")]
+    Env {
+        task: String,
+        #[source]
+        source: maps_env::EnvError,
+    },
+
+    /// The replay rejected a step or a sample.
+    #[error(transparent)]
+    Replay(#[from] maps_replay::ReplayError),
+
+    /// The agent failed to save or load.
+    #[error("the agent could not {action} {}: {source:#}", .path.display())]
+    Agent {
+        action: &'static str,
+        path: PathBuf,
+        #[source]
+        source: anyhow::Error,
+    },
+
+    /// The agent broke the [`crate::Agent`] contract.
+    #[error("the agent returned {got} actions for {expected} environments")]
+    AgentContract { got: usize, expected: usize },
+}
+
+impl ExperimentError {
+    /// True for errors the user causes with arguments or configuration (exit code 2), as
+    /// opposed to a run that failed.
+    pub fn is_usage(&self) -> bool {
+        matches!(
+            self,
+            ExperimentError::ConfigChanged { .. }
+                | ExperimentError::NotARunDir { .. }
+                | ExperimentError::NoCheckpoint { .. }
+                | ExperimentError::MakeEnv { .. }
+        )
+    }
+}
+
+/// `path` and `source` as an [`ExperimentError::Io`].
+pub(crate) fn io_err(
+    action: &'static str,
+    path: impl Into<PathBuf>,
+) -> impl FnOnce(std::io::Error) -> ExperimentError {
+    let path = path.into();
+    move |source| ExperimentError::Io {
+        action,
+        path,
+        source,
+    }
+}
+
+fn format_diff(differences: &[Difference]) -> String {
+    let mut s = String::from("  key: stored -> requested");
+    for d in differences {
+        s.push_str("\n  ");
+        s.push_str(&d.to_string());
+    }
+    s
+}

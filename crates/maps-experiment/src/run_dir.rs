@@ -1,0 +1,226 @@
+//! A run directory: the resolved `config.toml`, provenance in `run.json`, the record files
+//! (see [`crate::metrics`]), `checkpoint/` and `replay/`.
+//!
+//! Opening a directory that already holds a run resumes it: the stored configuration must
+//! equal the requested one (except `train.steps`, which may grow to extend a run), else the
+//! run is refused with a key-by-key difference.
+
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use maps_config::{diff, parse_config_toml, to_toml_string, Config};
+use serde_json::json;
+
+use crate::checkpoint::write_atomic;
+use crate::error::{io_err, ExperimentError};
+use crate::time::now_rfc3339;
+
+/// Keys that may differ between a run and its resume.
+pub const RESUMABLE_KEYS: &[&str] = &["train.steps"];
+
+const CONFIG: &str = "config.toml";
+const RUN_JSON: &str = "run.json";
+
+/// Where a run came from, for `run.json`.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Provenance {
+    /// The command line, program name first.
+    pub command: Vec<String>,
+    /// Version of the program.
+    pub version: String,
+    /// The device the agent computes on, in the agent's words (e.g. "cuda:0 (NVIDIA H100)").
+    pub device: String,
+}
+
+impl Provenance {
+    /// This process's command line with the given version and device.
+    pub fn current(version: &str, device: &str) -> Self {
+        Provenance {
+            command: std::env::args().collect(),
+            version: version.to_string(),
+            device: device.to_string(),
+        }
+    }
+}
+
+/// Whether [`RunDir::open`] started a new run or found one to resume.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RunStart {
+    Fresh,
+    Resumed,
+}
+
+/// An open run directory.
+#[derive(Clone, Debug)]
+pub struct RunDir {
+    root: PathBuf,
+    start: RunStart,
+}
+
+impl RunDir {
+    /// Creates the run directory `root` for `config`, or reopens it to resume.
+    ///
+    /// A missing or empty directory starts a new run (writing `config.toml` and `run.json`);
+    /// a directory with a `config.toml` is resumed if its configuration equals `config`
+    /// (see [`RESUMABLE_KEYS`]); any other non-empty directory is refused.
+    pub fn open(
+        root: &Path,
+        config: &Config,
+        provenance: &Provenance,
+    ) -> Result<Self, ExperimentError> {
+        let config_path = root.join(CONFIG);
+        if config_path.exists() {
+            let (stored, stored_value) = Self::read_config(root)?;
+            let requested =
+                toml::Value::try_from(config).expect("every Config is representable in TOML");
+            let differences: Vec<_> = diff(&stored_value, &requested)
+                .into_iter()
+                .filter(|d| !RESUMABLE_KEYS.contains(&d.key.as_str()))
+                .collect();
+            if !differences.is_empty() {
+                return Err(ExperimentError::ConfigChanged {
+                    dir: root.to_path_buf(),
+                    differences,
+                });
+            }
+            if stored != *config {
+                write_atomic(&config_path, config_text(config).as_bytes())?;
+            }
+            let run = RunDir {
+                root: root.to_path_buf(),
+                start: RunStart::Resumed,
+            };
+            run.record_resume(provenance)?;
+            return Ok(run);
+        }
+        if root.exists() {
+            let mut entries = fs::read_dir(root).map_err(io_err("cannot list", root))?;
+            if entries.next().is_some() {
+                return Err(ExperimentError::NotARunDir {
+                    dir: root.to_path_buf(),
+                });
+            }
+        }
+        fs::create_dir_all(root).map_err(io_err("cannot create", root))?;
+        write_atomic(&config_path, config_text(config).as_bytes())?;
+        let run = RunDir {
+            root: root.to_path_buf(),
+            start: RunStart::Fresh,
+        };
+        let info = json!({
+            "command": provenance.command,
+            "cwd": std::env::current_dir().ok().map(|p| p.display().to_string()),
+            "version": provenance.version,
+            "git_commit": git(&["rev-parse", "HEAD"]),
+            "git_dirty": git(&["status", "--porcelain", "--untracked-files=no"]).map(|s| !s.is_empty()),
+            "device": provenance.device,
+            "host": hostname(),
+            "start_time": now_rfc3339(),
+            "resumes": [],
+        });
+        write_atomic(
+            &run.root.join(RUN_JSON),
+            serde_json::to_string_pretty(&info)
+                .expect("json")
+                .as_bytes(),
+        )?;
+        Ok(run)
+    }
+
+    /// The configuration stored in the run directory `root`.
+    pub fn read_config(root: &Path) -> Result<(Config, toml::Value), ExperimentError> {
+        let path = root.join(CONFIG);
+        if !path.exists() {
+            let dir = root.to_path_buf();
+            return Err(if root.exists() {
+                ExperimentError::NotARunDir { dir }
+            } else {
+                ExperimentError::Io {
+                    action: "cannot open run directory",
+                    path: dir,
+                    source: std::io::Error::from(std::io::ErrorKind::NotFound),
+                }
+            });
+        }
+        let text = fs::read_to_string(&path).map_err(io_err("cannot read", &path))?;
+        parse_config_toml(&text, &path.display().to_string()).map_err(|source| {
+            ExperimentError::StoredConfig {
+                path: path.clone(),
+                source: Box::new(source),
+            }
+        })
+    }
+
+    /// The directory itself.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    /// Whether this opening started the run or resumed it.
+    pub fn start(&self) -> RunStart {
+        self.start
+    }
+
+    /// `replay/`, where the replay's chunks live.
+    pub fn replay_dir(&self) -> PathBuf {
+        self.root.join("replay")
+    }
+
+    fn record_resume(&self, provenance: &Provenance) -> Result<(), ExperimentError> {
+        let path = self.root.join(RUN_JSON);
+        let mut info: serde_json::Value = fs::read(&path)
+            .ok()
+            .and_then(|b| serde_json::from_slice(&b).ok())
+            .unwrap_or_else(|| json!({ "resumes": [] }));
+        let entry = json!({
+            "time": now_rfc3339(),
+            "command": provenance.command,
+            "version": provenance.version,
+            "git_commit": git(&["rev-parse", "HEAD"]),
+            "device": provenance.device,
+        });
+        match info
+            .get_mut("resumes")
+            .and_then(serde_json::Value::as_array_mut)
+        {
+            Some(list) => list.push(entry),
+            None => info["resumes"] = json!([entry]),
+        }
+        write_atomic(
+            &path,
+            serde_json::to_string_pretty(&info)
+                .expect("json")
+                .as_bytes(),
+        )
+    }
+}
+
+fn config_text(config: &Config) -> String {
+    format!(
+        "# The resolved configuration of this run, written by `maps train`.\n\
+         # Re-running the same command resumes the run; a different configuration is refused.\n\n{}",
+        to_toml_string(config)
+    )
+}
+
+/// Output of a git command in the source tree this program was built from, if git and the
+/// tree are there.
+fn git(args: &[&str]) -> Option<String> {
+    let out = Command::new("git")
+        .arg("-C")
+        .arg(env!("CARGO_MANIFEST_DIR"))
+        .args(args)
+        .output()
+        .ok()?;
+    out.status
+        .success()
+        .then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
+}
+
+fn hostname() -> Option<String> {
+    fs::read_to_string("/proc/sys/kernel/hostname")
+        .ok()
+        .map(|s| s.trim().to_string())
+        .or_else(|| std::env::var("HOSTNAME").ok())
+}

@@ -1,0 +1,463 @@
+//! Loop tests with a fake agent and a fake environment: step counts, the update ratio, the
+//! evaluation cadence, resume after a kill, refusal of a changed configuration, and bad
+//! checkpoints.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+
+use maps_config::{resolve, Config};
+use maps_env::{Action, ActionSpace, Env, EnvError, ObsKind, Observation, ObservationSpace, Step};
+use maps_experiment::{
+    train, ActMode, Agent, ExperimentError, Provenance, RunDir, TrainHooks, TrainSummary,
+};
+use maps_replay::{Rng, SequenceBatch};
+
+/// A corridor of `LEN` cells: action 1 moves right, 0 left, anything else stays. Reaching the
+/// right end terminates with reward 1; `MAX` steps truncate. The start cell comes from the
+/// reset seed, so episodes depend on seeds like MiniGrid's layouts do.
+struct Corridor {
+    pos: usize,
+    t: usize,
+    rng: Rng,
+}
+
+const LEN: usize = 6;
+const MAX: usize = 12;
+
+impl Corridor {
+    fn obs(&self) -> Observation {
+        let mut data = vec![0u8; LEN];
+        data[self.pos] = 255;
+        data[0] = data[0].wrapping_add(self.t as u8);
+        Observation::new(ObsKind::Symbolic, [1, LEN, 1], data)
+    }
+}
+
+impl Env for Corridor {
+    fn id(&self) -> &str {
+        "corridor"
+    }
+    fn observation_space(&self) -> ObservationSpace {
+        ObservationSpace {
+            kind: ObsKind::Symbolic,
+            shape: [1, LEN, 1],
+            high: 255,
+        }
+    }
+    fn action_space(&self) -> ActionSpace {
+        ActionSpace { n: 3 }
+    }
+    fn reset(&mut self, seed: Option<u64>) -> Observation {
+        if let Some(seed) = seed {
+            self.rng = Rng::new(seed);
+        }
+        self.pos = self.rng.index(LEN - 1);
+        self.t = 0;
+        self.obs()
+    }
+    fn step(&mut self, action: Action) -> Result<Step, EnvError> {
+        match action {
+            0 => self.pos = self.pos.saturating_sub(1),
+            1 => self.pos = (self.pos + 1).min(LEN - 1),
+            2 => {}
+            _ => return Err(EnvError::InvalidAction { action, n: 3 }),
+        }
+        self.t += 1;
+        let terminated = self.pos == LEN - 1;
+        Ok(Step {
+            obs: self.obs(),
+            reward: if terminated { 1.0 } else { 0.0 },
+            terminated,
+            truncated: self.t >= MAX,
+        })
+    }
+}
+
+fn make_env(task: &str, seed: u64) -> anyhow::Result<Box<dyn Env>> {
+    anyhow::ensure!(task == "corridor", "unknown task {task}");
+    Ok(Box::new(Corridor {
+        pos: 0,
+        t: 0,
+        rng: Rng::new(seed),
+    }))
+}
+
+/// The test agent: random actions from its own saved generator, counts its calls, and
+/// reports a metric computed from each batch's contents (so a resumed run that samples other
+/// batches shows up in metrics.jsonl). Never used outside tests.
+#[derive(Debug, serde::Serialize, serde::Deserialize)]
+struct CountingAgent {
+    rng_seed: u64,
+    draws: u64,
+    train_calls: u64,
+    act_train: u64,
+    act_eval: u64,
+    /// Panics (a simulated kill) when `act_train` reaches this count.
+    #[serde(skip)]
+    kill_at: Option<u64>,
+}
+
+impl CountingAgent {
+    fn new() -> Self {
+        CountingAgent {
+            rng_seed: 99,
+            draws: 0,
+            train_calls: 0,
+            act_train: 0,
+            act_eval: 0,
+            kill_at: None,
+        }
+    }
+}
+
+impl Agent for CountingAgent {
+    fn act(&mut self, mode: ActMode, obs: &[Observation], _is_first: &[bool]) -> Vec<Action> {
+        match mode {
+            ActMode::Train => {
+                self.act_train += obs.len() as u64;
+                if self.kill_at.is_some_and(|k| self.act_train >= k) {
+                    panic!("killed");
+                }
+            }
+            ActMode::Eval => self.act_eval += obs.len() as u64,
+        }
+        obs.iter()
+            .map(|_| {
+                self.draws += 1;
+                // Mostly right, so that episodes end by termination as well as truncation.
+                let u = Rng::derive(self.rng_seed, "act", self.draws).index(4);
+                if mode == ActMode::Eval {
+                    1
+                } else {
+                    u.min(2)
+                }
+            })
+            .collect()
+    }
+    fn train(&mut self, batch: &SequenceBatch) -> Vec<(String, f64)> {
+        self.train_calls += 1;
+        let obs: f64 = batch.obs.iter().map(|&b| f64::from(b)).sum();
+        let reward: f64 = batch.reward.iter().map(|&r| f64::from(r)).sum();
+        let firsts = batch.is_first.iter().filter(|&&f| f).count() as f64;
+        vec![
+            ("obs_sum".into(), obs),
+            ("reward_sum".into(), reward),
+            ("firsts".into(), firsts),
+        ]
+    }
+    fn save(&self, dir: &Path) -> anyhow::Result<()> {
+        std::fs::write(dir.join("agent.json"), serde_json::to_vec(self)?)?;
+        Ok(())
+    }
+    fn load(&mut self, dir: &Path) -> anyhow::Result<()> {
+        *self = serde_json::from_slice(&std::fs::read(dir.join("agent.json"))?)?;
+        Ok(())
+    }
+}
+
+fn config(sets: &[&str]) -> Config {
+    let mut all = vec![
+        "env.task=corridor".to_string(),
+        "train.steps=1000".into(),
+        "train.prefill=100".into(),
+        "train.pretrain=1".into(),
+        "train.train_every=10".into(),
+        "train.train_steps=2".into(),
+        "train.batch=3".into(),
+        "train.length=5".into(),
+        "train.replay_size=400".into(),
+        "train.eval_every=250".into(),
+        "train.eval_episodes=2".into(),
+        "train.log_every=100".into(),
+        "train.save_every=200".into(),
+    ];
+    all.extend(sets.iter().map(|s| s.to_string()));
+    resolve(&[], &all).unwrap().0
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("maps-loop-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn provenance() -> Provenance {
+    Provenance {
+        command: vec!["test".into()],
+        version: "0".into(),
+        device: "none".into(),
+    }
+}
+
+fn run(
+    config: &Config,
+    dir: &Path,
+    agent: &mut CountingAgent,
+) -> Result<TrainSummary, ExperimentError> {
+    let run = RunDir::open(dir, config, &provenance())?;
+    train(config, &run, agent, &make_env, TrainHooks::default())
+}
+
+fn read(dir: &Path, name: &str) -> String {
+    std::fs::read_to_string(dir.join(name)).unwrap()
+}
+
+/// metrics.jsonl without the wall-clock fields (time and perf/*), which differ between runs.
+fn metrics_without_timing(dir: &Path) -> Vec<serde_json::Value> {
+    read(dir, "metrics.jsonl")
+        .lines()
+        .map(|l| {
+            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+            let obj = v.as_object_mut().unwrap();
+            obj.retain(|k, _| k != "time" && !k.starts_with("perf/"));
+            v
+        })
+        .collect()
+}
+
+#[test]
+fn counts_steps_updates_and_evaluations() {
+    let dir = temp_dir("counts");
+    let c = config(&[]);
+    let mut agent = CountingAgent::new();
+    let s = run(&c, &dir, &mut agent).unwrap();
+
+    // updates = pretrain + (steps − prefill) / train_every × train_steps
+    assert_eq!(s.step, 1000);
+    assert_eq!(s.updates, 1 + (1000 - 100) / 10 * 2);
+    assert_eq!(agent.train_calls, s.updates);
+    // The agent acts only after the prefill; evaluations at 0, 250, 500, 750 and 1000.
+    assert_eq!(agent.act_train, 900);
+    let episodes = read(&dir, "episodes.csv");
+    let eval_steps: Vec<&str> = episodes
+        .lines()
+        .filter(|l| l.contains(",eval,"))
+        .map(|l| l.split(',').next().unwrap())
+        .collect();
+    assert_eq!(
+        eval_steps,
+        ["0", "0", "250", "250", "500", "500", "750", "750", "1000", "1000"]
+    );
+    // The greedy test policy walks right: every eval episode terminates with return 1.
+    assert!(episodes
+        .lines()
+        .filter(|l| l.contains(",eval,"))
+        .all(|l| l.split(',').nth(2) == Some("1")));
+    let train_episodes = episodes.lines().filter(|l| l.contains(",train,")).count() as u64;
+    assert_eq!(train_episodes, s.train_episodes);
+    assert!(train_episodes > 1000 / MAX as u64);
+
+    // One metrics line every 100 steps with the agent's metrics (after the prefill), one per
+    // evaluation.
+    let metrics = metrics_without_timing(&dir);
+    let log_steps: Vec<u64> = metrics
+        .iter()
+        .filter(|m| m.get("progress/updates").is_some())
+        .map(|m| m["step"].as_u64().unwrap())
+        .collect();
+    assert_eq!(log_steps, (1..=10).map(|i| i * 100).collect::<Vec<_>>());
+    let with_agent = metrics
+        .iter()
+        .filter(|m| m.get("train/obs_sum").is_some())
+        .count();
+    // The pretrain update happens at step 100, in time for the first line.
+    assert_eq!(with_agent, 10);
+    let evals = metrics
+        .iter()
+        .filter(|m| m.get("eval/return_mean").is_some())
+        .count();
+    assert_eq!(evals, 5);
+    let last_log = metrics
+        .iter()
+        .rev()
+        .find(|m| m.get("progress/updates").is_some())
+        .unwrap();
+    assert_eq!(last_log["progress/updates"].as_f64(), Some(181.0));
+    // The final evaluation comes after the last training line.
+    assert!(metrics.last().unwrap().get("eval/return_mean").is_some());
+
+    // The run directory holds everything else too.
+    for f in [
+        "config.toml",
+        "run.json",
+        "log.txt",
+        "checkpoint/state.json",
+        "checkpoint/agent/agent.json",
+    ] {
+        assert!(dir.join(f).exists(), "{f} missing");
+    }
+    let run_json: serde_json::Value = serde_json::from_str(&read(&dir, "run.json")).unwrap();
+    assert_eq!(run_json["device"], "none");
+    let tb = std::fs::read_dir(&dir).unwrap().filter(|e| {
+        e.as_ref()
+            .unwrap()
+            .file_name()
+            .to_string_lossy()
+            .starts_with("events.out.tfevents.")
+    });
+    assert_eq!(tb.count(), 1);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn several_environments_keep_the_update_ratio() {
+    let dir = temp_dir("envs");
+    let c = config(&["train.envs=4", "train.steps=1200", "train.eval_every=0"]);
+    let mut agent = CountingAgent::new();
+    let s = run(&c, &dir, &mut agent).unwrap();
+    assert_eq!(s.step, 1200);
+    assert_eq!(s.updates, 1 + (1200 - 100) / 10 * 2);
+    assert_eq!(agent.act_eval, 0);
+    assert!(!read(&dir, "episodes.csv").contains(",eval,"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Runs the loop until the agent has acted `kill_at` times, then unwinds out of it as a killed
+/// process would stop: files written after the last checkpoint stay behind.
+fn run_killed(config: &Config, dir: &Path, kill_at: u64) {
+    let run = RunDir::open(dir, config, &provenance()).unwrap();
+    let mut agent = CountingAgent::new();
+    agent.kill_at = Some(kill_at);
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        let _ = train(config, &run, &mut agent, &make_env, TrainHooks::default());
+    }));
+    assert!(result.is_err(), "the run was not killed");
+}
+
+#[test]
+fn resuming_after_a_kill_gives_the_same_run() {
+    let whole = temp_dir("whole");
+    let c = config(&["train.envs=2"]);
+    let mut a = CountingAgent::new();
+    let sa = run(&c, &whole, &mut a).unwrap();
+
+    // Killed twice: once before the first checkpoint (step 198) and once between the
+    // checkpoints of steps 400 and 600 (step 528), in the middle of episodes.
+    let parts = temp_dir("parts");
+    run_killed(&c, &parts, 100);
+    run_killed(&c, &parts, 430);
+    let mut b = CountingAgent::new();
+    let sb = run(&c, &parts, &mut b).unwrap();
+
+    assert_eq!(sb.resumed_from, Some(400));
+    assert_eq!(
+        (sa.step, sa.updates, sa.train_episodes),
+        (sb.step, sb.updates, sb.train_episodes)
+    );
+    assert_eq!(
+        (a.train_calls, a.act_train, a.act_eval, a.draws),
+        (b.train_calls, b.act_train, b.act_eval, b.draws)
+    );
+    assert_eq!(read(&whole, "episodes.csv"), read(&parts, "episodes.csv"));
+    assert_eq!(
+        metrics_without_timing(&whole),
+        metrics_without_timing(&parts)
+    );
+    let log = read(&parts, "log.txt");
+    assert!(log.contains("resumed at step 400"), "{log}");
+
+    // Running a finished run again changes nothing.
+    let mut c2 = CountingAgent::new();
+    let sc = run(&c, &parts, &mut c2).unwrap();
+    assert_eq!(sc.step, 1000);
+    assert_eq!(c2.train_calls, a.train_calls);
+    assert_eq!(read(&whole, "episodes.csv"), read(&parts, "episodes.csv"));
+
+    // A longer --steps extends the finished run.
+    let longer = config(&["train.envs=2", "train.steps=1200"]);
+    let mut d = CountingAgent::new();
+    let sd = run(&longer, &parts, &mut d).unwrap();
+    assert_eq!(sd.step, 1200);
+    assert_eq!(sd.updates, 1 + (1200 - 100) / 10 * 2);
+    assert!(read(&parts, "config.toml").contains("steps = 1200"));
+    std::fs::remove_dir_all(&whole).unwrap();
+    std::fs::remove_dir_all(&parts).unwrap();
+}
+
+#[test]
+fn a_stop_request_checkpoints_and_resumes() {
+    let dir = temp_dir("stop");
+    let c = config(&[]);
+    let stop = AtomicBool::new(false);
+    let run_dir = RunDir::open(&dir, &c, &provenance()).unwrap();
+    let mut agent = CountingAgent::new();
+    let mut progress = |p: &maps_experiment::Progress| {
+        if p.step >= 333 {
+            stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        }
+    };
+    let hooks = TrainHooks {
+        progress: Some(&mut progress),
+        stop: Some(&stop),
+    };
+    let s = train(&c, &run_dir, &mut agent, &make_env, hooks).unwrap();
+    assert!(s.stopped);
+    assert!(s.step >= 333 && s.step < 1000);
+    let mut again = CountingAgent::new();
+    let s2 = run(&c, &dir, &mut again).unwrap();
+    assert_eq!(s2.resumed_from, Some(s.step));
+    assert_eq!(s2.updates, 181);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_changed_config_is_refused_with_the_difference() {
+    let dir = temp_dir("changed");
+    let c = config(&["train.steps=200", "train.eval_every=0"]);
+    run(&c, &dir, &mut CountingAgent::new()).unwrap();
+    let changed = config(&[
+        "train.steps=200",
+        "train.eval_every=0",
+        "train.batch=4",
+        "seed=3",
+    ]);
+    let e = run(&changed, &dir, &mut CountingAgent::new()).unwrap_err();
+    let text = e.to_string();
+    assert!(
+        matches!(e, ExperimentError::ConfigChanged { ref differences, .. } if differences.len() == 2),
+        "{text}"
+    );
+    assert!(text.contains("train.batch: 3 -> 4"), "{text}");
+    assert!(text.contains("seed: 0 -> 3"), "{text}");
+    assert!(text.contains("hint:"), "{text}");
+    assert!(e.is_usage());
+
+    // A directory that is not a run is refused too.
+    let other = temp_dir("not-a-run");
+    std::fs::create_dir_all(&other).unwrap();
+    std::fs::write(other.join("notes.txt"), "hello").unwrap();
+    assert!(matches!(
+        run(&c, &other, &mut CountingAgent::new()),
+        Err(ExperimentError::NotARunDir { .. })
+    ));
+    std::fs::remove_dir_all(&dir).unwrap();
+    std::fs::remove_dir_all(&other).unwrap();
+}
+
+#[test]
+fn damaged_checkpoints_are_clear_errors() {
+    let dir = temp_dir("damaged");
+    let c = config(&["train.steps=300", "train.eval_every=0"]);
+    run(&c, &dir, &mut CountingAgent::new()).unwrap();
+    let state = dir.join("checkpoint/state.json");
+    let good = std::fs::read_to_string(&state).unwrap();
+
+    std::fs::write(&state, "{ not json").unwrap();
+    let e = run(&c, &dir, &mut CountingAgent::new()).unwrap_err();
+    assert!(
+        matches!(e, ExperimentError::BadCheckpoint { .. })
+            && e.to_string().contains("not valid JSON"),
+        "{e}"
+    );
+
+    std::fs::write(&state, good.replace("\"format\": 1", "\"format\": 7")).unwrap();
+    let e = run(&c, &dir, &mut CountingAgent::new()).unwrap_err();
+    assert!(e.to_string().contains("version 7"), "{e}");
+
+    std::fs::write(&state, &good).unwrap();
+    std::fs::remove_file(dir.join("checkpoint/agent/agent.json")).unwrap();
+    let e = run(&c, &dir, &mut CountingAgent::new()).unwrap_err();
+    assert!(matches!(e, ExperimentError::Agent { .. }), "{e}");
+
+    std::fs::remove_dir_all(&dir).unwrap();
+}
