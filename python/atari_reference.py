@@ -9,7 +9,7 @@ It steps a plain Gymnasium ALE environment one emulator frame at a time through 
   or truncated frame; the frame is the element-wise max of the last two frames of the repeat,
   pooled in place into the last-frame buffer (so an early stop reuses older contents);
 * optional terminal on life loss;
-* resize by exact area averaging, rounding halves up.
+* resize by exact area averaging (dense overlap matrices), rounding halves up.
 
 Mode "direct" skips all of that and records `env.step` results as they are, for checking the
 bridge with an identity pipeline against ale-py itself.
@@ -24,14 +24,20 @@ Output: one record per reset and per step, little-endian:
 After a step that ends the episode, the next record is the reset (seed none) that follows it.
 """
 
-import argparse
-import json
-import struct
+import os
 
-import gymnasium as gym
-import numpy as np
+# Tiny matrix products: BLAS threads only contend with each other (set before numpy loads).
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
-import ale_py
+import argparse  # noqa: E402
+import functools  # noqa: E402
+import json  # noqa: E402
+import struct  # noqa: E402
+
+import ale_py  # noqa: E402
+import gymnasium as gym  # noqa: E402
+import numpy as np  # noqa: E402
 
 gym.register_envs(ale_py)
 
@@ -47,16 +53,24 @@ DEFAULTS = {
 }
 
 
+@functools.lru_cache(maxsize=None)
+def overlap_matrix(n_in, n_out):
+    """[n_out, n_in] overlaps, in units of 1/n_out source pixel, of output and source cells."""
+    out_lo = np.arange(n_out)[:, None] * n_in
+    src_lo = np.arange(n_in)[None, :] * n_out
+    overlap = np.minimum(out_lo + n_in, src_lo + n_out) - np.maximum(out_lo, src_lo)
+    return np.clip(overlap, 0, None).astype(np.float64)
+
+
 def area_resize(frame, height, width):
-    """Exact area average: each source pixel is split into height×width equal sub-cells."""
+    """Exact area average as two dense products (float64 holds these integer sums exactly)."""
     h_in, w_in = frame.shape[:2]
-    image = frame.reshape(h_in, w_in, -1).astype(np.int64)
-    # Rows: repeat every row `height` times, then sum consecutive blocks of h_in rows.
-    rows = np.repeat(image, height, axis=0).reshape(height, h_in, w_in, -1).sum(axis=1)
-    # Columns likewise.
-    cells = np.repeat(rows, width, axis=1).reshape(height, width, w_in, -1).sum(axis=2)
+    image = frame.reshape(h_in, w_in * (frame.size // (h_in * w_in))).astype(np.float64)
+    rows = (overlap_matrix(h_in, height) @ image).reshape(height, w_in, -1)
+    cells = overlap_matrix(w_in, width) @ rows  # broadcast over output rows
+    sums = np.rint(cells).astype(np.int64)
     denominator = h_in * w_in
-    return ((2 * cells + denominator) // (2 * denominator)).astype(np.uint8)
+    return ((2 * sums + denominator) // (2 * denominator)).astype(np.uint8)
 
 
 class Reference:

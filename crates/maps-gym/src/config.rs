@@ -58,7 +58,10 @@ impl AtariConfig {
             return fail("frameskip must be at least 1".into());
         }
         if !(0.0..=1.0).contains(&self.sticky) {
-            return fail(format!("sticky must be a probability in [0, 1], got {}", self.sticky));
+            return fail(format!(
+                "sticky must be a probability in [0, 1], got {}",
+                self.sticky
+            ));
         }
         if self.size[0] == 0 || self.size[1] == 0 {
             return fail(format!("size must be positive, got {:?}", self.size));
@@ -104,10 +107,16 @@ mod tests {
 
     #[test]
     fn bad_values_are_refused_with_the_value() {
-        let c = AtariConfig { sticky: 1.5, ..AtariConfig::default() };
+        let c = AtariConfig {
+            sticky: 1.5,
+            ..AtariConfig::default()
+        };
         let msg = c.validate().unwrap_err().to_string();
         assert!(msg.contains("1.5"), "{msg}");
-        let c = AtariConfig { frameskip: 0, ..AtariConfig::default() };
+        let c = AtariConfig {
+            frameskip: 0,
+            ..AtariConfig::default()
+        };
         assert!(c.validate().is_err());
     }
 }

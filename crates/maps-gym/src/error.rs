@@ -20,18 +20,29 @@ pub enum GymError {
     },
 
     #[error("{}", missing_package(.python, .package, .detail))]
-    MissingPackage { python: String, package: String, detail: String },
+    MissingPackage {
+        python: String,
+        package: String,
+        detail: String,
+    },
 
     #[error("{}", unknown_id(.id, .suggestions))]
-    UnknownId { id: String, suggestions: Vec<String> },
+    UnknownId {
+        id: String,
+        suggestions: Vec<String>,
+    },
 
     #[error(
         "the ROM of `{id}` (`{game}`) is not available: {detail}\n\
-         hint: ale-py {ale} bundles the ROMs of every `ALE/…` id; for a ROM of your own, register \
-         a Gymnasium environment for it (docs/atari.md)",
-        ale = "0.12.1"
+         hint: ALE runs only the ROMs it supports, and ale-py bundles them all (list them with \
+         `python3 -c \"from ale_py import roms; print(roms.get_all_rom_ids())\"`); a game ALE \
+         lacks needs a Gymnasium environment of its own (docs/atari.md)"
     )]
-    RomUnavailable { id: String, game: String, detail: String },
+    RomUnavailable {
+        id: String,
+        game: String,
+        detail: String,
+    },
 
     #[error(
         "`{id}` cannot be bridged: observation space {observation}, action space {action}\n\
@@ -39,20 +50,32 @@ pub enum GymError {
          [H, W, 1] or [H, W, 3]; wrap the environment (e.g. gymnasium's AddRenderObservation) \
          and register the wrapped id"
     )]
-    UnsupportedSpace { id: String, observation: String, action: String },
+    UnsupportedSpace {
+        id: String,
+        observation: String,
+        action: String,
+    },
 
     #[error(
         "the Python worker for `{id}` died ({status}); the end of its stderr:\n{stderr_tail}\n\
          hint: run the same id directly in Python to see the failure, e.g. \
          `python3 -c \"import gymnasium as g, ale_py; g.make('{id}').reset()\"`"
     )]
-    WorkerCrashed { id: String, status: String, stderr_tail: String },
+    WorkerCrashed {
+        id: String,
+        status: String,
+        stderr_tail: String,
+    },
 
     #[error(
         "the Python worker for `{id}` failed: {message}\n{traceback}\
          hint: this is an exception inside the Gymnasium environment or the worker script"
     )]
-    WorkerFailed { id: String, message: String, traceback: String },
+    WorkerFailed {
+        id: String,
+        message: String,
+        traceback: String,
+    },
 
     #[error(
         "protocol error with the worker for `{id}`: {detail}\n\
@@ -76,7 +99,9 @@ pub enum GymError {
     )]
     InvalidAction { id: String, action: usize, n: usize },
 
-    #[error("step called on `{id}` before reset, or after the episode ended\nhint: call reset() first")]
+    #[error(
+        "step called on `{id}` before reset, or after the episode ended\nhint: call reset() first"
+    )]
     NotReset { id: String },
 
     #[error(
@@ -116,7 +141,10 @@ impl GymError {
     /// True for the errors that mean "Python, gymnasium or ale-py is not installed", which
     /// gated tests turn into a skip.
     pub fn is_missing_dependency(&self) -> bool {
-        matches!(self, GymError::PythonNotFound { .. } | GymError::MissingPackage { .. })
+        matches!(
+            self,
+            GymError::PythonNotFound { .. } | GymError::MissingPackage { .. }
+        )
     }
 }
 
@@ -127,13 +155,18 @@ mod tests {
     #[test]
     fn every_message_has_a_hint() {
         let errors = [
-            GymError::UnknownId { id: "ALE/SpaceInvader-v5".into(), suggestions: vec![] },
+            GymError::UnknownId {
+                id: "ALE/SpaceInvader-v5".into(),
+                suggestions: vec![],
+            },
             GymError::MissingPackage {
                 python: "python3".into(),
                 package: "ale-py".into(),
                 detail: "No module named 'ale_py'".into(),
             },
-            GymError::InvalidTask { task: "pong".into() },
+            GymError::InvalidTask {
+                task: "pong".into(),
+            },
             GymError::WorkerCrashed {
                 id: "x".into(),
                 status: "signal: 9".into(),
@@ -151,7 +184,11 @@ mod tests {
             id: "ALE/SpaceInvader-v5".into(),
             suggestions: vec!["ALE/SpaceInvaders-v5".into()],
         };
-        assert!(e.to_string().contains("did you mean gym:ALE/SpaceInvaders-v5?"), "{e}");
+        assert!(
+            e.to_string()
+                .contains("did you mean gym:ALE/SpaceInvaders-v5?"),
+            "{e}"
+        );
     }
 
     #[test]
@@ -161,7 +198,9 @@ mod tests {
             package: "ale-py".into(),
             detail: String::new(),
         };
-        assert!(e.to_string().contains("python3 -m pip install gymnasium==1.4.0 ale-py==0.12.1"));
+        assert!(e
+            .to_string()
+            .contains("python3 -m pip install gymnasium==1.4.0 ale-py==0.12.1"));
         assert!(e.is_missing_dependency());
     }
 }

@@ -60,7 +60,9 @@ impl Starting {
         config.validate()?;
         let id = task_or_id.strip_prefix(TASK_PREFIX).unwrap_or(task_or_id);
         if id.is_empty() {
-            return Err(GymError::InvalidTask { task: task_or_id.into() });
+            return Err(GymError::InvalidTask {
+                task: task_or_id.into(),
+            });
         }
         let mut worker = Worker::spawn(id)?;
         let request = serde_json::json!({
@@ -69,22 +71,39 @@ impl Starting {
             "atari": config.to_json(),
         });
         worker.send(&protocol::json_request(OP_MAKE, &request))?;
-        Ok(Starting { task: format!("{TASK_PREFIX}{id}"), worker, config: config.clone(), seed })
+        Ok(Starting {
+            task: format!("{TASK_PREFIX}{id}"),
+            worker,
+            config: config.clone(),
+            seed,
+        })
     }
 
     pub fn finish(mut self) -> Result<GymEnv, GymError> {
         let handshake: Handshake = self.worker.read_json()?;
         let [fh, fw, fc] = handshake.frame_shape;
         let problem = if handshake.protocol != PROTOCOL_VERSION {
-            Some(format!("worker speaks protocol {}, expected {PROTOCOL_VERSION}", handshake.protocol))
+            Some(format!(
+                "worker speaks protocol {}, expected {PROTOCOL_VERSION}",
+                handshake.protocol
+            ))
         } else if handshake.dtype != "uint8" {
-            Some(format!("frames of dtype {}, expected uint8", handshake.dtype))
+            Some(format!(
+                "frames of dtype {}, expected uint8",
+                handshake.dtype
+            ))
         } else if !(fc == 1 || fc == 3) || fh == 0 || fw == 0 {
-            Some(format!("frame shape {:?} is not [H, W, 1 or 3]", handshake.frame_shape))
+            Some(format!(
+                "frame shape {:?} is not [H, W, 1 or 3]",
+                handshake.frame_shape
+            ))
         } else if handshake.n_actions == 0 {
             Some("no actions".into())
         } else if handshake.pipeline == "ale" && (fc == 1) != self.config.grayscale {
-            Some(format!("ALE frames have {fc} channels but grayscale = {}", self.config.grayscale))
+            Some(format!(
+                "ALE frames have {fc} channels but grayscale = {}",
+                self.config.grayscale
+            ))
         } else {
             None
         };
@@ -95,7 +114,11 @@ impl Starting {
         let channels = if to_gray { 1 } else { fc };
         let [h, w] = self.config.size;
         let space = ObservationSpace {
-            kind: if channels == 1 { ObsKind::Gray } else { ObsKind::Rgb },
+            kind: if channels == 1 {
+                ObsKind::Gray
+            } else {
+                ObsKind::Rgb
+            },
             shape: [h, w, channels],
             high: 255,
         };
@@ -180,17 +203,24 @@ impl GymEnv {
     /// round trip.
     pub(crate) fn send_step(&mut self, action: Action, autoreset: bool) -> Result<(), GymError> {
         self.check_step(action)?;
-        self.worker.send(&protocol::step_request(action as u32, autoreset))
+        self.worker
+            .send(&protocol::step_request(action as u32, autoreset))
     }
 
     /// The errors a step can be refused with before anything is sent.
     pub(crate) fn check_step(&self, action: Action) -> Result<(), GymError> {
         if self.phase != Phase::Running {
-            return Err(GymError::NotReset { id: self.gym_id().into() });
+            return Err(GymError::NotReset {
+                id: self.gym_id().into(),
+            });
         }
         let n = self.handshake.n_actions;
         if action >= n {
-            return Err(GymError::InvalidAction { id: self.gym_id().into(), action, n });
+            return Err(GymError::InvalidAction {
+                id: self.gym_id().into(),
+                action,
+                n,
+            });
         }
         Ok(())
     }
@@ -208,7 +238,11 @@ impl GymEnv {
             terminated: head.flags & FLAG_TERMINATED != 0,
             truncated: head.flags & FLAG_TRUNCATED != 0,
         };
-        let next = if head.flags & FLAG_RESET != 0 { Some(self.read_obs()?) } else { None };
+        let next = if head.flags & FLAG_RESET != 0 {
+            Some(self.read_obs()?)
+        } else {
+            None
+        };
         self.phase = match (step.done(), next.is_some()) {
             (false, _) | (true, true) => Phase::Running,
             (true, false) => Phase::Done,
@@ -248,7 +282,9 @@ impl Env for GymEnv {
     }
 
     fn action_space(&self) -> ActionSpace {
-        ActionSpace { n: self.handshake.n_actions }
+        ActionSpace {
+            n: self.handshake.n_actions,
+        }
     }
 
     /// # Panics
@@ -262,7 +298,9 @@ impl Env for GymEnv {
     fn step(&mut self, action: Action) -> Result<Step, EnvError> {
         match self.try_step(action) {
             Ok(step) => Ok(step),
-            Err(GymError::InvalidAction { action, n, .. }) => Err(EnvError::InvalidAction { action, n }),
+            Err(GymError::InvalidAction { action, n, .. }) => {
+                Err(EnvError::InvalidAction { action, n })
+            }
             Err(GymError::NotReset { .. }) => Err(EnvError::NotReset),
             Err(e) => panic!("{e}"),
         }

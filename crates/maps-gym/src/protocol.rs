@@ -114,7 +114,10 @@ mod tests {
         assert_eq!(reset_request(None)[1], 0);
         let m = json_request(OP_MAKE, &serde_json::json!({"a": 1}));
         assert_eq!(m[0], b'M');
-        assert_eq!(u32::from_le_bytes(m[1..5].try_into().unwrap()) as usize, m.len() - 5);
+        assert_eq!(
+            u32::from_le_bytes(m[1..5].try_into().unwrap()) as usize,
+            m.len() - 5
+        );
     }
 
     #[test]
@@ -124,6 +127,13 @@ mod tests {
         b[8] = FLAG_TERMINATED | FLAG_RESET;
         b[9..].copy_from_slice(&(-1i32).to_le_bytes());
         let h = StepHeader::decode(&b);
-        assert_eq!(h, StepHeader { reward: 2.5, flags: 5, lives: -1 });
+        assert_eq!(
+            h,
+            StepHeader {
+                reward: 2.5,
+                flags: 5,
+                lives: -1
+            }
+        );
     }
 }

@@ -31,7 +31,11 @@ impl Taps {
     /// Output `i` of `n_out` covers `[i·n_in, (i+1)·n_in)` in units of `1/n_out` source pixel;
     /// source pixel `j` covers `[j·n_out, (j+1)·n_out)`. Weights sum to `n_in` per output.
     fn new(n_in: usize, n_out: usize) -> Taps {
-        let mut taps = Taps { start: vec![0], index: Vec::new(), weight: Vec::new() };
+        let mut taps = Taps {
+            start: vec![0],
+            index: Vec::new(),
+            weight: Vec::new(),
+        };
         for i in 0..n_out {
             let (lo, hi) = (i * n_in, (i + 1) * n_in);
             for j in lo / n_out..hi.div_ceil(n_out).min(n_in) {
@@ -48,7 +52,10 @@ impl Taps {
 
     fn of(&self, i: usize) -> impl Iterator<Item = (usize, u32)> + '_ {
         let range = self.start[i]..self.start[i + 1];
-        self.index[range.clone()].iter().copied().zip(self.weight[range].iter().copied())
+        self.index[range.clone()]
+            .iter()
+            .copied()
+            .zip(self.weight[range].iter().copied())
     }
 }
 
@@ -60,8 +67,14 @@ impl AreaResize {
     /// If a size is zero, or the source is so large (over 16 M pixels) that the exact sums
     /// could overflow.
     pub fn new(src: [usize; 2], dst: [usize; 2], channels: usize) -> AreaResize {
-        assert!(src.iter().chain(&dst).all(|&n| n > 0) && channels > 0, "empty frame size");
-        assert!(src[0] * src[1] <= (u32::MAX / 255) as usize, "source frame {src:?} too large");
+        assert!(
+            src.iter().chain(&dst).all(|&n| n > 0) && channels > 0,
+            "empty frame size"
+        );
+        assert!(
+            src[0] * src[1] <= (u32::MAX / 255) as usize,
+            "source frame {src:?} too large"
+        );
         AreaResize {
             src,
             dst,
@@ -87,7 +100,11 @@ impl AreaResize {
     /// # Shapes
     /// `frame`: `[src h, src w, channels]` row-major → `[dst h, dst w, channels]`.
     pub fn apply(&mut self, frame: &[u8]) -> Vec<u8> {
-        assert_eq!(frame.len(), self.src_len(), "frame does not have the source size");
+        assert_eq!(
+            frame.len(),
+            self.src_len(),
+            "frame does not have the source size"
+        );
         if self.src == self.dst {
             return frame.to_vec();
         }
@@ -189,6 +206,9 @@ mod tests {
 
     #[test]
     fn luma_weights() {
-        assert_eq!(rgb_to_gray(&[255, 255, 255, 255, 0, 0, 0, 0, 255]), vec![255, 76, 29]);
+        assert_eq!(
+            rgb_to_gray(&[255, 255, 255, 255, 0, 0, 0, 0, 255]),
+            vec![255, 76, 29]
+        );
     }
 }

@@ -15,7 +15,14 @@ pub const TASK_GROUPS: &[(&str, &[&str])] = &[
     // Single-task pre-training (the thesis: Pepsi Invaders).
     ("atari-similar-single", &["gym:ALE/Galaxian-v5"]),
     // Multi-task pre-training (the thesis: Pepsi Invaders, Galaxian, Pigs in Space).
-    ("atari-similar-multi", &["gym:ALE/Galaxian-v5", "gym:ALE/Phoenix-v5", "gym:ALE/DemonAttack-v5"]),
+    (
+        "atari-similar-multi",
+        &[
+            "gym:ALE/Galaxian-v5",
+            "gym:ALE/Phoenix-v5",
+            "gym:ALE/DemonAttack-v5",
+        ],
+    ),
 ];
 
 /// True for task ids the bridge handles (`gym:…`).
@@ -55,16 +62,32 @@ mod tests {
         assert!(!is_gym_task("microgrid"));
         assert_eq!(gym_id("gym:my_pkg:Pepsi-v0").unwrap(), "my_pkg:Pepsi-v0");
         assert!(gym_id("gym:").is_err());
-        assert!(gym_id("ALE/Pong-v5").unwrap_err().to_string().contains("hint:"));
+        assert!(gym_id("ALE/Pong-v5")
+            .unwrap_err()
+            .to_string()
+            .contains("hint:"));
         assert!(make("microgrid", &AtariConfig::default(), 0).is_err());
     }
 
     #[test]
     fn groups_are_the_documented_substitutes() {
-        assert_eq!(task_group("atari-similar-single").unwrap(), ["gym:ALE/Galaxian-v5"]);
+        assert_eq!(
+            task_group("atari-similar-single").unwrap(),
+            ["gym:ALE/Galaxian-v5"]
+        );
         let multi = task_group("atari-similar-multi").unwrap();
-        assert_eq!(multi, ["gym:ALE/Galaxian-v5", "gym:ALE/Phoenix-v5", "gym:ALE/DemonAttack-v5"]);
-        assert_eq!(task_group("atari-target").unwrap(), ["gym:ALE/SpaceInvaders-v5"]);
+        assert_eq!(
+            multi,
+            [
+                "gym:ALE/Galaxian-v5",
+                "gym:ALE/Phoenix-v5",
+                "gym:ALE/DemonAttack-v5"
+            ]
+        );
+        assert_eq!(
+            task_group("atari-target").unwrap(),
+            ["gym:ALE/SpaceInvaders-v5"]
+        );
         assert!(task_group("atari-similar").is_none());
         for (_, tasks) in TASK_GROUPS {
             assert!(tasks.iter().all(|t| is_gym_task(t)));

@@ -52,23 +52,34 @@ impl VecEnv {
     /// [`crate::task_group`]`("atari-similar-multi")`), seeded like [`VecEnv::new`]. All tasks
     /// must share observation and action spaces (set `full_action_space` for games whose
     /// minimal sets differ).
-    pub fn with_tasks(tasks: &[String], config: &AtariConfig, seed: u64) -> Result<VecEnv, GymError> {
+    pub fn with_tasks(
+        tasks: &[String],
+        config: &AtariConfig,
+        seed: u64,
+    ) -> Result<VecEnv, GymError> {
         let starting = tasks
             .iter()
             .enumerate()
             .map(|(i, t)| Starting::new(t, config, env_seed(seed, i)))
             .collect::<Result<Vec<_>, _>>()?;
-        let envs = starting.into_iter().map(Starting::finish).collect::<Result<Vec<_>, _>>()?;
+        let envs = starting
+            .into_iter()
+            .map(Starting::finish)
+            .collect::<Result<Vec<_>, _>>()?;
         VecEnv::from_envs(envs)
     }
 
     /// Wraps environments built elsewhere, checking that they share spaces.
     pub fn from_envs(envs: Vec<GymEnv>) -> Result<VecEnv, GymError> {
         let Some(first) = envs.first() else {
-            return Err(GymError::VecMismatch { detail: "a vector needs at least one environment".into() });
+            return Err(GymError::VecMismatch {
+                detail: "a vector needs at least one environment".into(),
+            });
         };
         for e in &envs[1..] {
-            if e.observation_space() != first.observation_space() || e.action_space() != first.action_space() {
+            if e.observation_space() != first.observation_space()
+                || e.action_space() != first.action_space()
+            {
                 return Err(GymError::VecMismatch {
                     detail: format!(
                         "{} has {:?} and {} actions, but {} has {:?} and {} actions",
@@ -121,7 +132,11 @@ impl VecEnv {
     pub fn step(&mut self, actions: &[Action]) -> Result<Vec<VecStep>, GymError> {
         if actions.len() != self.envs.len() {
             return Err(GymError::VecMismatch {
-                detail: format!("{} actions for {} environments", actions.len(), self.envs.len()),
+                detail: format!(
+                    "{} actions for {} environments",
+                    actions.len(),
+                    self.envs.len()
+                ),
             });
         }
         // Validate everything before sending anything, so that a refusal leaves no reply unread.

@@ -20,7 +20,10 @@ const STDERR_TAIL: usize = 8 * 1024;
 
 /// The interpreter to run workers with: `$MAPS_PYTHON`, else `python3`.
 pub fn python_interpreter() -> String {
-    std::env::var("MAPS_PYTHON").ok().filter(|s| !s.is_empty()).unwrap_or_else(|| "python3".into())
+    std::env::var("MAPS_PYTHON")
+        .ok()
+        .filter(|s| !s.is_empty())
+        .unwrap_or_else(|| "python3".into())
 }
 
 /// Writes the embedded worker script to a per-content file under the temp directory once per
@@ -32,7 +35,9 @@ fn worker_script() -> Result<&'static Path, std::io::Error> {
     }
     let dir = std::env::temp_dir().join(format!("maps-gym-{:016x}", fnv1a(WORKER_SCRIPT)));
     let path = dir.join("gym_worker.py");
-    let current = std::fs::read_to_string(&path).map(|s| s == WORKER_SCRIPT).unwrap_or(false);
+    let current = std::fs::read_to_string(&path)
+        .map(|s| s == WORKER_SCRIPT)
+        .unwrap_or(false);
     if !current {
         std::fs::create_dir_all(&dir)?;
         // Written under a unique name and renamed, so concurrent processes never see half a file.
@@ -44,7 +49,9 @@ fn worker_script() -> Result<&'static Path, std::io::Error> {
 }
 
 fn fnv1a(text: &str) -> u64 {
-    text.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3))
+    text.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x100_0000_01b3)
+    })
 }
 
 /// A running worker and the pipes to it.
@@ -73,7 +80,10 @@ impl Worker {
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
-            .map_err(|source| GymError::PythonNotFound { python: python.clone(), source })?;
+            .map_err(|source| GymError::PythonNotFound {
+                python: python.clone(),
+                source,
+            })?;
         let stdin = child.stdin.take();
         let stdout = child.stdout.take().expect("stdout is piped");
         let mut err_pipe = child.stderr.take().expect("stderr is piped");
@@ -97,11 +107,22 @@ impl Worker {
                 }
             })
             .ok();
-        Ok(Worker { id: id.into(), python, child, stdin, stdout, stderr, stderr_reader })
+        Ok(Worker {
+            id: id.into(),
+            python,
+            child,
+            stdin,
+            stdout,
+            stderr,
+            stderr_reader,
+        })
     }
 
     pub fn send(&mut self, bytes: &[u8]) -> Result<(), GymError> {
-        let stdin = self.stdin.as_mut().expect("stdin is open while the worker lives");
+        let stdin = self
+            .stdin
+            .as_mut()
+            .expect("stdin is open while the worker lives");
         match stdin.write_all(bytes) {
             Ok(()) => Ok(()),
             Err(_) => Err(self.crashed()),
@@ -145,12 +166,19 @@ impl Worker {
         self.read_exact(&mut len)?;
         let mut body = vec![0u8; u32::from_le_bytes(len) as usize];
         self.read_exact(&mut body)?;
-        serde_json::from_slice(&body)
-            .map_err(|e| self.protocol(format!("bad JSON reply ({e}): {}", String::from_utf8_lossy(&body))))
+        serde_json::from_slice(&body).map_err(|e| {
+            self.protocol(format!(
+                "bad JSON reply ({e}): {}",
+                String::from_utf8_lossy(&body)
+            ))
+        })
     }
 
     pub fn protocol(&self, detail: String) -> GymError {
-        GymError::Protocol { id: self.id.clone(), detail }
+        GymError::Protocol {
+            id: self.id.clone(),
+            detail,
+        }
     }
 
     fn to_error(&self, r: ErrorReply) -> GymError {
@@ -161,7 +189,10 @@ impl Worker {
                 package: r.package.unwrap_or_else(|| "gymnasium".into()),
                 detail: r.message,
             },
-            "unknown_id" => GymError::UnknownId { id, suggestions: r.suggestions },
+            "unknown_id" => GymError::UnknownId {
+                id,
+                suggestions: r.suggestions,
+            },
             "rom_unavailable" => GymError::RomUnavailable {
                 id,
                 game: r.game.unwrap_or_default(),
@@ -172,8 +203,15 @@ impl Worker {
                 observation: r.observation.unwrap_or_default(),
                 action: r.action.unwrap_or_default(),
             },
-            "protocol" => GymError::Protocol { id, detail: r.message },
-            _ => GymError::WorkerFailed { id, message: r.message, traceback: r.traceback },
+            "protocol" => GymError::Protocol {
+                id,
+                detail: r.message,
+            },
+            _ => GymError::WorkerFailed {
+                id,
+                message: r.message,
+                traceback: r.traceback,
+            },
         }
     }
 
@@ -204,7 +242,11 @@ impl Worker {
         GymError::WorkerCrashed {
             id: self.id.clone(),
             status,
-            stderr_tail: if text.is_empty() { "(nothing)".into() } else { text.into() },
+            stderr_tail: if text.is_empty() {
+                "(nothing)".into()
+            } else {
+                text.into()
+            },
         }
     }
 
