@@ -39,14 +39,17 @@ pub fn load_cuda_backend() -> Result<(), String> {
             let c_path = CString::new(path.clone()).map_err(|e| e.to_string())?;
             // SAFETY: dlopen with a valid NUL-terminated path; the handle is deliberately
             // never closed, the library stays loaded for the life of the process.
-            let handle = unsafe { libc::dlopen(c_path.as_ptr(), libc::RTLD_NOW | libc::RTLD_GLOBAL) };
+            let handle =
+                unsafe { libc::dlopen(c_path.as_ptr(), libc::RTLD_NOW | libc::RTLD_GLOBAL) };
             if handle.is_null() {
                 // SAFETY: dlerror returns a thread-local C string or null.
                 let err = unsafe { libc::dlerror() };
                 let msg = if err.is_null() {
                     "unknown dlopen error".to_owned()
                 } else {
-                    unsafe { std::ffi::CStr::from_ptr(err) }.to_string_lossy().into_owned()
+                    unsafe { std::ffi::CStr::from_ptr(err) }
+                        .to_string_lossy()
+                        .into_owned()
                 };
                 return Err(format!("cannot load {path}: {msg}"));
             }

@@ -2,4 +2,9 @@
 //! and component transfer. This is the only crate of the workspace that knows the
 //! neural-network framework.
 
+pub mod behavior;
 pub mod device;
+pub mod dist;
+pub mod nets;
+pub mod rssm;
+pub mod world_model;

@@ -18,5 +18,8 @@ fn cuda_backend_loads_when_the_full_stack_is_installed() {
     if full {
         loaded.clone().unwrap();
     }
-    eprintln!("cuda backend: {loaded:?}, gpu: {}", tch::Cuda::is_available());
+    eprintln!(
+        "cuda backend: {loaded:?}, gpu: {}",
+        tch::Cuda::is_available()
+    );
 }

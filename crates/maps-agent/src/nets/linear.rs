@@ -1,0 +1,57 @@
+//! A dense layer with Glorot-uniform weights and zero bias (DreamerV2's initialisation).
+
+use tch::nn::{Init, Path};
+use tch::Tensor;
+
+use super::{glorot_bound, Compute};
+
+/// `y = x Wᵀ + b`, parameters `weight` `[out, in]` and `bias` `[out]`.
+#[derive(Debug)]
+pub struct Linear {
+    pub weight: Tensor,
+    pub bias: Tensor,
+    compute: Compute,
+}
+
+impl Linear {
+    pub fn new(p: &Path, inputs: i64, outputs: i64, compute: Compute) -> Self {
+        let bound = glorot_bound(inputs, outputs);
+        let weight = p.var(
+            "weight",
+            &[outputs, inputs],
+            Init::Uniform {
+                lo: -bound,
+                up: bound,
+            },
+        );
+        let bias = p.var("bias", &[outputs], Init::Const(0.0));
+        Linear {
+            weight,
+            bias,
+            compute,
+        }
+    }
+
+    /// # Shapes
+    /// `x: [..., in]` → `[..., out]`.
+    pub fn forward(&self, x: &Tensor) -> Tensor {
+        let c = self.compute;
+        c.back(
+            c.cast(x)
+                .linear(&c.cast(&self.weight), Some(c.cast(&self.bias))),
+        )
+    }
+
+    /// The product of `x` with the columns `cols` of the weight, without bias: lets a layer
+    /// over a concatenation `[a, b]` be split into `W_a a + (W_b b + bias)`, so that the part
+    /// that does not depend on the recurrence is computed once for a whole sequence.
+    ///
+    /// # Shapes
+    /// `x: [..., cols.len()]` → `[..., out]`.
+    pub fn forward_cols(&self, x: &Tensor, start: i64, len: i64, with_bias: bool) -> Tensor {
+        let c = self.compute;
+        let w = self.weight.narrow(1, start, len);
+        let b = with_bias.then(|| c.cast(&self.bias));
+        c.back(c.cast(x).linear(&c.cast(&w), b))
+    }
+}

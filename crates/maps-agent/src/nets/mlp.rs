@@ -1,0 +1,58 @@
+//! Multi-layer perceptrons with ELU activations (DreamerV2's heads and MLP encoder/decoder).
+
+use tch::nn::Path;
+use tch::Tensor;
+
+use super::{Compute, Linear};
+
+/// `layers` hidden Linear+ELU layers (`layers.{i}`), then an optional linear output layer
+/// (`out`). Without an output layer the MLP is an encoder whose features are the last hidden
+/// activations; with `layers = 0` and an output it is a single Linear layer.
+#[derive(Debug)]
+pub struct Mlp {
+    pub hidden: Vec<Linear>,
+    pub out: Option<Linear>,
+}
+
+impl Mlp {
+    pub fn new(
+        p: &Path,
+        inputs: i64,
+        layers: usize,
+        units: i64,
+        outputs: Option<i64>,
+        compute: Compute,
+    ) -> Self {
+        let mut hidden = Vec::with_capacity(layers);
+        let mut width = inputs;
+        let lp = p / "layers";
+        for i in 0..layers {
+            hidden.push(Linear::new(&(&lp / i), width, units, compute));
+            width = units;
+        }
+        let out = outputs.map(|o| Linear::new(&(p / "out"), width, o, compute));
+        Mlp { hidden, out }
+    }
+
+    /// Width of the output.
+    pub fn output_size(&self) -> i64 {
+        match (&self.out, self.hidden.last()) {
+            (Some(o), _) => o.weight.size()[0],
+            (None, Some(h)) => h.weight.size()[0],
+            (None, None) => panic!("an MLP without layers has no defined width"),
+        }
+    }
+
+    /// # Shapes
+    /// `x: [..., inputs]` → `[..., outputs]` (or `[..., units]` without an output layer).
+    pub fn forward(&self, x: &Tensor) -> Tensor {
+        let mut h = x.shallow_clone();
+        for layer in &self.hidden {
+            h = layer.forward(&h).elu();
+        }
+        match &self.out {
+            Some(o) => o.forward(&h),
+            None => h,
+        }
+    }
+}

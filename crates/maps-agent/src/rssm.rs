@@ -1,0 +1,235 @@
+//! The recurrent state-space model: deterministic GRU state `h` and stochastic categorical
+//! state `z` (spec §2).
+
+use tch::nn::Path;
+use tch::Tensor;
+
+use crate::dist::sample_onehot_st;
+use crate::nets::{Compute, LayerNormGru, Linear};
+
+/// Sizes of the RSSM.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RssmSizes {
+    pub hidden: i64,
+    pub deter: i64,
+    pub stoch: i64,
+    pub classes: i64,
+    pub actions: i64,
+    pub embed: i64,
+}
+
+impl RssmSizes {
+    /// Width of the flattened stochastic state.
+    pub fn stoch_flat(&self) -> i64 {
+        self.stoch * self.classes
+    }
+
+    /// Width of the features `[z flat, h]` that the heads read.
+    pub fn feat(&self) -> i64 {
+        self.stoch_flat() + self.deter
+    }
+}
+
+/// A batch of model states.
+#[derive(Debug)]
+pub struct State {
+    /// `[N, deter]`.
+    pub deter: Tensor,
+    /// `[N, stoch·classes]` one-hot samples (straight-through where they came from logits).
+    pub stoch: Tensor,
+}
+
+impl State {
+    /// The all-zero initial state.
+    pub fn zeros(n: i64, sizes: &RssmSizes, device: tch::Device) -> Self {
+        State {
+            deter: Tensor::zeros([n, sizes.deter], (tch::Kind::Float, device)),
+            stoch: Tensor::zeros([n, sizes.stoch_flat()], (tch::Kind::Float, device)),
+        }
+    }
+
+    /// `[z flat, h]`.
+    pub fn feat(&self) -> Tensor {
+        Tensor::cat(&[&self.stoch, &self.deter], -1)
+    }
+
+    pub fn detach(&self) -> Self {
+        State {
+            deter: self.deter.detach(),
+            stoch: self.stoch.detach(),
+        }
+    }
+}
+
+/// What [`Rssm::observe`] returns for a whole sequence (time-major).
+#[derive(Debug)]
+pub struct Observed {
+    /// `[T, B, deter]`.
+    pub deter: Tensor,
+    /// `[T, B, stoch·classes]` posterior samples.
+    pub stoch: Tensor,
+    /// `[T, B, stoch, classes]`.
+    pub post_logits: Tensor,
+    /// `[T, B, stoch, classes]`.
+    pub prior_logits: Tensor,
+}
+
+impl Observed {
+    /// `[T, B, feat]`.
+    pub fn feat(&self) -> Tensor {
+        Tensor::cat(&[&self.stoch, &self.deter], -1)
+    }
+}
+
+/// Parameters: `img_in`, `gru.{linear,norm}`, `prior.{hidden,logits}`,
+/// `posterior.{hidden,logits}`.
+#[derive(Debug)]
+pub struct Rssm {
+    pub sizes: RssmSizes,
+    img_in: Linear,
+    gru: LayerNormGru,
+    prior_hidden: Linear,
+    prior_logits: Linear,
+    post_hidden: Linear,
+    post_logits: Linear,
+}
+
+impl Rssm {
+    pub fn new(p: &Path, sizes: RssmSizes, layer_norm_eps: f64, compute: Compute) -> Self {
+        let s = sizes;
+        let prior = p / "prior";
+        let post = p / "posterior";
+        Rssm {
+            img_in: Linear::new(
+                &(p / "img_in"),
+                s.stoch_flat() + s.actions,
+                s.hidden,
+                compute,
+            ),
+            gru: LayerNormGru::new(&(p / "gru"), s.hidden, s.deter, layer_norm_eps, compute),
+            prior_hidden: Linear::new(&(&prior / "hidden"), s.deter, s.hidden, compute),
+            prior_logits: Linear::new(&(&prior / "logits"), s.hidden, s.stoch_flat(), compute),
+            post_hidden: Linear::new(&(&post / "hidden"), s.deter + s.embed, s.hidden, compute),
+            post_logits: Linear::new(&(&post / "logits"), s.hidden, s.stoch_flat(), compute),
+            sizes,
+        }
+    }
+
+    /// Prior logits from deterministic states.
+    ///
+    /// # Shapes
+    /// `deter: [..., deter]` → `[..., stoch, classes]`.
+    pub fn prior(&self, deter: &Tensor) -> Tensor {
+        let h = self.prior_hidden.forward(deter).elu();
+        self.unflatten(self.prior_logits.forward(&h))
+    }
+
+    fn unflatten(&self, logits: Tensor) -> Tensor {
+        let mut shape = logits.size();
+        shape.pop();
+        shape.extend([self.sizes.stoch, self.sizes.classes]);
+        logits.reshape(shape)
+    }
+
+    /// The deterministic transition `h_t = GRU(ELU(img_in([z_{t-1}, a_{t-1}])), h_{t-1})`.
+    ///
+    /// # Shapes
+    /// `prev.stoch: [N, S·C]`, `prev.deter: [N, D]`, `action: [N, A]` → `[N, D]`.
+    pub fn deter_step(&self, prev: &State, action: &Tensor) -> Tensor {
+        let x = self
+            .img_in
+            .forward(&Tensor::cat(&[&prev.stoch, action], -1))
+            .elu();
+        self.gru.forward(&x, &prev.deter)
+    }
+
+    /// One imagination step: transition, then a sample from the prior.
+    ///
+    /// # Shapes
+    /// `action: [N, A]`, `uniform: [N, S]` → state of `N`.
+    pub fn img_step(&self, prev: &State, action: &Tensor, uniform: &Tensor) -> State {
+        let deter = self.deter_step(prev, action);
+        let logits = self.prior(&deter);
+        let n = deter.size()[0];
+        let stoch = sample_onehot_st(&logits, uniform).reshape([n, self.sizes.stoch_flat()]);
+        State { deter, stoch }
+    }
+
+    /// One observation step: transition, then a sample from the posterior given the embedding.
+    /// Returns the posterior state and its logits `[N, S, C]`.
+    pub fn obs_step(
+        &self,
+        prev: &State,
+        action: &Tensor,
+        embed: &Tensor,
+        uniform: &Tensor,
+    ) -> (State, Tensor) {
+        let deter = self.deter_step(prev, action);
+        let h = self
+            .post_hidden
+            .forward(&Tensor::cat(&[&deter, embed], -1))
+            .elu();
+        let logits = self.unflatten(self.post_logits.forward(&h));
+        let n = deter.size()[0];
+        let stoch = sample_onehot_st(&logits, uniform).reshape([n, self.sizes.stoch_flat()]);
+        (State { deter, stoch }, logits)
+    }
+
+    /// Filters a sequence from the zero state. Where `is_first[t, b]` is 1 the previous state
+    /// and previous action are reset to zero before step `t`, so sequences may cross episode
+    /// boundaries.
+    ///
+    /// The parts of `img_in` and `posterior.hidden` that read the action and the embedding do
+    /// not depend on the recurrence; they are computed for the whole sequence at once, and the
+    /// prior (not needed inside the recurrence) after the loop.
+    ///
+    /// # Shapes
+    /// `embed: [T, B, E]`, `action: [T, B, A]` (one-hot), `is_first: [T, B]` (0/1),
+    /// `uniform: [T, B, S]`.
+    pub fn observe(
+        &self,
+        embed: &Tensor,
+        action: &Tensor,
+        is_first: &Tensor,
+        uniform: &Tensor,
+    ) -> Observed {
+        let s = self.sizes;
+        let (t_len, b) = (embed.size()[0], embed.size()[1]);
+        let keep = (is_first.neg() + 1.0).unsqueeze(-1);
+        let action = action * &keep;
+        let action_part = self
+            .img_in
+            .forward_cols(&action, s.stoch_flat(), s.actions, true);
+        let embed_part = self.post_hidden.forward_cols(embed, s.deter, s.embed, true);
+        let mut state = State::zeros(b, &s, embed.device());
+        let (mut deters, mut stochs, mut logits) = (vec![], vec![], vec![]);
+        for t in 0..t_len {
+            let keep_t = keep.get(t);
+            let stoch = &state.stoch * &keep_t;
+            let deter = &state.deter * &keep_t;
+            let x = (self.img_in.forward_cols(&stoch, 0, s.stoch_flat(), false)
+                + action_part.get(t))
+            .elu();
+            let deter = self.gru.forward(&x, &deter);
+            let h = (self.post_hidden.forward_cols(&deter, 0, s.deter, false) + embed_part.get(t))
+                .elu();
+            let post = self
+                .post_logits
+                .forward(&h)
+                .reshape([b, s.stoch, s.classes]);
+            let stoch = sample_onehot_st(&post, &uniform.get(t)).reshape([b, s.stoch_flat()]);
+            deters.push(deter.shallow_clone());
+            stochs.push(stoch.shallow_clone());
+            logits.push(post);
+            state = State { deter, stoch };
+        }
+        let deter = Tensor::stack(&deters, 0);
+        let prior_logits = self.prior(&deter);
+        Observed {
+            deter,
+            stoch: Tensor::stack(&stochs, 0),
+            post_logits: Tensor::stack(&logits, 0),
+            prior_logits,
+        }
+    }
+}

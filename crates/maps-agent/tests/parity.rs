@@ -1,0 +1,341 @@
+//! Parity with PyTorch: the world-model loss, the behaviour losses and every gradient match
+//! `python/dreamer_reference.py` (same weights, batch and sampling noise, read from
+//! `tests/fixtures/*.safetensors`) within a relative error of 1e-4 in f32.
+//!
+//! Regenerate the fixtures with `python3 python/dreamer_reference.py`; point
+//! `MAPS_AGENT_FIXTURES` at a directory written by `--out DIR --seed N` to check against fresh
+//! weights, batches and noise (CI does this on a random seed).
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use maps_agent::behavior::{ActorCritic, ImagNoise};
+use maps_agent::nets::Compute;
+use maps_agent::rssm::State;
+use maps_agent::world_model::{
+    ObsLayout, WorldModel, WorldModelBatch, WorldModelConfig, WorldModelLossConfig,
+};
+use maps_config::*;
+use tch::{nn::VarStore, Device, Kind, Tensor};
+
+const TOL: f64 = 1e-4;
+
+struct Case {
+    name: &'static str,
+    batch: i64,
+    length: i64,
+    obs: ObsLayout,
+    kind: EncoderKind,
+    alignment: ActorAlignment,
+}
+
+// Keep in sync with CASES and base_config() in python/dreamer_reference.py.
+fn cases() -> Vec<Case> {
+    let flat = ObsLayout::Flat { len: 147 };
+    let image = ObsLayout::Image {
+        height: 64,
+        width: 64,
+        channels: 3,
+    };
+    vec![
+        Case {
+            name: "mlp_release",
+            batch: 3,
+            length: 6,
+            obs: flat,
+            kind: EncoderKind::Mlp,
+            alignment: ActorAlignment::Release,
+        },
+        Case {
+            name: "mlp_tf",
+            batch: 3,
+            length: 6,
+            obs: flat,
+            kind: EncoderKind::Mlp,
+            alignment: ActorAlignment::Tf,
+        },
+        Case {
+            name: "conv_release",
+            batch: 2,
+            length: 3,
+            obs: image,
+            kind: EncoderKind::Conv,
+            alignment: ActorAlignment::Release,
+        },
+    ]
+}
+
+fn configs(
+    case: &Case,
+) -> (
+    WorldModelConfig,
+    WorldModelLossConfig,
+    BehaviorConfig,
+    HeadsConfig,
+) {
+    let heads = HeadsConfig {
+        layers: 1,
+        units: 8,
+    };
+    let wm = WorldModelConfig {
+        obs: case.obs,
+        actions: 4,
+        rssm: RssmConfig {
+            hidden: 16,
+            deter: 16,
+            stoch: 4,
+            classes: 5,
+            layer_norm_eps: 1e-3,
+        },
+        encoder: EncoderConfig {
+            kind: case.kind,
+            mlp_layers: 1,
+            mlp_units: 10,
+            conv_depth: 2,
+            conv_kernels: vec![4, 4, 4, 4],
+        },
+        decoder: DecoderConfig {
+            mlp_layers: 1,
+            mlp_units: 12,
+            conv_depth: 2,
+            conv_kernels: vec![5, 5, 6, 6],
+        },
+        heads: heads.clone(),
+    };
+    let loss = WorldModelLossConfig {
+        loss: LossConfig {
+            kl_scale: 1.0,
+            kl_balance: 0.8,
+            kl_free: 0.0,
+            image_scale: 1.0,
+            reward_scale: 1.0,
+            discount_scale: 5.0,
+            reward_transform: RewardTransform::Tanh,
+        },
+        discount: 0.99,
+    };
+    let behavior = BehaviorConfig {
+        horizon: 5,
+        discount: 0.99,
+        lambda: 0.95,
+        actor_entropy: 3e-3,
+        slow_critic_update: 100,
+        actor_alignment: case.alignment,
+        actor_grad: ActorGrad::Reinforce,
+    };
+    (wm, loss, behavior, heads)
+}
+
+fn fixture_dir() -> PathBuf {
+    match std::env::var_os("MAPS_AGENT_FIXTURES") {
+        Some(d) => PathBuf::from(d),
+        None => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures"),
+    }
+}
+
+/// `max |a − b| / max |b|` (with a floor for all-zero references).
+fn rel_err(a: &Tensor, b: &Tensor) -> f64 {
+    assert_eq!(a.size(), b.size());
+    let diff = (a - b).abs().max().double_value(&[]);
+    let scale = b.abs().max().double_value(&[]).max(1e-6);
+    diff / scale
+}
+
+fn run_case(case: &Case) {
+    let path = fixture_dir().join(format!("{}.safetensors", case.name));
+    let fixture: BTreeMap<String, Tensor> = Tensor::read_safetensors(&path)
+        .unwrap_or_else(|e| {
+            panic!(
+                "{}: {e}\nhint: run python3 python/dreamer_reference.py",
+                path.display()
+            )
+        })
+        .into_iter()
+        .collect();
+    let get = |k: &str| {
+        fixture
+            .get(k)
+            .unwrap_or_else(|| panic!("fixture lacks {k}"))
+            .shallow_clone()
+    };
+    let (wm_cfg, loss_cfg, beh_cfg, heads) = configs(case);
+
+    let vs = VarStore::new(Device::Cpu);
+    let wm = WorldModel::new(&(vs.root() / "world_model"), &wm_cfg, Compute::F32);
+    let feat = wm.rssm.sizes.feat();
+    let ac = ActorCritic::new(&vs.root(), feat, 4, &heads, Compute::F32);
+
+    // Every parameter of ours is in the fixture with the same shape, and vice versa.
+    let vars = vs.variables();
+    let theirs: Vec<&str> = fixture
+        .keys()
+        .filter_map(|k| k.strip_prefix("param."))
+        .collect();
+    let mut ours: Vec<&str> = vars.keys().map(String::as_str).collect();
+    ours.sort();
+    assert_eq!(
+        ours, theirs,
+        "parameter names differ from the PyTorch reference"
+    );
+    tch::no_grad(|| {
+        for (name, var) in &vars {
+            let src = get(&format!("param.{name}"));
+            assert_eq!(var.size(), src.size(), "shape of {name}");
+            var.shallow_clone().copy_(&src);
+        }
+    });
+
+    // World model.
+    let action_index = get("input.action_index");
+    let is_first = get("input.is_first");
+    let action =
+        action_index.one_hot(4).to_kind(Kind::Float) * (is_first.neg() + 1.0).unsqueeze(-1);
+    let batch = WorldModelBatch {
+        obs: get("input.obs"),
+        action,
+        reward: get("input.reward"),
+        is_first,
+        is_terminal: get("input.is_terminal"),
+    };
+    let out = wm.loss(&batch, &get("noise.wm"), &loss_cfg);
+    let mut report = vec![];
+    for (key, value) in [
+        ("loss", &out.loss),
+        ("kl_loss", &out.kl_loss),
+        ("kl_value", &out.kl_value),
+        ("image", &out.image_loss),
+        ("reward", &out.reward_loss),
+        ("discount", &out.discount_loss),
+    ] {
+        let e = rel_err(&value.reshape([1]), &get(&format!("out.wm.{key}")));
+        report.push((format!("wm.{key}"), e));
+    }
+    vs.trainable_variables()
+        .iter()
+        .for_each(|v| v.shallow_clone().zero_grad());
+    out.loss.backward();
+    for (name, var) in &vars {
+        if name.starts_with("world_model.") {
+            report.push((
+                format!("grad.{name}"),
+                rel_err(&var.grad(), &get(&format!("grad.{name}"))),
+            ));
+        }
+    }
+
+    // Behaviour, from the posterior states of the same forward pass (last step dropped).
+    let (b, t) = (case.batch, case.length);
+    let n = b * (t - 1);
+    let post = &out.post;
+    let start = State {
+        stoch: post
+            .stoch
+            .narrow(0, 0, t - 1)
+            .transpose(0, 1)
+            .reshape([n, -1])
+            .detach(),
+        deter: post
+            .deter
+            .narrow(0, 0, t - 1)
+            .transpose(0, 1)
+            .reshape([n, -1])
+            .detach(),
+    };
+    let start_terminal = get("input.is_terminal").narrow(1, 0, t - 1).reshape([n]);
+    let noise = ImagNoise {
+        action: get("noise.imag_action"),
+        stoch: get("noise.imag_stoch"),
+    };
+    let beh = ac.losses(&wm, &start, &start_terminal, &noise, &beh_cfg);
+    report.push((
+        "behavior.actor_loss".into(),
+        rel_err(
+            &beh.actor_loss.reshape([1]),
+            &get("out.behavior.actor_loss"),
+        ),
+    ));
+    report.push((
+        "behavior.critic_loss".into(),
+        rel_err(
+            &beh.critic_loss.reshape([1]),
+            &get("out.behavior.critic_loss"),
+        ),
+    ));
+    report.push((
+        "behavior.target".into(),
+        rel_err(&beh.target, &get("out.behavior.target")),
+    ));
+    report.push((
+        "behavior.weight".into(),
+        rel_err(&beh.weight, &get("out.behavior.weight")),
+    ));
+    vs.trainable_variables()
+        .iter()
+        .for_each(|v| v.shallow_clone().zero_grad());
+    beh.actor_loss.backward();
+    for (name, var) in &vars {
+        if name.starts_with("actor.") {
+            report.push((
+                format!("grad.{name}"),
+                rel_err(&var.grad(), &get(&format!("grad.{name}"))),
+            ));
+        }
+    }
+    beh.critic_loss.backward();
+    for (name, var) in &vars {
+        if name.starts_with("critic.") {
+            report.push((
+                format!("grad.{name}"),
+                rel_err(&var.grad(), &get(&format!("grad.{name}"))),
+            ));
+        }
+        if name.starts_with("world_model.") {
+            // The world model is frozen during behaviour learning (its gradients were zeroed
+            // before the behaviour backward passes and must still be zero).
+            let g = var.grad();
+            assert!(
+                !g.defined() || g.abs().max().double_value(&[]) == 0.0,
+                "{name} got behaviour gradients"
+            );
+        }
+        if name.starts_with("slow_critic.") {
+            assert!(
+                !var.grad().defined(),
+                "the slow critic is not trained by gradients"
+            );
+        }
+    }
+
+    let worst = report
+        .iter()
+        .cloned()
+        .fold((String::new(), 0.0), |a, b| if b.1 > a.1 { b } else { a });
+    eprintln!(
+        "{}: {} values compared, worst relative error {:.2e} ({})",
+        case.name,
+        report.len(),
+        worst.1,
+        worst.0
+    );
+    let bad: Vec<_> = report.iter().filter(|(_, e)| !(*e <= TOL)).collect();
+    assert!(
+        bad.is_empty(),
+        "{}: relative errors above {TOL}: {bad:?}",
+        case.name
+    );
+}
+
+#[test]
+fn mlp_world_model_and_release_behavior_match_pytorch() {
+    run_case(&cases()[0]);
+}
+
+#[test]
+fn mlp_world_model_and_tf_behavior_match_pytorch() {
+    run_case(&cases()[1]);
+}
+
+#[test]
+fn conv_world_model_and_release_behavior_match_pytorch() {
+    run_case(&cases()[2]);
+}
