@@ -47,7 +47,7 @@ pub enum ConfigError {
 
     /// A value of the wrong TOML type.
     #[error(
-        "`{key}` expects {expected}, but {origin} gives {found}\nhint: e.g. {key} = {example}"
+        "`{key}` expects {expected}, but {origin} gives {found}\nhint: the default is {key} = {example}"
     )]
     TypeMismatch {
         key: String,

@@ -306,8 +306,9 @@ fn explain(message: &str) -> String {
     if let Some(rest) = message.strip_prefix("unknown variant ") {
         return format!("has the unknown value {rest}");
     }
-    if message.starts_with("invalid value: integer") {
-        return format!("is out of range: {message}");
+    if let Some(rest) = message.strip_prefix("invalid value: integer `") {
+        let value = rest.split('`').next().unwrap_or(rest);
+        return format!("must be a non-negative integer, got {value}");
     }
     format!("is not valid: {message}")
 }
