@@ -8,6 +8,7 @@ pub mod conformance;
 pub mod env;
 pub mod grid;
 pub mod observation;
+pub mod render;
 pub mod rng;
 pub mod space;
 pub mod suggest;
