@@ -5,6 +5,7 @@
 //! This crate does no IO and knows no neural-network framework.
 
 pub mod conformance;
+pub mod doorkey;
 pub mod env;
 pub mod grid;
 pub mod observation;
