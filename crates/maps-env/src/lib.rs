@@ -9,6 +9,7 @@ pub mod doorkey;
 pub mod env;
 pub mod grid;
 pub mod observation;
+pub mod registry;
 pub mod render;
 pub mod rng;
 pub mod space;
