@@ -315,6 +315,16 @@ fn several_environments_keep_the_update_ratio() {
 /// Runs the loop until the agent has acted `kill_at` times, then unwinds out of it as a killed
 /// process would stop: files written after the last checkpoint stay behind.
 fn run_killed(config: &Config, dir: &Path, kill_at: u64) {
+    // Keep the simulated kills out of the test output; other panics print as usual.
+    static QUIET: std::sync::Once = std::sync::Once::new();
+    QUIET.call_once(|| {
+        let default = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if info.payload().downcast_ref::<&str>() != Some(&"killed") {
+                default(info);
+            }
+        }));
+    });
     let run = RunDir::open(dir, config, &provenance()).unwrap();
     let mut agent = CountingAgent::new();
     agent.kill_at = Some(kill_at);
@@ -370,6 +380,10 @@ fn resuming_after_a_kill_gives_the_same_run() {
     assert_eq!(sd.step, 1200);
     assert_eq!(sd.updates, 1 + (1200 - 100) / 10 * 2);
     assert!(read(&parts, "config.toml").contains("steps = 1200"));
+    // run.json keeps the first start and lists every resume.
+    let info: serde_json::Value = serde_json::from_str(&read(&parts, "run.json")).unwrap();
+    assert_eq!(info["resumes"].as_array().unwrap().len(), 4);
+    assert_eq!(info["command"][0], "test");
     std::fs::remove_dir_all(&whole).unwrap();
     std::fs::remove_dir_all(&parts).unwrap();
 }
