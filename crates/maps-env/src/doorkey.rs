@@ -653,6 +653,11 @@ impl Env for DoorKey {
     fn render_text(&self) -> Option<String> {
         Some(self.ascii())
     }
+
+    /// The grid record augmentations redraw observations from (see [`crate::grid_aux`]).
+    fn aux(&self) -> Option<Vec<u8>> {
+        Some(crate::grid_aux::GridAux::of_doorkey(self).encode())
+    }
 }
 
 #[cfg(test)]

@@ -1,0 +1,160 @@
+//! Pictures of every augmentation on a real episode, like thesis Figs. B.1–B.3: the data of
+//! `maps augment gallery`. Pure: the CLI writes the PNGs.
+
+use maps_env::grid::code;
+use maps_env::grid_aux::decode_object;
+use maps_env::{Color, Env, Object, ObsKind, Observation};
+use maps_replay::Rng;
+
+use crate::augmentation::{Augmentation, TaskInfo};
+use crate::catalog::AugId;
+use crate::error::AugmentError;
+use crate::params::AugmentParams;
+use crate::sprites::{FrameSpec, Layer, Painter, TileSpec};
+use crate::wrapper::AugmentedEnv;
+
+/// One row of the gallery: a name and the RGB frames of a short episode.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GalleryRow {
+    /// `original` or the augmentation id.
+    pub name: String,
+    pub frames: Vec<Observation>,
+}
+
+/// The original and every augmentation that fits the environment, each shown as the first
+/// `steps` observations of the same episode (same seed, same actions), so per-step
+/// augmentations visibly change from frame to frame and dynamical ones visibly act
+/// differently. Augmentations run in their wrapper form (the sequence form gives the same
+/// frames; see tests/forms.rs). Symbolic views are drawn as pictures (see [`display`]).
+pub fn gallery(
+    make: &mut dyn FnMut() -> Box<dyn Env>,
+    seed: u64,
+    steps: usize,
+    params: &AugmentParams,
+) -> Result<Vec<GalleryRow>, AugmentError> {
+    let probe = make();
+    let info = TaskInfo::of_env(probe.as_ref());
+    let n = info.n_actions;
+    let mut rng = Rng::derive(seed, "gallery-actions", 0);
+    // MiniGrid: mostly forward so that something happens in a few steps.
+    let actions: Vec<usize> = (0..steps.saturating_sub(1))
+        .map(|_| {
+            if n == 7 {
+                [0, 1, 2, 2, 2, 2, 3, 5][rng.index(8)]
+            } else {
+                rng.index(n)
+            }
+        })
+        .collect();
+    let mut painter = Painter::new();
+    let mut play = |env: &mut dyn Env| -> Vec<Observation> {
+        let mut frames = vec![display(&env.reset(Some(seed)), &mut painter)];
+        for &a in &actions {
+            match env.step(a) {
+                Ok(step) => frames.push(display(&step.obs, &mut painter)),
+                Err(_) => break,
+            }
+        }
+        frames
+    };
+    let mut rows = vec![GalleryRow {
+        name: "original".into(),
+        frames: play(make().as_mut()),
+    }];
+    for id in AugId::ALL {
+        let aug = Augmentation::new(id, params);
+        if aug.check(&info).is_err() {
+            continue;
+        }
+        let mut env = AugmentedEnv::new(make(), format!("{}+{id}", info.id), vec![aug], seed)?;
+        rows.push(GalleryRow {
+            name: id.name().into(),
+            frames: play(&mut env),
+        });
+    }
+    Ok(rows)
+}
+
+/// An observation as an RGB picture: RGB unchanged, grayscale repeated into three channels,
+/// symbolic views drawn with MiniGrid's sprites at 8 pixels a cell (the observing agent at
+/// the view's bottom centre facing up, seen cells highlighted, unseen ones dark; an empty cell
+/// given a colour code by `floor-noise` is drawn as floor of that colour).
+pub fn display(obs: &Observation, painter: &mut Painter) -> Observation {
+    match obs.kind {
+        ObsKind::Rgb => obs.clone(),
+        ObsKind::Gray => Observation::new(
+            ObsKind::Rgb,
+            [obs.shape[0], obs.shape[1], 3],
+            obs.data.iter().flat_map(|&v| [v, v, v]).collect(),
+        ),
+        ObsKind::Symbolic => {
+            let [w, h, _] = obs.shape;
+            let mut tiles = Vec::with_capacity(w * h);
+            for y in 0..h {
+                for x in 0..w {
+                    let i = (x * h + y) * 3;
+                    let e = [obs.data[i], obs.data[i + 1], obs.data[i + 2]];
+                    let base = match e[0] {
+                        code::EMPTY if e[1] != 0 => {
+                            Color::from_index(e[1]).map(|c| Layer::of_object(Object::Floor(c)))
+                        }
+                        code::AGENT => None,
+                        _ => decode_object(e).ok().flatten().map(Layer::of_object),
+                    };
+                    let observer = w == h && x == w / 2 && y == h - 1;
+                    let top = if e[0] == code::AGENT {
+                        Some(Layer::agent(e[2] & 3))
+                    } else {
+                        observer.then(|| Layer::agent(3))
+                    };
+                    tiles.push(TileSpec {
+                        base,
+                        top,
+                        highlight: e[0] != code::UNSEEN,
+                    });
+                }
+            }
+            let spec = FrameSpec {
+                width: w,
+                height: h,
+                tile_size: 8,
+                tiles,
+                world: vec![None; w * h],
+            };
+            let mut data = vec![0u8; spec.frame_len()];
+            painter.paint(&spec, &mut data);
+            Observation::new(ObsKind::Rgb, [h * 8, w * 8, 3], data)
+        }
+    }
+}
+
+/// Rows of frames laid out as one picture: one row per [`GalleryRow`], frames left to right,
+/// `pad` white pixels between frames and rows.
+pub fn mosaic(rows: &[GalleryRow], pad: usize) -> Observation {
+    let fh = rows
+        .iter()
+        .flat_map(|r| &r.frames)
+        .map(|f| f.shape[0])
+        .max()
+        .unwrap_or(0);
+    let fw = rows
+        .iter()
+        .flat_map(|r| &r.frames)
+        .map(|f| f.shape[1])
+        .max()
+        .unwrap_or(0);
+    let cols = rows.iter().map(|r| r.frames.len()).max().unwrap_or(0);
+    let (h, w) = (rows.len() * (fh + pad) + pad, cols * (fw + pad) + pad);
+    let mut data = vec![255u8; h * w * 3];
+    for (r, row) in rows.iter().enumerate() {
+        for (c, f) in row.frames.iter().enumerate() {
+            let (oy, ox) = (pad + r * (fh + pad), pad + c * (fw + pad));
+            for y in 0..f.shape[0] {
+                let src = &f.data[y * f.shape[1] * 3..(y + 1) * f.shape[1] * 3];
+                let o = ((oy + y) * w + ox) * 3;
+                data[o..o + src.len()].copy_from_slice(src);
+            }
+        }
+    }
+    Observation::new(ObsKind::Rgb, [h, w, 3], data)
+}

@@ -1,0 +1,90 @@
+//! Augmented task ids: `base+aug1+aug2…`, accepted wherever a task id is (every training
+//! command resolves task ids through [`make_task`]).
+
+use maps_env::doorkey::{DoorKey, DoorKeyConfig, GridObs};
+use maps_env::Env;
+
+use crate::augmentation::Augmentation;
+use crate::catalog::AugId;
+use crate::error::AugmentError;
+use crate::params::AugmentParams;
+use crate::wrapper::AugmentedEnv;
+
+/// Why a task id could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum TaskError {
+    #[error("unknown base environment `{id}`{}\nhint: known ids: microgrid, macrogrid", .suggestion.map(|s| format!("; did you mean `{s}`?")).unwrap_or_default())]
+    UnknownBase {
+        id: String,
+        suggestion: Option<&'static str>,
+    },
+    #[error("in task `{task}`: {error}")]
+    Augment { task: String, error: AugmentError },
+}
+
+/// A task id split into its base environment and augmentation ids.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct TaskId {
+    pub base: String,
+    pub augs: Vec<AugId>,
+}
+
+impl TaskId {
+    /// Parses `base+aug1+aug2…`; the base is everything before the first `+`.
+    pub fn parse(id: &str) -> Result<TaskId, AugmentError> {
+        let mut parts = id.split('+');
+        let base = parts.next().unwrap_or_default().to_string();
+        let augs = parts
+            .map(|p| AugId::parse(p.trim()))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(TaskId { base, augs })
+    }
+}
+
+/// Makes task `id` with the default augmentation parameters.
+pub fn make_task(id: &str, seed: u64) -> Result<Box<dyn Env>, TaskError> {
+    make_task_with(id, seed, &AugmentParams::default())
+}
+
+/// Makes task `id`: the base environment from the registry, wrapped in its augmentations (in
+/// the order written) with `params`. A plain base id returns the base environment.
+pub fn make_task_with(
+    id: &str,
+    seed: u64,
+    params: &AugmentParams,
+) -> Result<Box<dyn Env>, TaskError> {
+    let wrap = |error| TaskError::Augment {
+        task: id.to_string(),
+        error,
+    };
+    let parsed = TaskId::parse(id).map_err(wrap)?;
+    params.validate().map_err(wrap)?;
+    let base = make_base(&parsed.base, seed)?;
+    if parsed.augs.is_empty() {
+        return Ok(base);
+    }
+    let chain = parsed
+        .augs
+        .iter()
+        .map(|&a| Augmentation::new(a, params))
+        .collect();
+    Ok(Box::new(
+        AugmentedEnv::new(base, id.to_string(), chain, seed).map_err(wrap)?,
+    ))
+}
+
+/// The base environment. TEMPORARY until `maps_env::registry` is committed: MicroGrid and
+/// MacroGrid built directly.
+fn make_base(id: &str, seed: u64) -> Result<Box<dyn Env>, TaskError> {
+    let cfg = match id {
+        "microgrid" => DoorKeyConfig::new(5, GridObs::Symbolic),
+        "macrogrid" => DoorKeyConfig::new(8, GridObs::Rgb),
+        _ => {
+            return Err(TaskError::UnknownBase {
+                id: id.to_string(),
+                suggestion: maps_env::suggest::closest(id, ["microgrid", "macrogrid"]),
+            })
+        }
+    };
+    Ok(Box::new(DoorKey::new(cfg, seed).with_id(id)))
+}

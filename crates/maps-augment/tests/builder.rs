@@ -1,0 +1,214 @@
+//! Augmentation sets (groups, mixes, hold-outs) and the MAPS batch builder.
+
+mod common;
+
+use maps_augment::{
+    AugId, AugmentParams, AugmentationSet, MapsBatchBuilder, Rng, TaskInfo, IDENTITY,
+};
+use maps_env::Env;
+use maps_replay::{Replay, ReplayConfig, StepRecord, StreamKey};
+
+fn fill(replay: &mut Replay, task: u16, env: &mut dyn Env, steps: usize, seed: u64) {
+    let mut rng = Rng::new(seed);
+    let obs = env.reset(Some(seed));
+    let aux = env.aux();
+    replay
+        .add(
+            StreamKey::task(task),
+            &StepRecord::first(&obs.data, aux.as_deref()),
+        )
+        .unwrap();
+    for _ in 1..steps {
+        let a = rng.index(env.action_space().n);
+        let step = env.step(a).unwrap();
+        let aux = env.aux();
+        replay
+            .add(
+                StreamKey::task(task),
+                &StepRecord::from_step(a, &step, aux.as_deref()),
+            )
+            .unwrap();
+        if step.done() {
+            let obs = env.reset(None);
+            let aux = env.aux();
+            replay
+                .add(
+                    StreamKey::task(task),
+                    &StepRecord::first(&obs.data, aux.as_deref()),
+                )
+                .unwrap();
+        }
+    }
+}
+
+fn macro_info() -> TaskInfo {
+    TaskInfo::of_env(common::macrogrid(0).as_ref())
+}
+
+#[test]
+fn groups_select_by_kind_and_fit_the_task() {
+    let p = AugmentParams::default();
+    let micro = TaskInfo::of_env(common::microgrid(0).as_ref());
+    let ids = |spec: &str, info: &TaskInfo| AugmentationSet::parse(spec, info, &p).unwrap().ids();
+    assert_eq!(
+        ids("P", &micro),
+        vec![
+            AugId::ColorStatic,
+            AugId::ColorEveryStep,
+            AugId::ExteriorColorSwap,
+            AugId::ExteriorNoisyColorSwap,
+            AugId::FloorNoise,
+            AugId::HFlip
+        ]
+    );
+    assert_eq!(
+        ids("D", &micro),
+        vec![AugId::RandomNoop, AugId::SwapActions, AugId::RandomAction]
+    );
+    assert_eq!(
+        ids("S", &macro_info()),
+        vec![
+            AugId::BlackFlicker,
+            AugId::Occlusion,
+            AugId::SpriteSwap,
+            AugId::SpriteSet
+        ]
+    );
+    assert_eq!(ids("P+D", &micro).len(), 9);
+    assert_eq!(ids("P+D+S", &macro_info()).len(), 13);
+    assert_eq!(ids("all", &macro_info()), ids("P+D+S", &macro_info()));
+    // On images without aux, P is the image family plus the flip.
+    let atari = TaskInfo {
+        id: "atari".into(),
+        n_actions: 18,
+        obs_shape: [64, 64, 3],
+        target: maps_augment::Target {
+            kind: maps_env::ObsKind::Rgb,
+            grid_aux: false,
+        },
+    };
+    assert_eq!(
+        ids("P", &atari),
+        vec![
+            AugId::HFlip,
+            AugId::Invert,
+            AugId::ChannelShuffle,
+            AugId::ColorJitter,
+            AugId::GaussianNoise
+        ]
+    );
+    assert!(ids("none", &atari).is_empty());
+}
+
+#[test]
+fn identity_gets_one_share_and_weights_mix() {
+    let p = AugmentParams::default();
+    let set = AugmentationSet::parse("P+D", &macro_info(), &p).unwrap();
+    let probs = set.probabilities();
+    let n = set.entries.len() as f64;
+    assert!(
+        probs.iter().all(|&q| (q - 1.0 / (n + 1.0)).abs() < 1e-12),
+        "{probs:?}"
+    );
+    let mix = AugmentationSet::parse("hflip:3,random-noop:1", &macro_info(), &p).unwrap();
+    // identity weight = mean(3, 1) = 2: probabilities 2/6, 3/6, 1/6.
+    let q = mix.probabilities();
+    assert!(
+        (q[0] - 2.0 / 6.0).abs() < 1e-12
+            && (q[1] - 0.5).abs() < 1e-12
+            && (q[2] - 1.0 / 6.0).abs() < 1e-12,
+        "{q:?}"
+    );
+    let per_group = AugmentationSet::parse("P:1,D:1", &macro_info(), &p).unwrap();
+    let d_total: f64 = per_group
+        .entries
+        .iter()
+        .filter(|(a, _)| a.id.changes_actions())
+        .map(|(_, w)| w)
+        .sum();
+    assert!((d_total - 1.0).abs() < 1e-12);
+    let held = AugmentationSet::parse("P+D+S", &macro_info(), &p)
+        .unwrap()
+        .holdout(&[AugId::SpriteSet]);
+    assert!(!held.ids().contains(&AugId::SpriteSet));
+}
+
+#[test]
+fn bad_sets_say_why() {
+    let p = AugmentParams::default();
+    let micro = TaskInfo::of_env(common::microgrid(0).as_ref());
+    let e = AugmentationSet::parse("hflp", &micro, &p)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("did you mean `hflip`"), "{e}");
+    let e = AugmentationSet::parse("invert", &micro, &p)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("cannot be applied") && e.contains("hint:"),
+        "{e}"
+    );
+    let e = AugmentationSet::parse("hflip:x", &micro, &p)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("not a number"), "{e}");
+}
+
+#[test]
+fn batches_are_seeded_counted_and_per_task() {
+    let p = AugmentParams::default();
+    let mut replay = Replay::new(
+        ReplayConfig {
+            capacity: 5_000,
+            ..Default::default()
+        },
+        common::macrogrid(0).observation_space(),
+        223,
+        vec!["macrogrid-a".into(), "macrogrid-b".into()],
+    )
+    .unwrap();
+    fill(&mut replay, 0, common::macrogrid(1).as_mut(), 600, 1);
+    fill(&mut replay, 1, common::macrogrid(2).as_mut(), 300, 2);
+    let info = macro_info();
+    let set = AugmentationSet::parse("P+D+S", &info, &p).unwrap();
+    let make = |seed| {
+        MapsBatchBuilder::new(
+            vec![info.clone(), info.clone()],
+            vec![set.clone(), set.clone()],
+            seed,
+        )
+    };
+
+    let (mut a, mut b) = (make(5), make(5));
+    let (ba, ca) = a.build(&replay, 16, 20).unwrap();
+    let (bb, cb) = b.build(&replay, 16, 20).unwrap();
+    assert_eq!((&ba, &ca), (&bb, &cb));
+    assert_eq!(
+        (ba.batch, ba.length, ba.obs.len()),
+        (16, 20, 16 * 20 * 64 * 64 * 3)
+    );
+    assert_eq!(ca.counts.values().sum::<usize>(), 16);
+    // The next batch differs; another seed differs.
+    assert_ne!(a.build(&replay, 16, 20).unwrap().0, ba);
+    assert_ne!(make(6).build(&replay, 16, 20).unwrap().0, ba);
+    // Both tasks appear (uniform task sampling) and counts cover identity and augmentations.
+    let mut total = maps_augment::AugmentCounts::default();
+    let mut tasks = [0usize; 2];
+    let mut c = make(7);
+    for _ in 0..20 {
+        let (batch, counts) = c.build(&replay, 10, 10).unwrap();
+        total.add(&counts);
+        for &t in &batch.task {
+            tasks[t as usize] += 1;
+        }
+    }
+    assert!(tasks[0] > 60 && tasks[1] > 60, "{tasks:?}");
+    let identity = total.counts[IDENTITY];
+    // 200 sequences, identity share 1/14: about 14.
+    assert!((4..30).contains(&identity), "{total:?}");
+    assert!(total.counts.len() >= 10, "{total:?}");
+    assert!(total
+        .metrics()
+        .iter()
+        .any(|(k, _)| k == "maps/aug/identity"));
+}
