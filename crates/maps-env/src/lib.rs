@@ -10,6 +10,7 @@ pub mod env;
 pub mod grid;
 pub mod grid_aux;
 pub mod observation;
+pub mod registry;
 pub mod render;
 pub mod rng;
 pub mod space;
