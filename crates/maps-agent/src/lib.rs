@@ -2,9 +2,12 @@
 //! and component transfer. This is the only crate of the workspace that knows the
 //! neural-network framework.
 
+pub mod agent;
 pub mod behavior;
+pub mod checkpoint;
 pub mod device;
 pub mod dist;
 pub mod nets;
+pub mod optim;
 pub mod rssm;
 pub mod world_model;

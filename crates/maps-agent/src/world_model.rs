@@ -329,10 +329,10 @@ impl WorldModel {
     }
 }
 
-/// KL balancing: `balance · max(mean KL(sg(post) ‖ prior), free)
-/// + (1 − balance) · max(mean KL(post ‖ sg(prior)), free)`, the KL summed over the stochastic
-/// variables and averaged over batch and time (DreamerV2's `free_avg`). Returns the loss and
-/// the mean KL value.
+/// KL balancing:
+/// `balance · max(mean KL(sg(post) ‖ prior), free) + (1 − balance) · max(mean KL(post ‖ sg(prior)), free)`,
+/// the KL summed over the stochastic variables and averaged over batch and time (DreamerV2's
+/// `free_avg`). Returns the loss and the mean KL value.
 ///
 /// # Shapes
 /// `post_logits, prior_logits: [..., S, C]` → two scalars.
@@ -372,8 +372,8 @@ mod tests {
         loss.backward();
         let (gpost, gprior) = (post.grad().copy(), prior.grad().copy());
         // ...but the posterior gets 0.2 and the prior 0.8 of the plain KL's gradient.
-        post.grad().zero_();
-        prior.grad().zero_();
+        let _ = post.grad().zero_();
+        let _ = prior.grad().zero_();
         categorical_kl(&post, &prior).sum(Kind::Float).backward();
         let close = |a: &Tensor, b: &Tensor| (a - b).abs().max().double_value(&[]) < 1e-6;
         assert!(close(&gpost, &(post.grad() * 0.2)));

@@ -317,7 +317,7 @@ fn run_case(case: &Case) {
         worst.1,
         worst.0
     );
-    let bad: Vec<_> = report.iter().filter(|(_, e)| !(*e <= TOL)).collect();
+    let bad: Vec<_> = report.iter().filter(|(_, e)| e.is_nan() || *e > TOL).collect();
     assert!(
         bad.is_empty(),
         "{}: relative errors above {TOL}: {bad:?}",

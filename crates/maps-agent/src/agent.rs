@@ -1,0 +1,529 @@
+//! `Dreamer`: the DreamerV2 agent — acting with one recurrent state per environment, one
+//! training update of world model and actor-critic, checkpoints and component transfer.
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use maps_config::AgentConfig;
+use maps_env::{Action, ActionSpace, ObsKind, Observation, ObservationSpace};
+use maps_experiment::{ActMode, Agent};
+use maps_replay::SequenceBatch;
+use tch::nn::VarStore;
+use tch::{Kind, Tensor};
+
+use crate::behavior::{ActorCritic, ImagNoise};
+use crate::checkpoint::{self, CheckpointError, LoadReport};
+use crate::device::{select_device, DeviceError, DeviceRequest};
+use crate::dist::{mode_onehot, sample_onehot};
+use crate::nets::Compute;
+use crate::optim::{Adam, AdamConfig};
+use crate::rssm::State;
+use crate::world_model::{
+    ObsLayout, WorldModel, WorldModelBatch, WorldModelConfig, WorldModelLossConfig,
+};
+
+/// File of [`Agent::save`] inside its directory.
+pub const CHECKPOINT_FILE: &str = "agent.safetensors";
+
+/// Errors building an agent.
+#[derive(Debug, thiserror::Error)]
+pub enum AgentError {
+    #[error(transparent)]
+    Device(#[from] DeviceError),
+    #[error("agent.encoder.kind = \"conv\" needs image observations, but this task's are {kind} {shape:?}\nhint: use agent.encoder.kind = \"mlp\" (preset microgrid) for symbolic observations")]
+    ConvNeedsImages {
+        kind: &'static str,
+        shape: [usize; 3],
+    },
+    #[error("the conv encoder and decoder need 64×64 images, got {shape:?}\nhint: resize observations to 64×64 (the macrogrid and atari presets do)")]
+    ImageSize { shape: [usize; 3] },
+    #[error("a discrete action space with at least one action is needed, got n = {n}")]
+    NoActions { n: usize },
+}
+
+/// Seed purposes: every random stream derives from (run seed, purpose, index).
+const PURPOSE_INIT: u64 = 1;
+const PURPOSE_TRAIN: u64 = 2;
+const PURPOSE_ACT: u64 = 3;
+
+/// SplitMix64-style mixing of (seed, purpose, index) into a libtorch seed.
+fn derive_seed(seed: u64, purpose: u64, index: u64) -> i64 {
+    let mut z = seed
+        .wrapping_add(purpose.wrapping_mul(0x9E37_79B9_7F4A_7C15))
+        .wrapping_add(index.wrapping_mul(0xD1B5_4A32_D192_ED03));
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    ((z ^ (z >> 31)) >> 1) as i64
+}
+
+/// The recurrent state of one acting mode: one row per environment.
+#[derive(Debug)]
+struct ActState {
+    latent: State,
+    /// `[E, A]` one-hot previous actions.
+    action: Tensor,
+}
+
+/// The DreamerV2 agent.
+///
+/// Parameters live in one `VarStore` under `world_model.…`, `actor.…`, `critic.…` and
+/// `slow_critic.…`. Randomness: libtorch's generator is reseeded from
+/// (seed, purpose, counter) before each initialisation, update and action, so that a run is
+/// reproducible and a checkpoint only needs the counters.
+#[derive(Debug)]
+pub struct Dreamer {
+    pub config: AgentConfig,
+    pub device: tch::Device,
+    pub vs: VarStore,
+    pub world_model: WorldModel,
+    pub actor_critic: ActorCritic,
+    pub model_opt: Adam,
+    pub actor_opt: Adam,
+    pub critic_opt: Adam,
+    loss_config: WorldModelLossConfig,
+    actions: i64,
+    seed: u64,
+    /// Training updates so far.
+    pub updates: u64,
+    /// Calls of `act` so far.
+    pub act_calls: u64,
+    act_state: HashMap<ActMode, ActState>,
+}
+
+impl Dreamer {
+    /// Builds a freshly initialised agent for the given spaces.
+    pub fn new(
+        config: &AgentConfig,
+        obs_space: &ObservationSpace,
+        action_space: &ActionSpace,
+        seed: u64,
+    ) -> Result<Self, AgentError> {
+        if action_space.n == 0 {
+            return Err(AgentError::NoActions { n: 0 });
+        }
+        let request = match config.device {
+            maps_config::Device::Auto => DeviceRequest::Auto,
+            maps_config::Device::Cpu => DeviceRequest::Cpu,
+            maps_config::Device::Cuda => DeviceRequest::Cuda,
+        };
+        let device = select_device(request)?;
+        if config.threads > 0 {
+            tch::set_num_threads(config.threads as i32);
+        }
+        let compute = match config.precision {
+            maps_config::Precision::F32 => Compute::F32,
+            maps_config::Precision::Bf16 => Compute::Bf16,
+        };
+        let obs = obs_layout(config, obs_space)?;
+        let actions = action_space.n as i64;
+        let wm_config = WorldModelConfig {
+            obs,
+            actions,
+            rssm: config.rssm.clone(),
+            encoder: config.encoder.clone(),
+            decoder: config.decoder.clone(),
+            heads: config.heads.clone(),
+        };
+        tch::manual_seed(derive_seed(seed, PURPOSE_INIT, 0));
+        let vs = VarStore::new(device);
+        let world_model = WorldModel::new(&(vs.root() / "world_model"), &wm_config, compute);
+        let feat = world_model.rssm.sizes.feat();
+        let actor_critic = ActorCritic::new(&vs.root(), feat, actions, &config.heads, compute);
+        let o = &config.optim;
+        let adam = |lr: f64, clip: f64| AdamConfig {
+            lr,
+            eps: o.eps,
+            clip,
+            weight_decay: o.weight_decay,
+            weight_decay_kind: o.weight_decay_kind,
+            beta1: 0.9,
+            beta2: 0.999,
+        };
+        let group = |prefix: &str| -> Vec<(String, Tensor)> {
+            vs.variables()
+                .into_iter()
+                .filter(|(n, _)| n.starts_with(prefix))
+                .collect()
+        };
+        let model_opt = Adam::new(adam(o.model_lr, o.model_clip), group("world_model."));
+        let actor_opt = Adam::new(adam(o.actor_lr, o.actor_clip), group("actor."));
+        let critic_opt = Adam::new(adam(o.critic_lr, o.critic_clip), group("critic."));
+        Ok(Dreamer {
+            loss_config: WorldModelLossConfig {
+                loss: config.loss.clone(),
+                discount: config.behavior.discount,
+            },
+            config: config.clone(),
+            device,
+            vs,
+            world_model,
+            actor_critic,
+            model_opt,
+            actor_opt,
+            critic_opt,
+            actions,
+            seed,
+            updates: 0,
+            act_calls: 0,
+            act_state: HashMap::new(),
+        })
+    }
+
+    /// Number of actions.
+    pub fn actions(&self) -> i64 {
+        self.actions
+    }
+
+    /// Number of trainable parameters (the slow critic excluded).
+    pub fn parameter_count(&self) -> i64 {
+        [&self.model_opt, &self.actor_opt, &self.critic_opt]
+            .iter()
+            .flat_map(|o| o.params.iter())
+            .map(|(_, p)| p.numel() as i64)
+            .sum()
+    }
+
+    /// One update: world model on the batch, then actor and critic in imagination from the
+    /// batch's posterior states (taken before the model step, imagined with the updated model,
+    /// as DreamerV2 does).
+    pub fn train_step(&mut self, batch: &SequenceBatch) -> Vec<(String, f64)> {
+        tch::manual_seed(derive_seed(self.seed, PURPOSE_TRAIN, self.updates));
+        let data = WorldModelBatch::from_batch(batch, self.actions, self.device);
+        let (b, t) = (batch.batch as i64, batch.length as i64);
+        let sizes = self.world_model.rssm.sizes;
+        let uniform = Tensor::rand([t, b, sizes.stoch], (Kind::Float, self.device));
+        self.model_opt.zero_grad();
+        let out = self.world_model.loss(&data, &uniform, &self.loss_config);
+        out.loss.backward();
+        let model_stats = self.model_opt.step();
+
+        // Start states: every posterior state but the last step's (it could be terminal).
+        let n = b * (t - 1);
+        let start = State {
+            stoch: out
+                .post
+                .stoch
+                .narrow(0, 0, t - 1)
+                .transpose(0, 1)
+                .reshape([n, -1])
+                .detach(),
+            deter: out
+                .post
+                .deter
+                .narrow(0, 0, t - 1)
+                .transpose(0, 1)
+                .reshape([n, -1])
+                .detach(),
+        };
+        let start_terminal = data.is_terminal.narrow(1, 0, t - 1).reshape([n]);
+        let horizon = self.config.behavior.horizon as i64;
+        let noise = ImagNoise::rand(horizon, n, sizes.stoch, self.device);
+        self.actor_opt.zero_grad();
+        self.critic_opt.zero_grad();
+        let beh = self.actor_critic.losses(
+            &self.world_model,
+            &start,
+            &start_terminal,
+            &noise,
+            &self.config.behavior,
+        );
+        beh.actor_loss.backward();
+        beh.critic_loss.backward();
+        let actor_stats = self.actor_opt.step();
+        let critic_stats = self.critic_opt.step();
+        self.actor_critic
+            .after_critic_step(self.config.behavior.slow_critic_update);
+        self.updates += 1;
+
+        let scalar = |t: &Tensor| t.double_value(&[]);
+        vec![
+            ("model_loss".into(), scalar(&out.loss)),
+            ("kl_loss".into(), scalar(&out.kl_loss)),
+            ("model_kl".into(), scalar(&out.kl_value)),
+            ("image_loss".into(), scalar(&out.image_loss)),
+            ("reward_loss".into(), scalar(&out.reward_loss)),
+            ("discount_loss".into(), scalar(&out.discount_loss)),
+            ("model_grad_norm".into(), model_stats.grad_norm),
+            ("actor_loss".into(), scalar(&beh.actor_loss)),
+            ("critic_loss".into(), scalar(&beh.critic_loss)),
+            ("actor_grad_norm".into(), actor_stats.grad_norm),
+            ("critic_grad_norm".into(), critic_stats.grad_norm),
+            ("actor_entropy".into(), scalar(&beh.entropy)),
+            ("imag_reward".into(), scalar(&beh.reward)),
+            (
+                "critic_target".into(),
+                scalar(&beh.target.mean(Kind::Float)),
+            ),
+        ]
+    }
+
+    /// One action per environment (see [`Agent::act`]).
+    pub fn act_step(
+        &mut self,
+        mode: ActMode,
+        obs: &[Observation],
+        is_first: &[bool],
+    ) -> Vec<Action> {
+        assert_eq!(
+            obs.len(),
+            is_first.len(),
+            "one is_first flag per observation"
+        );
+        if obs.is_empty() {
+            return vec![];
+        }
+        tch::manual_seed(derive_seed(self.seed, PURPOSE_ACT, self.act_calls));
+        self.act_calls += 1;
+        let e = obs.len() as i64;
+        let sizes = self.world_model.rssm.sizes;
+        let device = self.device;
+        let actions = self.actions;
+        let state = self
+            .act_state
+            .remove(&mode)
+            .filter(|s| s.action.size()[0] == e)
+            .unwrap_or_else(|| ActState {
+                latent: State::zeros(e, &sizes, device),
+                action: Tensor::zeros([e, actions], (Kind::Float, device)),
+            });
+        let next = tch::no_grad(|| {
+            let [d0, d1, d2] = obs[0].shape.map(|d| d as i64);
+            let bytes: Vec<u8> = obs.iter().flat_map(|o| o.data.iter().copied()).collect();
+            let x = Tensor::from_slice(&bytes)
+                .reshape([e, 1, d0, d1, d2])
+                .to_device(device);
+            let embed = self
+                .world_model
+                .encode(&self.world_model.preprocess(&x))
+                .squeeze_dim(0);
+            let flags: Vec<f32> = is_first
+                .iter()
+                .map(|&f| if f { 0.0 } else { 1.0 })
+                .collect();
+            let keep = Tensor::from_slice(&flags).to_device(device).unsqueeze(-1);
+            let prev = State {
+                deter: &state.latent.deter * &keep,
+                stoch: &state.latent.stoch * &keep,
+            };
+            let prev_action = &state.action * &keep;
+            let uniform = Tensor::rand([e, sizes.stoch], (Kind::Float, device));
+            let (latent, _) = self
+                .world_model
+                .rssm
+                .obs_step(&prev, &prev_action, &embed, &uniform);
+            let logits = self.actor_critic.actor.forward(&latent.feat());
+            let action = match mode {
+                ActMode::Train => {
+                    let u = Tensor::rand([e], (Kind::Float, device));
+                    sample_onehot(&logits.softmax(-1, Kind::Float), &u)
+                }
+                ActMode::Eval => mode_onehot(&logits),
+            };
+            ActState {
+                latent: latent.detach(),
+                action,
+            }
+        });
+        let index: Vec<i64> =
+            Vec::try_from(next.action.argmax(-1, false).to_device(tch::Device::Cpu))
+                .expect("action indices");
+        self.act_state.insert(mode, next);
+        index.into_iter().map(|a| a as Action).collect()
+    }
+
+    /// Every tensor a resume needs, by name.
+    fn checkpoint_tensors(&self) -> Vec<(String, Tensor)> {
+        let mut out: Vec<(String, Tensor)> = self
+            .vs
+            .variables()
+            .into_iter()
+            .map(|(n, t)| (format!("param.{n}"), t))
+            .collect();
+        for (group, opt) in [
+            ("model", &self.model_opt),
+            ("actor", &self.actor_opt),
+            ("critic", &self.critic_opt),
+        ] {
+            for (i, (name, _)) in opt.params.iter().enumerate() {
+                out.push((format!("optim.{group}.m.{name}"), opt.m[i].shallow_clone()));
+                out.push((format!("optim.{group}.v.{name}"), opt.v[i].shallow_clone()));
+            }
+            out.push((
+                format!("optim.{group}.step"),
+                Tensor::from_slice(&[opt.step]),
+            ));
+        }
+        let counters = [
+            ("counter.updates", self.updates as i64),
+            ("counter.act_calls", self.act_calls as i64),
+            ("counter.slow_critic_updates", self.actor_critic.updates),
+            ("rng.seed", self.seed as i64),
+        ];
+        for (name, value) in counters {
+            out.push((name.into(), Tensor::from_slice(&[value])));
+        }
+        for (mode, label) in [(ActMode::Train, "train"), (ActMode::Eval, "eval")] {
+            if let Some(s) = self.act_state.get(&mode) {
+                out.push((format!("act.{label}.deter"), s.latent.deter.shallow_clone()));
+                out.push((format!("act.{label}.stoch"), s.latent.stoch.shallow_clone()));
+                out.push((format!("act.{label}.action"), s.action.shallow_clone()));
+            }
+        }
+        out.sort_by(|a, b| a.0.cmp(&b.0));
+        out
+    }
+
+    /// Writes `dir/agent.safetensors` atomically.
+    pub fn save_to(&self, dir: &Path) -> Result<(), CheckpointError> {
+        std::fs::create_dir_all(dir).map_err(|source| CheckpointError::Io {
+            action: "create",
+            path: dir.to_owned(),
+            source,
+        })?;
+        checkpoint::write_atomic(&dir.join(CHECKPOINT_FILE), &self.checkpoint_tensors())
+    }
+
+    /// Restores everything [`Self::save_to`] wrote. Every parameter and optimizer moment must
+    /// be present with this agent's shape; an unknown tensor is refused too.
+    pub fn load_from(&mut self, dir: &Path) -> Result<(), CheckpointError> {
+        let path = dir.join(CHECKPOINT_FILE);
+        let source = checkpoint::read(&path)?;
+        let expected = self.checkpoint_tensors();
+        let known: std::collections::HashSet<&str> =
+            expected.iter().map(|(n, _)| n.as_str()).collect();
+        if let Some(name) = source
+            .keys()
+            .find(|k| !known.contains(k.as_str()) && !k.starts_with("act."))
+        {
+            return Err(CheckpointError::Unexpected {
+                path,
+                name: name.clone(),
+            });
+        }
+        // Parameters first, so that an architecture mismatch is reported on a parameter.
+        let (mut fixed, rest): (Vec<_>, Vec<_>) = expected
+            .into_iter()
+            .filter(|(n, _)| !n.starts_with("act."))
+            .partition(|(n, _)| n.starts_with("param."));
+        fixed.extend(rest);
+        checkpoint::copy_checked(&path, &source, "", &fixed)?;
+        let int = |name: &str| source[name].int64_value(&[0]);
+        self.updates = int("counter.updates") as u64;
+        self.act_calls = int("counter.act_calls") as u64;
+        self.actor_critic.updates = int("counter.slow_critic_updates");
+        self.seed = int("rng.seed") as u64;
+        for (group, opt) in [
+            ("model", &mut self.model_opt),
+            ("actor", &mut self.actor_opt),
+            ("critic", &mut self.critic_opt),
+        ] {
+            opt.step = int(&format!("optim.{group}.step"));
+        }
+        self.act_state.clear();
+        for (mode, label) in [(ActMode::Train, "train"), (ActMode::Eval, "eval")] {
+            let get = |k: &str| {
+                source
+                    .get(&format!("act.{label}.{k}"))
+                    .map(|t| t.to_device(self.device))
+            };
+            if let (Some(deter), Some(stoch), Some(action)) =
+                (get("deter"), get("stoch"), get("action"))
+            {
+                self.act_state.insert(
+                    mode,
+                    ActState {
+                        latent: State { deter, stoch },
+                        action,
+                    },
+                );
+            }
+        }
+        Ok(())
+    }
+
+    /// Loads the parameters under `prefixes` (see [`checkpoint::Component::prefixes`]) from a
+    /// checkpoint written by [`Self::save_to`] into this (fresh) agent; optimizer moments and
+    /// counters stay fresh.
+    pub fn load_components(
+        &mut self,
+        dir: &Path,
+        prefixes: &[&str],
+    ) -> Result<LoadReport, CheckpointError> {
+        checkpoint::load_components(&dir.join(CHECKPOINT_FILE), &self.vs.variables(), prefixes)
+    }
+
+    /// Stops training the parameters under `prefixes` (optional freezing of transferred
+    /// components): they leave their optimizer.
+    pub fn freeze(&mut self, prefixes: &[&str]) {
+        for opt in [
+            &mut self.model_opt,
+            &mut self.actor_opt,
+            &mut self.critic_opt,
+        ] {
+            let keep: Vec<bool> = opt
+                .params
+                .iter()
+                .map(|(n, _)| !prefixes.iter().any(|p| n.starts_with(p)))
+                .collect();
+            let mut i = 0;
+            opt.params.retain(|_| {
+                i += 1;
+                keep[i - 1]
+            });
+            let mut i = 0;
+            opt.m.retain(|_| {
+                i += 1;
+                keep[i - 1]
+            });
+            let mut i = 0;
+            opt.v.retain(|_| {
+                i += 1;
+                keep[i - 1]
+            });
+        }
+    }
+}
+
+/// How this task's observations enter the networks.
+fn obs_layout(config: &AgentConfig, space: &ObservationSpace) -> Result<ObsLayout, AgentError> {
+    let [d0, d1, d2] = space.shape;
+    match config.encoder.kind {
+        maps_config::EncoderKind::Mlp => Ok(ObsLayout::Flat {
+            len: space.len() as i64,
+        }),
+        maps_config::EncoderKind::Conv => match space.kind {
+            ObsKind::Symbolic => Err(AgentError::ConvNeedsImages {
+                kind: space.kind.name(),
+                shape: space.shape,
+            }),
+            ObsKind::Rgb | ObsKind::Gray => {
+                if d0 != 64 || d1 != 64 {
+                    return Err(AgentError::ImageSize { shape: space.shape });
+                }
+                Ok(ObsLayout::Image {
+                    height: d0 as i64,
+                    width: d1 as i64,
+                    channels: d2 as i64,
+                })
+            }
+        },
+    }
+}
+
+impl Agent for Dreamer {
+    fn act(&mut self, mode: ActMode, obs: &[Observation], is_first: &[bool]) -> Vec<Action> {
+        self.act_step(mode, obs, is_first)
+    }
+
+    fn train(&mut self, batch: &SequenceBatch) -> Vec<(String, f64)> {
+        self.train_step(batch)
+    }
+
+    fn save(&self, dir: &Path) -> anyhow::Result<()> {
+        Ok(self.save_to(dir)?)
+    }
+
+    fn load(&mut self, dir: &Path) -> anyhow::Result<()> {
+        Ok(self.load_from(dir)?)
+    }
+}

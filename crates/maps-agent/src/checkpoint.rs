@@ -1,0 +1,219 @@
+//! Checkpoint files: named tensors in safetensors, written atomically, read back with every
+//! name and shape checked; loading a subset of components into a fresh agent (spec §6).
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+
+use tch::Tensor;
+
+/// Errors reading or writing checkpoints.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    #[error("cannot {action} {path}: {source}")]
+    Io {
+        action: &'static str,
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error(
+        "cannot {action} {path}: {source}\nhint: is this a maps agent checkpoint (safetensors)?"
+    )]
+    Format {
+        action: &'static str,
+        path: PathBuf,
+        source: tch::TchError,
+    },
+    #[error("{path} has no tensor {name}\nhint: the checkpoint was written by an agent with another architecture or version; compare the configs")]
+    Missing { path: PathBuf, name: String },
+    #[error("tensor {name} in {path} has shape {found:?}, but this agent's has shape {expected:?}\nhint: the source run used another architecture; its config must match (agent.rssm, agent.encoder, ...)")]
+    Shape {
+        path: PathBuf,
+        name: String,
+        expected: Vec<i64>,
+        found: Vec<i64>,
+    },
+    #[error("{path} has tensor {name} that this agent does not know\nhint: the checkpoint was written by an agent with another architecture or version")]
+    Unexpected { path: PathBuf, name: String },
+    #[error("no parameter of this agent starts with {prefix:?}\nhint: component prefixes look like \"world_model.rssm.gru.\" or \"actor.\"")]
+    UnknownPrefix { prefix: String },
+}
+
+/// Writes `tensors` to `path` through a temporary file in the same directory and a rename, so
+/// that `path` is either the old file or the complete new one.
+pub fn write_atomic(path: &Path, tensors: &[(String, Tensor)]) -> Result<(), CheckpointError> {
+    let tmp = path.with_extension("safetensors.tmp");
+    // safetensors wants contiguous CPU tensors.
+    let cpu: Vec<(String, Tensor)> = tensors
+        .iter()
+        .map(|(n, t)| {
+            (
+                n.clone(),
+                t.detach().to_device(tch::Device::Cpu).contiguous(),
+            )
+        })
+        .collect();
+    Tensor::write_safetensors(&cpu, &tmp).map_err(|source| CheckpointError::Format {
+        action: "write",
+        path: tmp.clone(),
+        source,
+    })?;
+    let file = std::fs::File::open(&tmp).map_err(|source| CheckpointError::Io {
+        action: "open",
+        path: tmp.clone(),
+        source,
+    })?;
+    file.sync_all().map_err(|source| CheckpointError::Io {
+        action: "sync",
+        path: tmp.clone(),
+        source,
+    })?;
+    std::fs::rename(&tmp, path).map_err(|source| CheckpointError::Io {
+        action: "rename into",
+        path: path.to_owned(),
+        source,
+    })
+}
+
+/// Reads every tensor of a safetensors file.
+pub fn read(path: &Path) -> Result<BTreeMap<String, Tensor>, CheckpointError> {
+    if !path.exists() {
+        return Err(CheckpointError::Io {
+            action: "read",
+            path: path.to_owned(),
+            source: std::io::Error::new(std::io::ErrorKind::NotFound, "no such file"),
+        });
+    }
+    let tensors = Tensor::read_safetensors(path).map_err(|source| CheckpointError::Format {
+        action: "read",
+        path: path.to_owned(),
+        source,
+    })?;
+    Ok(tensors.into_iter().collect())
+}
+
+/// Copies `source[prefix + name]` into every `targets[name]`, after checking all of them: a
+/// missing tensor or a shape mismatch fails before anything is changed.
+pub fn copy_checked(
+    path: &Path,
+    source: &BTreeMap<String, Tensor>,
+    prefix: &str,
+    targets: &[(String, Tensor)],
+) -> Result<(), CheckpointError> {
+    for (name, t) in targets {
+        let key = format!("{prefix}{name}");
+        let src = source.get(&key).ok_or_else(|| CheckpointError::Missing {
+            path: path.to_owned(),
+            name: key.clone(),
+        })?;
+        if src.size() != t.size() {
+            return Err(CheckpointError::Shape {
+                path: path.to_owned(),
+                name: key,
+                expected: t.size(),
+                found: src.size(),
+            });
+        }
+    }
+    tch::no_grad(|| {
+        for (name, t) in targets {
+            let src = &source[&format!("{prefix}{name}")];
+            t.shallow_clone()
+                .copy_(&src.to_device(t.device()).to_kind(t.kind()));
+        }
+    });
+    Ok(())
+}
+
+/// What [`load_components`] did.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct LoadReport {
+    /// Parameters taken from the source checkpoint.
+    pub loaded: Vec<String>,
+    /// Parameters left at their fresh initialisation.
+    pub fresh: Vec<String>,
+}
+
+/// Loads the parameters (`param.<name>` in the file) whose names start with one of `prefixes`
+/// into `vars`, and leaves the others fresh. Fails with the tensor's name when a selected
+/// parameter is missing or mis-shaped in the source, or when a prefix selects nothing.
+pub fn load_components(
+    path: &Path,
+    vars: &HashMap<String, Tensor>,
+    prefixes: &[&str],
+) -> Result<LoadReport, CheckpointError> {
+    let source = read(path)?;
+    for prefix in prefixes {
+        if !vars.keys().any(|n| n.starts_with(prefix)) {
+            return Err(CheckpointError::UnknownPrefix {
+                prefix: prefix.to_string(),
+            });
+        }
+    }
+    let mut names: Vec<&String> = vars.keys().collect();
+    names.sort();
+    let mut report = LoadReport::default();
+    let mut targets = vec![];
+    for name in names {
+        if prefixes.iter().any(|p| name.starts_with(p)) {
+            targets.push((name.clone(), vars[name].shallow_clone()));
+            report.loaded.push(name.clone());
+        } else {
+            report.fresh.push(name.clone());
+        }
+    }
+    copy_checked(path, &source, "param.", &targets)?;
+    Ok(report)
+}
+
+/// The components of spec §6 and the parameter prefixes each one covers.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Component {
+    /// Ŝ: encoder and posterior layers.
+    Representation,
+    /// P̂: img_in layer, GRU and prior layers.
+    Transition,
+    /// R̂: the reward head.
+    Reward,
+    Decoder,
+    Discount,
+    Actor,
+    /// The critic and its slow copy.
+    Critic,
+    /// Ŝ + P̂ + R̂ + decoder + discount head (the thesis code's "load wm").
+    WorldModel,
+}
+
+impl Component {
+    /// Parameter-name prefixes of this component.
+    pub fn prefixes(self) -> &'static [&'static str] {
+        match self {
+            Component::Representation => &["world_model.encoder.", "world_model.rssm.posterior."],
+            Component::Transition => &[
+                "world_model.rssm.img_in.",
+                "world_model.rssm.gru.",
+                "world_model.rssm.prior.",
+            ],
+            Component::Reward => &["world_model.reward."],
+            Component::Decoder => &["world_model.decoder."],
+            Component::Discount => &["world_model.discount."],
+            Component::Actor => &["actor."],
+            Component::Critic => &["critic.", "slow_critic."],
+            Component::WorldModel => &["world_model."],
+        }
+    }
+
+    /// Parses the names used in configs and on the command line (`representation` or `S`, …).
+    pub fn parse(name: &str) -> Option<Self> {
+        Some(match name.to_ascii_lowercase().as_str() {
+            "representation" | "s" => Component::Representation,
+            "transition" | "p" => Component::Transition,
+            "reward" | "r" => Component::Reward,
+            "decoder" => Component::Decoder,
+            "discount" => Component::Discount,
+            "actor" => Component::Actor,
+            "critic" => Component::Critic,
+            "world_model" | "world-model" | "wm" => Component::WorldModel,
+            _ => return None,
+        })
+    }
+}
