@@ -1,7 +1,7 @@
 //! Augmented task ids: `base+aug1+aug2…`, accepted wherever a task id is (every training
 //! command resolves task ids through [`make_task`]).
 
-use maps_env::doorkey::{DoorKey, DoorKeyConfig, GridObs};
+use maps_env::registry::{self, RegistryError};
 use maps_env::Env;
 
 use crate::augmentation::Augmentation;
@@ -13,11 +13,8 @@ use crate::wrapper::AugmentedEnv;
 /// Why a task id could not be made.
 #[derive(Debug, thiserror::Error)]
 pub enum TaskError {
-    #[error("unknown base environment `{id}`{}\nhint: known ids: microgrid, macrogrid", .suggestion.map(|s| format!("; did you mean `{s}`?")).unwrap_or_default())]
-    UnknownBase {
-        id: String,
-        suggestion: Option<&'static str>,
-    },
+    #[error(transparent)]
+    Base(#[from] RegistryError),
     #[error("in task `{task}`: {error}")]
     Augment { task: String, error: AugmentError },
 }
@@ -59,7 +56,7 @@ pub fn make_task_with(
     };
     let parsed = TaskId::parse(id).map_err(wrap)?;
     params.validate().map_err(wrap)?;
-    let base = make_base(&parsed.base, seed)?;
+    let base = registry::make(&parsed.base, seed)?;
     if parsed.augs.is_empty() {
         return Ok(base);
     }
@@ -71,20 +68,4 @@ pub fn make_task_with(
     Ok(Box::new(
         AugmentedEnv::new(base, id.to_string(), chain, seed).map_err(wrap)?,
     ))
-}
-
-/// The base environment. TEMPORARY until `maps_env::registry` is committed: MicroGrid and
-/// MacroGrid built directly.
-fn make_base(id: &str, seed: u64) -> Result<Box<dyn Env>, TaskError> {
-    let cfg = match id {
-        "microgrid" => DoorKeyConfig::new(5, GridObs::Symbolic),
-        "macrogrid" => DoorKeyConfig::new(8, GridObs::Rgb),
-        _ => {
-            return Err(TaskError::UnknownBase {
-                id: id.to_string(),
-                suggestion: maps_env::suggest::closest(id, ["microgrid", "macrogrid"]),
-            })
-        }
-    };
-    Ok(Box::new(DoorKey::new(cfg, seed).with_id(id)))
 }
