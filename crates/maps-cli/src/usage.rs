@@ -1,0 +1,48 @@
+//! Error reporting and exit codes.
+
+use std::fmt;
+use std::process::ExitCode;
+
+/// A mistake in how the program was called (bad id, flag value, config key): exit code 2.
+/// The message is one line; the hint says how to fix it.
+#[derive(Debug)]
+pub struct UsageError {
+    pub message: String,
+    pub hint: String,
+}
+
+impl UsageError {
+    pub fn new(message: impl Into<String>, hint: impl Into<String>) -> Self {
+        UsageError { message: message.into(), hint: hint.into() }
+    }
+
+    /// Builds a usage error from a library error whose text is `message\nhint: hint`.
+    pub fn from_error(err: &dyn std::error::Error) -> Self {
+        let text = err.to_string();
+        match text.split_once("\nhint: ") {
+            Some((message, hint)) => UsageError::new(message, hint),
+            None => UsageError::new(text, "see `maps --help`"),
+        }
+    }
+}
+
+impl fmt::Display for UsageError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{} (hint: {})", self.message, self.hint)
+    }
+}
+
+impl std::error::Error for UsageError {}
+
+/// Prints the error chain to stderr and picks the exit code: 2 for usage errors, 1 otherwise.
+pub fn report(err: &anyhow::Error) -> ExitCode {
+    if let Some(usage) = err.downcast_ref::<UsageError>() {
+        eprintln!("error: {usage}");
+        return ExitCode::from(2);
+    }
+    eprintln!("error: {err}");
+    for cause in err.chain().skip(1) {
+        eprintln!("  caused by: {cause}");
+    }
+    ExitCode::from(1)
+}
