@@ -18,3 +18,7 @@ seed_base=${MAPS_LIVE_SEED:-$(( (RANDOM << 15 | RANDOM) ))}
 echo "live minigrid comparison, seed base $seed_base" >&2
 python3 python/minigrid_dump.py --out "$live/minigrid.jsonl" --episodes 240 --seed-base "$seed_base" --sizes 5,6,8,16
 MAPS_MINIGRID_LIVE="$live/minigrid.jsonl" cargo test -q -p maps-env --test differential -- --nocapture
+
+# The CLI's rollout against Python minigrid on fresh random seeds, actions and observation modes.
+cargo build -q -p maps-cli
+python3 python/compare_rollout.py --maps target/debug/maps --cases 60 --seed-base "$seed_base"
