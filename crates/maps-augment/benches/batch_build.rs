@@ -2,7 +2,7 @@
 //! in sequences per second, for the whole P+D+S set and for each augmentation alone.
 //!
 //! Run: `cargo bench -p maps-augment --bench batch_build`. `MAPS_BENCH_BATCHES=N` changes the
-//! number of timed batches (default 20).
+//! number of timed batches (default 20), `MAPS_BENCH_THREADS=N` the builder's threads (1).
 
 use std::time::Instant;
 
@@ -67,6 +67,10 @@ fn main() {
 
     let info = TaskInfo::of_env(&env);
     let params = AugmentParams::default();
+    let threads: usize = std::env::var("MAPS_BENCH_THREADS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1);
     let run = |spec: &str| {
         let set = AugmentationSet::parse(spec, &info, &params).expect("set");
         let set = if spec == "none" {
@@ -74,7 +78,7 @@ fn main() {
         } else {
             set.with_identity_weight(if spec.contains('+') { 1.0 } else { 0.0 })
         };
-        let mut b = MapsBatchBuilder::new(vec![info.clone()], vec![set], 3);
+        let mut b = MapsBatchBuilder::new(vec![info.clone()], vec![set], 3).with_threads(threads);
         b.build(&replay, 50, 50).expect("warm-up");
         let t = Instant::now();
         for _ in 0..batches {
@@ -87,7 +91,7 @@ fn main() {
             50.0 / per
         );
     };
-    println!("batch 50 x 50 steps of 64x64x3, {batches} batches each:");
+    println!("batch 50 x 50 steps of 64x64x3, {batches} batches each, {threads} thread(s):");
     run("none");
     run("P+D+S");
     for id in AugId::ALL {

@@ -3,6 +3,7 @@
 
 use std::collections::BTreeMap;
 
+use maps_replay::rng::derive_seed;
 use maps_replay::{Replay, Rng, Sequence, SequenceBatch};
 
 use crate::augmentation::TaskInfo;
@@ -38,43 +39,61 @@ impl AugmentCounts {
 
 /// Builds MAPS training batches from a replay of one or more tasks.
 ///
-/// Batch `k` uses the generator `Rng::derive(seed, "maps-batch", k)`, so a run's batches are
-/// the same given the seed and the replay's contents.
+/// Sequence `b` of batch `k` draws everything (task, window, augmentation, its seed) from
+/// `Rng::derive(derive_seed(seed, "maps-batch", k), "sequence", b)`, so a run's batches are the
+/// same given the seed and the replay's contents, however many threads build them.
 #[derive(Debug)]
 pub struct MapsBatchBuilder {
     tasks: Vec<TaskInfo>,
     sets: Vec<AugmentationSet>,
     seed: u64,
     built: u64,
-    seq: Sequence,
+    threads: usize,
+    workers: Vec<Worker>,
+}
+
+/// One thread's buffers.
+#[derive(Debug, Default)]
+struct Worker {
+    seq: Option<Sequence>,
     ws: SequenceWorkspace,
+}
+
+/// One thread's share of the batch arrays.
+struct Slots<'a> {
+    first: usize,
+    obs: &'a mut [u8],
+    action: &'a mut [u32],
+    reward: &'a mut [f32],
+    is_first: &'a mut [bool],
+    is_last: &'a mut [bool],
+    is_terminal: &'a mut [bool],
+    task: &'a mut [u16],
 }
 
 impl MapsBatchBuilder {
     /// A builder for the replay's tasks (`tasks[i]` describes replay task `i`) with one
     /// augmentation set per task (sets differ when tasks differ: MicroGrid and MacroGrid fit
-    /// different augmentations).
+    /// different augmentations). Builds on one thread until [`Self::with_threads`].
     ///
     /// # Panics
     /// When `tasks` and `sets` differ in length.
     pub fn new(tasks: Vec<TaskInfo>, sets: Vec<AugmentationSet>, seed: u64) -> Self {
         assert_eq!(tasks.len(), sets.len(), "one augmentation set per task");
-        let first = tasks.first().map_or([0; 3], |t| t.obs_shape);
         MapsBatchBuilder {
-            seq: Sequence::zeros(
-                0,
-                tasks
-                    .first()
-                    .map_or(maps_env::ObsKind::Rgb, |t| t.target.kind),
-                first,
-                0,
-            ),
             tasks,
             sets,
             seed,
             built: 0,
-            ws: SequenceWorkspace::default(),
+            threads: 1,
+            workers: Vec::new(),
         }
+    }
+
+    /// Builds each batch on `threads` threads (the result does not depend on it).
+    pub fn with_threads(mut self, threads: usize) -> Self {
+        self.threads = threads.max(1);
+        self
     }
 
     /// Batches built so far.
@@ -93,34 +112,132 @@ impl MapsBatchBuilder {
         batch: usize,
         length: usize,
     ) -> Result<(SequenceBatch, AugmentCounts), AugmentError> {
-        let mut rng = Rng::derive(self.seed, "maps-batch", self.built);
+        let batch_seed = derive_seed(self.seed, "maps-batch", self.built);
         self.built += 1;
         let space = replay.observation_space();
         let mut out = SequenceBatch::empty(space.kind, space.shape, length);
-        out.reserve(batch);
-        let mut counts = AugmentCounts::default();
-        for _ in 0..batch {
-            let task = replay.sample_task(length, &mut rng)?;
-            replay.sample_sequence(task, length, &mut rng, &mut self.seq)?;
-            let set = &self.sets[task as usize];
-            let aug = set.draw(&mut rng);
-            let aug_seed = rng.next_u64();
-            let name = match aug {
-                Some(aug) => {
-                    apply_to_sequence(
-                        aug,
-                        &mut self.seq,
-                        &self.tasks[task as usize],
-                        aug_seed,
-                        &mut self.ws,
-                    )?;
-                    aug.id.name()
+        out.grow(batch);
+        let threads = self.threads.min(batch).max(1);
+        self.workers
+            .resize_with(threads.max(self.workers.len()), Worker::default);
+        let per = batch.div_ceil(threads).max(1);
+        let n = out.obs_len() * length;
+        let mut parts = Vec::with_capacity(threads);
+        {
+            let mut obs = out.obs.chunks_mut(per * n);
+            let mut action = out.action.chunks_mut(per * length);
+            let mut reward = out.reward.chunks_mut(per * length);
+            let mut is_first = out.is_first.chunks_mut(per * length);
+            let mut is_last = out.is_last.chunks_mut(per * length);
+            let mut is_terminal = out.is_terminal.chunks_mut(per * length);
+            let mut task = out.task.chunks_mut(per);
+            for i in 0..threads {
+                match (
+                    obs.next(),
+                    action.next(),
+                    reward.next(),
+                    is_first.next(),
+                    is_last.next(),
+                    is_terminal.next(),
+                    task.next(),
+                ) {
+                    (
+                        Some(obs),
+                        Some(action),
+                        Some(reward),
+                        Some(is_first),
+                        Some(is_last),
+                        Some(is_terminal),
+                        Some(task),
+                    ) => parts.push(Slots {
+                        first: i * per,
+                        obs,
+                        action,
+                        reward,
+                        is_first,
+                        is_last,
+                        is_terminal,
+                        task,
+                    }),
+                    _ => break,
                 }
-                None => IDENTITY,
-            };
-            *counts.counts.entry(name).or_default() += 1;
-            out.push(&self.seq);
+            }
+        }
+        let (tasks, sets) = (&self.tasks, &self.sets);
+        let results: Vec<Result<AugmentCounts, AugmentError>> = if parts.len() == 1 {
+            let slots = parts.pop().expect("one part");
+            vec![fill(
+                replay,
+                tasks,
+                sets,
+                batch_seed,
+                length,
+                slots,
+                &mut self.workers[0],
+            )]
+        } else {
+            std::thread::scope(|s| {
+                let handles: Vec<_> = parts
+                    .into_iter()
+                    .zip(self.workers.iter_mut())
+                    .map(|(slots, worker)| {
+                        s.spawn(move || {
+                            fill(replay, tasks, sets, batch_seed, length, slots, worker)
+                        })
+                    })
+                    .collect();
+                handles
+                    .into_iter()
+                    .map(|h| h.join().expect("a batch-building thread panicked"))
+                    .collect()
+            })
+        };
+        let mut counts = AugmentCounts::default();
+        for r in results {
+            counts.add(&r?);
         }
         Ok((out, counts))
     }
+}
+
+/// Samples, augments and writes the sequences of one share of a batch.
+fn fill(
+    replay: &Replay,
+    tasks: &[TaskInfo],
+    sets: &[AugmentationSet],
+    batch_seed: u64,
+    length: usize,
+    slots: Slots<'_>,
+    worker: &mut Worker,
+) -> Result<AugmentCounts, AugmentError> {
+    let space = replay.observation_space();
+    let seq = worker
+        .seq
+        .get_or_insert_with(|| Sequence::zeros(0, space.kind, space.shape, 0));
+    let n = space.len() * length;
+    let mut counts = AugmentCounts::default();
+    for (j, task_slot) in slots.task.iter_mut().enumerate() {
+        let mut rng = Rng::derive(batch_seed, "sequence", (slots.first + j) as u64);
+        let task = replay.sample_task(length, &mut rng)?;
+        replay.sample_sequence(task, length, &mut rng, seq)?;
+        let aug = sets[task as usize].draw(&mut rng);
+        let aug_seed = rng.next_u64();
+        let name = match aug {
+            Some(aug) => {
+                apply_to_sequence(aug, seq, &tasks[task as usize], aug_seed, &mut worker.ws)?;
+                aug.id.name()
+            }
+            None => IDENTITY,
+        };
+        *counts.counts.entry(name).or_default() += 1;
+        let r = j * length..(j + 1) * length;
+        slots.obs[j * n..(j + 1) * n].copy_from_slice(&seq.obs);
+        slots.action[r.clone()].copy_from_slice(&seq.action);
+        slots.reward[r.clone()].copy_from_slice(&seq.reward);
+        slots.is_first[r.clone()].copy_from_slice(&seq.is_first);
+        slots.is_last[r.clone()].copy_from_slice(&seq.is_last);
+        slots.is_terminal[r].copy_from_slice(&seq.is_terminal);
+        *task_slot = task;
+    }
+    Ok(counts)
 }

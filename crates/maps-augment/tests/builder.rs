@@ -188,6 +188,9 @@ fn batches_are_seeded_counted_and_per_task() {
         (16, 20, 16 * 20 * 64 * 64 * 3)
     );
     assert_eq!(ca.counts.values().sum::<usize>(), 16);
+    // Threads change nothing.
+    let (bt, ct) = make(5).with_threads(3).build(&replay, 16, 20).unwrap();
+    assert_eq!((&bt, &ct), (&ba, &ca));
     // The next batch differs; another seed differs.
     assert_ne!(a.build(&replay, 16, 20).unwrap().0, ba);
     assert_ne!(make(6).build(&replay, 16, 20).unwrap().0, ba);
