@@ -188,6 +188,19 @@ impl Dreamer {
     /// as DreamerV2 does).
     pub fn train_step(&mut self, batch: &SequenceBatch) -> Vec<(String, f64)> {
         tch::manual_seed(derive_seed(self.seed, PURPOSE_TRAIN, self.updates));
+        let (mut metrics, start, start_terminal) = self.update_world_model(batch);
+        metrics.extend(self.update_behavior(&start, &start_terminal));
+        self.updates += 1;
+        metrics
+    }
+
+    /// The world-model half of [`Self::train_step`]: one optimizer step on the model loss.
+    /// Returns its metrics and the imagination start states (every posterior state but the
+    /// last step's, which could be terminal) with their `is_terminal` flags.
+    pub fn update_world_model(
+        &mut self,
+        batch: &SequenceBatch,
+    ) -> (Vec<(String, f64)>, State, Tensor) {
         let data = WorldModelBatch::from_batch(batch, self.actions, self.device);
         let (b, t) = (batch.batch as i64, batch.length as i64);
         let sizes = self.world_model.rssm.sizes;
@@ -195,9 +208,7 @@ impl Dreamer {
         self.model_opt.zero_grad();
         let out = self.world_model.loss(&data, &uniform, &self.loss_config);
         out.loss.backward();
-        let model_stats = self.model_opt.step();
-
-        // Start states: every posterior state but the last step's (it could be terminal).
+        let stats = self.model_opt.step();
         let n = b * (t - 1);
         let start = State {
             stoch: out
@@ -216,14 +227,35 @@ impl Dreamer {
                 .detach(),
         };
         let start_terminal = data.is_terminal.narrow(1, 0, t - 1).reshape([n]);
+        let scalar = |t: &Tensor| t.double_value(&[]);
+        let metrics = vec![
+            ("model_loss".into(), scalar(&out.loss)),
+            ("kl_loss".into(), scalar(&out.kl_loss)),
+            ("model_kl".into(), scalar(&out.kl_value)),
+            ("image_loss".into(), scalar(&out.image_loss)),
+            ("reward_loss".into(), scalar(&out.reward_loss)),
+            ("discount_loss".into(), scalar(&out.discount_loss)),
+            ("model_grad_norm".into(), stats.grad_norm),
+        ];
+        (metrics, start, start_terminal)
+    }
+
+    /// The behaviour half of [`Self::train_step`]: imagination from `start` `[N]` with the
+    /// world model frozen, one actor and one critic step, the slow-critic schedule.
+    pub fn update_behavior(
+        &mut self,
+        start: &State,
+        start_terminal: &Tensor,
+    ) -> Vec<(String, f64)> {
+        let n = start.deter.size()[0];
         let horizon = self.config.behavior.horizon as i64;
-        let noise = ImagNoise::rand(horizon, n, sizes.stoch, self.device);
+        let noise = ImagNoise::rand(horizon, n, self.world_model.rssm.sizes.stoch, self.device);
         self.actor_opt.zero_grad();
         self.critic_opt.zero_grad();
         let beh = self.actor_critic.losses(
             &self.world_model,
-            &start,
-            &start_terminal,
+            start,
+            start_terminal,
             &noise,
             &self.config.behavior,
         );
@@ -233,17 +265,8 @@ impl Dreamer {
         let critic_stats = self.critic_opt.step();
         self.actor_critic
             .after_critic_step(self.config.behavior.slow_critic_update);
-        self.updates += 1;
-
         let scalar = |t: &Tensor| t.double_value(&[]);
         vec![
-            ("model_loss".into(), scalar(&out.loss)),
-            ("kl_loss".into(), scalar(&out.kl_loss)),
-            ("model_kl".into(), scalar(&out.kl_value)),
-            ("image_loss".into(), scalar(&out.image_loss)),
-            ("reward_loss".into(), scalar(&out.reward_loss)),
-            ("discount_loss".into(), scalar(&out.discount_loss)),
-            ("model_grad_norm".into(), model_stats.grad_norm),
             ("actor_loss".into(), scalar(&beh.actor_loss)),
             ("critic_loss".into(), scalar(&beh.critic_loss)),
             ("actor_grad_norm".into(), actor_stats.grad_norm),

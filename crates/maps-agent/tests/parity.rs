@@ -142,6 +142,10 @@ fn rel_err(a: &Tensor, b: &Tensor) -> f64 {
 }
 
 fn run_case(case: &Case) {
+    run_case_with(case, Compute::F32, TOL);
+}
+
+fn run_case_with(case: &Case, compute: Compute, tol: f64) {
     let path = fixture_dir().join(format!("{}.safetensors", case.name));
     let fixture: BTreeMap<String, Tensor> = Tensor::read_safetensors(&path)
         .unwrap_or_else(|e| {
@@ -161,9 +165,9 @@ fn run_case(case: &Case) {
     let (wm_cfg, loss_cfg, beh_cfg, heads) = configs(case);
 
     let vs = VarStore::new(Device::Cpu);
-    let wm = WorldModel::new(&(vs.root() / "world_model"), &wm_cfg, Compute::F32);
+    let wm = WorldModel::new(&(vs.root() / "world_model"), &wm_cfg, compute);
     let feat = wm.rssm.sizes.feat();
-    let ac = ActorCritic::new(&vs.root(), feat, 4, &heads, Compute::F32);
+    let ac = ActorCritic::new(&vs.root(), feat, 4, &heads, compute);
 
     // Every parameter of ours is in the fixture with the same shape, and vice versa.
     let vars = vs.variables();
@@ -311,13 +315,17 @@ fn run_case(case: &Case) {
         .cloned()
         .fold((String::new(), 0.0), |a, b| if b.1 > a.1 { b } else { a });
     eprintln!(
-        "{}: {} values compared, worst relative error {:.2e} ({})",
+        "{} ({:?}): {} values compared, worst relative error {:.2e} ({})",
         case.name,
+        compute,
         report.len(),
         worst.1,
         worst.0
     );
-    let bad: Vec<_> = report.iter().filter(|(_, e)| e.is_nan() || *e > TOL).collect();
+    let bad: Vec<_> = report
+        .iter()
+        .filter(|(_, e)| e.is_nan() || *e > tol)
+        .collect();
     assert!(
         bad.is_empty(),
         "{}: relative errors above {TOL}: {bad:?}",
@@ -338,4 +346,12 @@ fn mlp_world_model_and_tf_behavior_match_pytorch() {
 #[test]
 fn conv_world_model_and_release_behavior_match_pytorch() {
     run_case(&cases()[2]);
+}
+
+/// bf16 products (f32 weights and reductions) stay within bf16 rounding of the f32 reference:
+/// losses and gradients within 1e-1 of the largest value of each tensor (observed: 4.7e-2 worst,
+/// on a small bias gradient; the losses agree to about 1e-3).
+#[test]
+fn bf16_products_stay_close_to_the_f32_reference() {
+    run_case_with(&cases()[0], Compute::Bf16, 1e-1);
 }

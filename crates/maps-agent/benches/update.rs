@@ -1,0 +1,205 @@
+//! Times one DreamerV2 update at the thesis' sizes: the world-model update, the imagination
+//! and actor-critic update, and the full training update.
+//!
+//! `cargo bench -p maps-agent --bench update` runs every case and prints a table;
+//! `-- --case microgrid --precision bf16 --iters 5 --json` runs one case and prints one JSON
+//! line with its peak RSS (bench/agent_bench.py calls it that way to compare with PyTorch).
+
+use std::time::Instant;
+
+use maps_agent::agent::Dreamer;
+use maps_env::{ActionSpace, ObsKind, ObservationSpace};
+use maps_replay::SequenceBatch;
+
+struct Case {
+    name: &'static str,
+    preset: &'static str,
+    batch: usize,
+    length: usize,
+    obs: ObservationSpace,
+    actions: usize,
+}
+
+/// The cases of bench/README.md; bench/agent_bench.py mirrors them.
+fn cases() -> Vec<Case> {
+    let symbolic = ObservationSpace {
+        kind: ObsKind::Symbolic,
+        shape: [7, 7, 3],
+        high: 255,
+    };
+    let rgb = ObservationSpace {
+        kind: ObsKind::Rgb,
+        shape: [64, 64, 3],
+        high: 255,
+    };
+    vec![
+        // Thesis Table C.2 MicroGrid: RSSM 600/600/32×32, FC encoder 1×50, decoder 1×100, heads 1×100.
+        Case {
+            name: "microgrid",
+            preset: "microgrid",
+            batch: 50,
+            length: 50,
+            obs: symbolic,
+            actions: 7,
+        },
+        // The release code's MiniGrid sizes: RSSM 200/200/8×8, a single Linear decoder.
+        Case {
+            name: "release",
+            preset: "microgrid-release",
+            batch: 25,
+            length: 50,
+            obs: symbolic,
+            actions: 7,
+        },
+        // MacroGrid's Atari-sized network (conv 48, heads 4×400) at a reduced batch of 16×50.
+        Case {
+            name: "macrogrid",
+            preset: "macrogrid",
+            batch: 16,
+            length: 50,
+            obs: rgb,
+            actions: 7,
+        },
+    ]
+}
+
+fn batch(case: &Case, salt: u64) -> SequenceBatch {
+    let mut x = 0x9E37_79B9u64 ^ salt;
+    let mut next = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        x
+    };
+    let (b, t) = (case.batch, case.length);
+    let steps = b * t;
+    let obs_len = case.obs.len();
+    let mut is_first = vec![false; steps];
+    for i in 0..b {
+        is_first[i * t] = true;
+    }
+    SequenceBatch {
+        batch: b,
+        length: t,
+        obs_kind: case.obs.kind,
+        obs_shape: case.obs.shape,
+        obs: (0..steps * obs_len).map(|_| (next() % 256) as u8).collect(),
+        action: (0..steps)
+            .map(|_| (next() % case.actions as u64) as u32)
+            .collect(),
+        reward: (0..steps).map(|_| (next() % 3) as f32 * 0.5).collect(),
+        is_terminal: (0..steps).map(|_| next() % 50 == 0).collect(),
+        is_first,
+        is_last: vec![false; steps],
+        task: vec![0; b],
+    }
+}
+
+/// Peak resident set size of this process in MiB (Linux `VmHWM`).
+fn peak_rss_mib() -> f64 {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<f64>().ok())
+        .map_or(f64::NAN, |kb| kb / 1024.0)
+}
+
+struct Timing {
+    wm_ms: f64,
+    behavior_ms: f64,
+    train_ms: f64,
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    v[v.len() / 2]
+}
+
+fn run(case: &Case, precision: &str, threads: usize, warmup: usize, iters: usize) -> Timing {
+    let sets = vec![
+        "agent.device=\"cpu\"".to_string(),
+        format!("agent.precision=\"{precision}\""),
+        format!("agent.threads={threads}"),
+    ];
+    let config = maps_config::resolve(&[case.preset], &sets)
+        .expect("bench config")
+        .0
+        .agent;
+    let mut agent =
+        Dreamer::new(&config, &case.obs, &ActionSpace { n: case.actions }, 0).expect("agent");
+    let data = batch(case, 0);
+    let time = |f: &mut dyn FnMut()| {
+        for _ in 0..warmup {
+            f();
+        }
+        median(
+            (0..iters)
+                .map(|_| {
+                    let t0 = Instant::now();
+                    f();
+                    t0.elapsed().as_secs_f64() * 1e3
+                })
+                .collect(),
+        )
+    };
+    let (_, start, start_terminal) = agent.update_world_model(&data);
+    let wm_ms = time(&mut || {
+        let _ = agent.update_world_model(&data);
+    });
+    let behavior_ms = time(&mut || {
+        agent.update_behavior(&start, &start_terminal);
+    });
+    let train_ms = time(&mut || {
+        agent.train_step(&data);
+    });
+    Timing {
+        wm_ms,
+        behavior_ms,
+        train_ms,
+    }
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let value = |flag: &str| {
+        args.iter()
+            .position(|a| a == flag)
+            .and_then(|i| args.get(i + 1))
+            .cloned()
+    };
+    let threads: usize = value("--threads").map_or(2, |v| v.parse().expect("--threads N"));
+    let iters: usize = value("--iters").map_or(5, |v| v.parse().expect("--iters N"));
+    let warmup: usize = value("--warmup").map_or(2, |v| v.parse().expect("--warmup N"));
+    let json = args.iter().any(|a| a == "--json");
+    let only = value("--case");
+    let precisions: Vec<String> = match value("--precision") {
+        Some(p) => vec![p],
+        None => vec!["f32".into(), "bf16".into()],
+    };
+    if !json {
+        println!(
+            "{:<10} {:<5} {:>10} {:>12} {:>10}",
+            "case", "prec", "wm ms", "behavior ms", "train ms"
+        );
+    }
+    for case in cases()
+        .iter()
+        .filter(|c| only.as_deref().is_none_or(|o| o == c.name))
+    {
+        for precision in &precisions {
+            let t = run(case, precision, threads, warmup, iters);
+            if json {
+                println!(
+                    "{{\"impl\": \"rust\", \"case\": \"{}\", \"precision\": \"{}\", \"wm_ms\": {:.3}, \"behavior_ms\": {:.3}, \"train_ms\": {:.3}, \"peak_rss_mib\": {:.1}}}",
+                    case.name, precision, t.wm_ms, t.behavior_ms, t.train_ms, peak_rss_mib()
+                );
+            } else {
+                println!(
+                    "{:<10} {:<5} {:>10.1} {:>12.1} {:>10.1}",
+                    case.name, precision, t.wm_ms, t.behavior_ms, t.train_ms
+                );
+            }
+        }
+    }
+}
