@@ -24,6 +24,10 @@ pub enum ExperimentError {
         differences: Vec<Difference>,
     },
 
+    /// A run directory that does not exist.
+    #[error("there is no run directory at {}\nhint: pass the --run-dir of a run that `maps train` wrote", .dir.display())]
+    NoRunDir { dir: PathBuf },
+
     /// A non-empty directory that is not a run directory.
     #[error("{} is not empty and is not a maps run directory (it has no config.toml)\nhint: pass a new or empty directory as --run-dir", .dir.display())]
     NotARunDir { dir: PathBuf },
@@ -89,6 +93,7 @@ impl ExperimentError {
         matches!(
             self,
             ExperimentError::ConfigChanged { .. }
+                | ExperimentError::NoRunDir { .. }
                 | ExperimentError::NotARunDir { .. }
                 | ExperimentError::NoCheckpoint { .. }
                 | ExperimentError::MakeEnv { .. }

@@ -136,11 +136,7 @@ impl RunDir {
             return Err(if root.exists() {
                 ExperimentError::NotARunDir { dir }
             } else {
-                ExperimentError::Io {
-                    action: "cannot open run directory",
-                    path: dir,
-                    source: std::io::Error::from(std::io::ErrorKind::NotFound),
-                }
+                ExperimentError::NoRunDir { dir }
             });
         }
         let text = fs::read_to_string(&path).map_err(io_err("cannot read", &path))?;

@@ -269,7 +269,9 @@ pub fn train(
         // Evaluate the greedy policy at step 0 and every `eval_every` steps.
         if state.should_eval.fire(state.step) {
             report(&state, Phase::Eval, &mut meter, true);
+            let started = Instant::now();
             run_eval(config, agent, eval_env.as_mut(), &mut state, &mut rec)?;
+            meter.exclude(started.elapsed());
         }
 
         // Act: uniformly random during the prefill, then the agent's sampled policy.
@@ -579,6 +581,14 @@ impl Meter {
         } else {
             (0.0, 0.0)
         })
+    }
+
+    /// Leaves `pause` (an evaluation) out of the rates.
+    fn exclude(&mut self, pause: Duration) {
+        for sample in self.window.iter_mut() {
+            sample.0 += pause;
+        }
+        self.log_mark.0 += pause;
     }
 
     /// Rates since the previous call.

@@ -1,0 +1,83 @@
+//! `maps eval`: greedy evaluation episodes of a run's last checkpoint.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Args;
+use maps_experiment::checkpoint::{agent_dir, find};
+use maps_experiment::eval::EvalEpisode;
+use maps_experiment::{evaluate, ExperimentError, ReturnStats, RunDir};
+use maps_replay::rng::derive_seed;
+use serde_json::json;
+
+use crate::train::{build_agent, experiment_error, make_env, spaces};
+
+#[derive(Args)]
+pub struct EvalArgs {
+    /// The run directory to evaluate (its last checkpoint), e.g. `--run-dir runs/microgrid`.
+    #[arg(long)]
+    run_dir: PathBuf,
+    /// Number of episodes, e.g. `--episodes 100`.
+    #[arg(long, default_value_t = 10)]
+    episodes: u64,
+    /// Seed of the episodes' layouts (default: the run's seed). The episodes are drawn from a
+    /// stream apart from the training and in-training evaluation episodes.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Print JSON (the statistics and every episode) instead of one line of text.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Runs `maps eval …`.
+pub fn run(args: EvalArgs) -> anyhow::Result<()> {
+    let (config, _) = RunDir::read_config(&args.run_dir).map_err(experiment_error)?;
+    let checkpoint = find(&args.run_dir)
+        .map_err(experiment_error)?
+        .ok_or_else(|| {
+            experiment_error(ExperimentError::NoCheckpoint {
+                dir: args.run_dir.clone(),
+            })
+        })?;
+    let (obs_space, action_space) = spaces(&config)?;
+    let (mut agent, device) = build_agent(&config, obs_space, action_space)?;
+    let dir = agent_dir(&checkpoint);
+    agent
+        .load(&dir)
+        .with_context(|| format!("cannot load the agent from {}", dir.display()))?;
+
+    let seed = args.seed.unwrap_or(config.seed);
+    let mut env = make_env(&config.env.task, derive_seed(seed, "make-cli-eval-env", 0))?;
+    eprintln!(
+        "evaluating {} on {} for {} episodes (device {device})",
+        args.run_dir.display(),
+        config.env.task,
+        args.episodes
+    );
+    let episodes = evaluate(
+        agent.as_mut(),
+        env.as_mut(),
+        args.episodes,
+        seed,
+        "cli-eval",
+        0,
+    )
+    .map_err(experiment_error)?;
+    let stats = ReturnStats::of(&episodes).context("no episodes were run (--episodes 0)")?;
+    if args.json {
+        let list: Vec<_> = episodes
+            .iter()
+            .map(|e: &EvalEpisode| json!({ "return": e.ret, "length": e.length }))
+            .collect();
+        println!(
+            "{}",
+            json!({ "task": config.env.task, "stats": stats, "episodes": list })
+        );
+    } else {
+        println!(
+            "return {:.4} ± {:.4} (95% CI), std {:.4}, min {:.4}, max {:.4}, mean length {:.1}, {} episodes",
+            stats.mean, stats.ci95, stats.std, stats.min, stats.max, stats.mean_length, stats.episodes
+        );
+    }
+    Ok(())
+}
