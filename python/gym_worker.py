@@ -14,6 +14,10 @@ Two pipelines:
   screen; the Rust side does the area resize (cheaper there than in numpy).
 * "generic": any other env with a Discrete action space and uint8 image observations
   ([H, W], [H, W, 1] or [H, W, 3]); frames are passed through unchanged.
+
+Frames reach the caller either after each reply header on the pipe, or, when the caller asks
+for it, in a shared-memory file of two frame slots that both sides map (no copy through the
+kernel; the reply then carries only the header).
 """
 
 import difflib
@@ -86,6 +90,67 @@ class Channel:
     def write_json(self, status, value):
         body = json.dumps(value).encode()
         self.write(struct.pack("<BI", status, len(body)), body)
+
+
+class PipeFrames:
+    """Frames travel in the reply, after its header."""
+
+    name = "pipe"
+
+    def reply(self, channel, header, frame):
+        channel.write(header, frame)
+
+    def reply_with_reset(self, channel, header, final, reset):
+        """`final` was returned by `hold` before the reset."""
+        channel.write(header, final, reset)
+
+    def hold(self, frame):
+        # The reset reuses the frame's buffer, so keep a copy.
+        return bytes(memoryview(frame).cast("B"))
+
+
+class SharedFrames:
+    """Frames stay in a file both sides map (two slots); replies carry only the header.
+
+    The caller created nothing yet: this side creates the file at the path it was given and
+    sizes it; the caller maps it after the handshake and unlinks it. Slot 0 holds the frame of
+    every reply; after an auto-reset, slot 1 holds the finished episode's last frame.
+    """
+
+    name = "shm"
+
+    def __init__(self, path, shape):
+        import mmap
+
+        import numpy as np
+
+        self.np = np
+        size = int(np.prod(shape))
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o600)
+        try:
+            os.ftruncate(fd, 2 * size)
+            self.map = mmap.mmap(fd, 2 * size)
+        finally:
+            os.close(fd)
+        self.slots = [
+            np.frombuffer(self.map, np.uint8, size, k * size).reshape(shape) for k in (0, 1)
+        ]
+
+    def place(self, frame):
+        if frame is not self.slots[0]:
+            self.np.copyto(self.slots[0], frame.reshape(self.slots[0].shape))
+
+    def reply(self, channel, header, frame):
+        self.place(frame)
+        channel.write(header)
+
+    def reply_with_reset(self, channel, header, final, reset):
+        self.place(reset)
+        channel.write(header)
+
+    def hold(self, frame):
+        self.np.copyto(self.slots[1], frame.reshape(self.slots[1].shape))
+        return None
 
 
 def import_gymnasium():
@@ -216,6 +281,11 @@ class AlePipeline:
         self.buffers[1].fill(0)
         return self.pooled(), self.lives
 
+    def attach(self, out):
+        """Pools into `out` (a shared-memory slot) from now on."""
+        out[...] = self.buffers[0].reshape(out.shape)
+        self.buffers[0] = out.reshape(self.buffers[0].shape)
+
     def step(self, action):
         ale = self.ale
         act = self.action_set[action]
@@ -224,8 +294,10 @@ class AlePipeline:
         terminated = truncated = False
         for t in range(self.frameskip):
             total += ale.act(act, 1.0)
-            terminated = ale.game_over(with_truncation=False)
-            truncated = ale.game_truncated()
+            # One call per frame in the common case; which flag it was only at the end.
+            if ale.game_over():
+                terminated = ale.game_over(with_truncation=False)
+                truncated = ale.game_truncated()
             if self.life_loss_terminal:
                 lives = ale.lives()
                 terminated = terminated or lives < self.lives
@@ -285,6 +357,9 @@ class GenericPipeline:
             self.meanings = None
         self.game = None
 
+    def attach(self, out):
+        """Frames are copied into the slot on reply; nothing to do."""
+
     def frame(self, obs):
         frame = self.np.ascontiguousarray(obs, dtype=self.np.uint8)
         if frame.size != self.frame_shape[0] * self.frame_shape[1] * self.frame_shape[2]:
@@ -328,8 +403,19 @@ def make(request):
     else:
         pipeline = GenericPipeline(gymnasium, env_id, spec)
         n_actions = pipeline.n_actions
+    frames = PipeFrames()
+    if request.get("shm"):
+        shape = tuple(pipeline.frame_shape)
+        try:
+            frames = SharedFrames(request["shm"], shape)
+            pipeline.attach(frames.slots[0])
+        except OSError as e:
+            print(f"gym_worker: shared memory unavailable ({e}); frames go through the pipe",
+                  file=sys.stderr)
+            frames = PipeFrames()
     info = {
         "protocol": PROTOCOL,
+        "transport": frames.name,
         "pipeline": pipeline.name,
         "frame_shape": pipeline.frame_shape,
         "dtype": "uint8",
@@ -338,7 +424,7 @@ def make(request):
         "game": pipeline.game,
         "versions": versions(),
     }
-    return pipeline, info
+    return pipeline, frames, info
 
 
 def error_reply(channel, exc):
@@ -352,6 +438,7 @@ def error_reply(channel, exc):
 
 def serve(channel):
     pipeline = None
+    frames = PipeFrames()
     n_actions = 0
     while True:
         op = channel.read(1)
@@ -372,13 +459,12 @@ def serve(channel):
                     FLAG_TRUNCATED if truncated else 0
                 )
                 if autoreset and (terminated or truncated):
-                    # The final frame must be sent before the reset overwrites its buffer.
-                    final = bytes(memoryview(frame).cast("B"))
+                    final = frames.hold(frame)
                     first, lives = pipeline.reset(None)
                     header = STEP_HEADER.pack(STATUS_OK, reward, flags | FLAG_RESET, lives)
-                    channel.write(header, final, first)
+                    frames.reply_with_reset(channel, header, final, first)
                 else:
-                    channel.write(STEP_HEADER.pack(STATUS_OK, reward, flags, lives), frame)
+                    frames.reply(channel, STEP_HEADER.pack(STATUS_OK, reward, flags, lives), frame)
             elif op == OP_RESET:
                 raw = channel.read(9)
                 if not raw:
@@ -387,11 +473,11 @@ def serve(channel):
                 if pipeline is None:
                     raise BridgeError("protocol", "reset before make")
                 frame, lives = pipeline.reset(seed if has_seed else None)
-                channel.write(RESET_HEADER.pack(STATUS_OK, lives), frame)
+                frames.reply(channel, RESET_HEADER.pack(STATUS_OK, lives), frame)
             elif op == OP_MAKE:
                 (length,) = struct.unpack("<I", channel.read(4))
                 request = json.loads(channel.read(length))
-                pipeline, info = make(request)
+                pipeline, frames, info = make(request)
                 n_actions = info["n_actions"]
                 channel.write_json(STATUS_OK, info)
             elif op == OP_LIST:

@@ -9,6 +9,7 @@ use crate::protocol::{
     PROTOCOL_VERSION, RESET_HEADER_LEN, STEP_HEADER_LEN,
 };
 use crate::resize::{rgb_to_gray, AreaResize};
+use crate::shm::{frame_file_path, SharedFrames};
 use crate::task::TASK_PREFIX;
 use crate::worker::Worker;
 
@@ -18,6 +19,17 @@ enum Phase {
     NotReset,
     Running,
     Done,
+}
+
+/// How frames travel from a worker (docs/gym-bridge.md).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Transport {
+    /// A two-slot file in `/dev/shm` that both processes map: no frame crosses the pipe.
+    /// Falls back to [`Transport::Pipe`] where the worker cannot create it.
+    #[default]
+    SharedMemory,
+    /// Frames follow each reply header on the worker's stdout.
+    Pipe,
 }
 
 /// A Gymnasium environment stepped through a worker process (docs/gym-bridge.md).
@@ -38,8 +50,10 @@ pub struct GymEnv {
     resize: AreaResize,
     /// Convert RGB frames of a generic env to gray before resizing.
     to_gray: bool,
-    /// The wire frame, reused between steps.
+    /// The wire frame, reused between steps (pipe transport).
     frame: Vec<u8>,
+    /// The worker's frame slots (shared-memory transport).
+    shared: Option<SharedFrames>,
     /// Used by the first `reset(None)`: an environment is seeded when it is built.
     build_seed: Option<u64>,
     phase: Phase,
@@ -53,10 +67,17 @@ pub(crate) struct Starting {
     worker: Worker,
     config: AtariConfig,
     seed: u64,
+    /// The frame file the worker was asked to create.
+    shm: Option<std::path::PathBuf>,
 }
 
 impl Starting {
-    pub fn new(task_or_id: &str, config: &AtariConfig, seed: u64) -> Result<Starting, GymError> {
+    pub fn new(
+        task_or_id: &str,
+        config: &AtariConfig,
+        seed: u64,
+        transport: Transport,
+    ) -> Result<Starting, GymError> {
         config.validate()?;
         let id = task_or_id.strip_prefix(TASK_PREFIX).unwrap_or(task_or_id);
         if id.is_empty() {
@@ -65,10 +86,12 @@ impl Starting {
             });
         }
         let mut worker = Worker::spawn(id)?;
+        let shm = (transport == Transport::SharedMemory && cfg!(unix)).then(frame_file_path);
         let request = serde_json::json!({
             "protocol": PROTOCOL_VERSION,
             "id": id,
             "atari": config.to_json(),
+            "shm": shm,
         });
         worker.send(&protocol::json_request(OP_MAKE, &request))?;
         Ok(Starting {
@@ -76,11 +99,22 @@ impl Starting {
             worker,
             config: config.clone(),
             seed,
+            shm,
         })
     }
 
     pub fn finish(mut self) -> Result<GymEnv, GymError> {
-        let handshake: Handshake = self.worker.read_json()?;
+        let handshake = self.worker.read_json::<Handshake>();
+        let handshake = match handshake {
+            Ok(h) => h,
+            Err(e) => {
+                // The worker may have created the file before failing.
+                if let Some(path) = &self.shm {
+                    let _ = std::fs::remove_file(path);
+                }
+                return Err(e);
+            }
+        };
         let [fh, fw, fc] = handshake.frame_shape;
         let problem = if handshake.protocol != PROTOCOL_VERSION {
             Some(format!(
@@ -110,6 +144,22 @@ impl Starting {
         if let Some(detail) = problem {
             return Err(self.worker.protocol(detail));
         }
+        let shared = match (handshake.transport.as_str(), &self.shm) {
+            ("pipe", _) => None,
+            ("shm", Some(path)) => match SharedFrames::open(path, fh * fw * fc) {
+                Ok(s) => Some(s),
+                Err(e) => {
+                    return Err(self
+                        .worker
+                        .protocol(format!("cannot map {}: {e}", path.display())))
+                }
+            },
+            (other, _) => {
+                return Err(self
+                    .worker
+                    .protocol(format!("unexpected transport {other:?}")))
+            }
+        };
         let to_gray = fc == 3 && self.config.grayscale;
         let channels = if to_gray { 1 } else { fc };
         let [h, w] = self.config.size;
@@ -128,7 +178,12 @@ impl Starting {
             resize: AreaResize::new([fh, fw], [h, w], channels),
             space,
             to_gray,
-            frame: vec![0; fh * fw * fc],
+            frame: if shared.is_some() {
+                Vec::new()
+            } else {
+                vec![0; fh * fw * fc]
+            },
+            shared,
             build_seed: Some(self.seed),
             phase: Phase::NotReset,
             lives: -1,
@@ -141,7 +196,26 @@ impl GymEnv {
     /// Starts a worker for `task` (`gym:ALE/SpaceInvaders-v5`; the `gym:` prefix may be
     /// left out) and builds the environment, seeded with `seed`.
     pub fn new(task: &str, config: &AtariConfig, seed: u64) -> Result<GymEnv, GymError> {
-        Starting::new(task, config, seed)?.finish()
+        GymEnv::with_transport(task, config, seed, Transport::default())
+    }
+
+    /// [`GymEnv::new`] with a chosen frame transport (both give the same observations).
+    pub fn with_transport(
+        task: &str,
+        config: &AtariConfig,
+        seed: u64,
+        transport: Transport,
+    ) -> Result<GymEnv, GymError> {
+        Starting::new(task, config, seed, transport)?.finish()
+    }
+
+    /// How this environment's frames travel.
+    pub fn transport(&self) -> Transport {
+        if self.shared.is_some() {
+            Transport::SharedMemory
+        } else {
+            Transport::Pipe
+        }
     }
 
     /// What the worker reported when it built the environment.
@@ -194,7 +268,7 @@ impl GymEnv {
         let mut head = [0u8; RESET_HEADER_LEN];
         self.worker.read_exact(&mut head)?;
         self.lives = i32::from_le_bytes(head);
-        let obs = self.read_obs()?;
+        let obs = self.read_obs(0)?;
         self.phase = Phase::Running;
         Ok(obs)
     }
@@ -232,17 +306,16 @@ impl GymEnv {
         self.worker.read_exact(&mut head)?;
         let head = StepHeader::decode(&head);
         self.lives = head.lives;
+        let reset = head.flags & FLAG_RESET != 0;
+        // Shared memory: the frame is in slot 0, or after a reset the last one in slot 1 and
+        // the new episode's first in slot 0. Pipe: they follow in that order.
         let step = Step {
-            obs: self.read_obs()?,
+            obs: self.read_obs(if reset { 1 } else { 0 })?,
             reward: head.reward,
             terminated: head.flags & FLAG_TERMINATED != 0,
             truncated: head.flags & FLAG_TRUNCATED != 0,
         };
-        let next = if head.flags & FLAG_RESET != 0 {
-            Some(self.read_obs()?)
-        } else {
-            None
-        };
+        let next = if reset { Some(self.read_obs(0)?) } else { None };
         self.phase = match (step.done(), next.is_some()) {
             (false, _) | (true, true) => Phase::Running,
             (true, false) => Phase::Done,
@@ -250,12 +323,19 @@ impl GymEnv {
         Ok((step, next))
     }
 
-    fn read_obs(&mut self) -> Result<Observation, GymError> {
-        self.worker.read_exact(&mut self.frame)?;
+    /// The next frame, from shared-memory `slot` or from the pipe, resized.
+    fn read_obs(&mut self, slot: usize) -> Result<Observation, GymError> {
+        let frame = match &self.shared {
+            Some(shared) => shared.slot(slot),
+            None => {
+                self.worker.read_exact(&mut self.frame)?;
+                &self.frame[..]
+            }
+        };
         let data = if self.to_gray {
-            self.resize.apply(&rgb_to_gray(&self.frame))
+            self.resize.apply(&rgb_to_gray(frame))
         } else {
-            self.resize.apply(&self.frame)
+            self.resize.apply(frame)
         };
         Ok(Observation::new(self.space.kind, self.space.shape, data))
     }

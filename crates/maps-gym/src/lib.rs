@@ -19,13 +19,14 @@ pub mod error;
 pub mod gym_env;
 pub mod protocol;
 pub mod resize;
+mod shm;
 pub mod task;
 pub mod vec_env;
 mod worker;
 
 pub use config::AtariConfig;
 pub use error::GymError;
-pub use gym_env::GymEnv;
+pub use gym_env::{GymEnv, Transport};
 pub use resize::AreaResize;
 pub use task::{gym_id, is_gym_task, make, task_group, TASK_GROUPS, TASK_PREFIX};
 pub use vec_env::{env_seed, VecEnv, VecStep};

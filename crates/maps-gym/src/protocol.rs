@@ -74,6 +74,9 @@ impl StepHeader {
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 pub struct Handshake {
     pub protocol: u32,
+    /// `"shm"` (frames in the shared two-slot file the request named) or `"pipe"`.
+    #[serde(default = "pipe")]
+    pub transport: String,
     /// `"ale"` (DreamerV2 preprocessing in the worker) or `"generic"` (frames as they are).
     pub pipeline: String,
     /// `[height, width, channels]` of every frame on the wire (before the Rust-side resize).
@@ -85,6 +88,10 @@ pub struct Handshake {
     pub game: Option<String>,
     /// Versions of python, gymnasium, ale_py and numpy in the worker, for provenance.
     pub versions: std::collections::BTreeMap<String, String>,
+}
+
+fn pipe() -> String {
+    "pipe".into()
 }
 
 /// A worker's error reply.

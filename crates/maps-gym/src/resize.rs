@@ -14,16 +14,22 @@ pub struct AreaResize {
     channels: usize,
     rows: Taps,
     cols: Taps,
-    /// Horizontal pass results, `[src height, dst width, channels]`, reused between calls.
-    scratch: Vec<u32>,
+    round: RoundDiv,
+    /// Row sums fit u16 (source height ≤ 257).
+    narrow: bool,
+    /// Row pass results, `[dst height, src width, channels]`, reused between calls; the
+    /// one of the two that `narrow` picks is used.
+    scratch16: Vec<u16>,
+    scratch32: Vec<u32>,
 }
 
-/// For each output index, the source indices it covers and their overlaps.
+/// For each output index, the window of source indices it covers and their overlaps: output
+/// `i` reads sources `first[i] .. first[i] + width` with `weight[i·width ..][..width]`, zero
+/// weights padding the windows to one width so that the inner loops have no branches.
 #[derive(Clone, Debug)]
 struct Taps {
-    /// `start[i]..start[i + 1]` indexes `index` and `weight` for output `i`.
-    start: Vec<usize>,
-    index: Vec<usize>,
+    width: usize,
+    first: Vec<usize>,
     weight: Vec<u32>,
 }
 
@@ -31,31 +37,44 @@ impl Taps {
     /// Output `i` of `n_out` covers `[i·n_in, (i+1)·n_in)` in units of `1/n_out` source pixel;
     /// source pixel `j` covers `[j·n_out, (j+1)·n_out)`. Weights sum to `n_in` per output.
     fn new(n_in: usize, n_out: usize) -> Taps {
+        let overlaps: Vec<Vec<(usize, u32)>> = (0..n_out)
+            .map(|i| {
+                let (lo, hi) = (i * n_in, (i + 1) * n_in);
+                (lo / n_out..hi.div_ceil(n_out).min(n_in))
+                    .map(|j| {
+                        (
+                            j,
+                            hi.min((j + 1) * n_out).saturating_sub(lo.max(j * n_out)) as u32,
+                        )
+                    })
+                    .filter(|&(_, w)| w > 0)
+                    .collect()
+            })
+            .collect();
+        let width = overlaps.iter().map(Vec::len).max().unwrap_or(1).min(n_in);
         let mut taps = Taps {
-            start: vec![0],
-            index: Vec::new(),
-            weight: Vec::new(),
+            width,
+            first: Vec::with_capacity(n_out),
+            weight: vec![0; n_out * width],
         };
-        for i in 0..n_out {
-            let (lo, hi) = (i * n_in, (i + 1) * n_in);
-            for j in lo / n_out..hi.div_ceil(n_out).min(n_in) {
-                let overlap = hi.min((j + 1) * n_out).saturating_sub(lo.max(j * n_out));
-                if overlap > 0 {
-                    taps.index.push(j);
-                    taps.weight.push(overlap as u32);
-                }
+        for (i, list) in overlaps.iter().enumerate() {
+            // Near the end the window is moved left so that it stays inside the source.
+            let first = list[0].0.min(n_in - width);
+            taps.first.push(first);
+            for &(j, w) in list {
+                taps.weight[i * width + j - first] = w;
             }
-            taps.start.push(taps.index.len());
         }
         taps
     }
 
-    fn of(&self, i: usize) -> impl Iterator<Item = (usize, u32)> + '_ {
-        let range = self.start[i]..self.start[i + 1];
-        self.index[range.clone()]
-            .iter()
-            .copied()
-            .zip(self.weight[range].iter().copied())
+    /// The window of output `i`: first source index and weights.
+    #[inline]
+    fn of(&self, i: usize) -> (usize, &[u32]) {
+        (
+            self.first[i],
+            &self.weight[i * self.width..(i + 1) * self.width],
+        )
     }
 }
 
@@ -64,7 +83,7 @@ impl AreaResize {
     /// `channels` interleaved channels.
     ///
     /// # Panics
-    /// If a size is zero, or the source is so large (over 16 M pixels) that the exact sums
+    /// If a size is zero, or the source is so large (over 7 M pixels) that the exact sums
     /// could overflow.
     pub fn new(src: [usize; 2], dst: [usize; 2], channels: usize) -> AreaResize {
         assert!(
@@ -72,7 +91,7 @@ impl AreaResize {
             "empty frame size"
         );
         assert!(
-            src[0] * src[1] <= (u32::MAX / 255) as usize,
+            src[0] * src[1] <= (u32::MAX / 600) as usize,
             "source frame {src:?} too large"
         );
         AreaResize {
@@ -81,7 +100,10 @@ impl AreaResize {
             channels,
             rows: Taps::new(src[0], dst[0]),
             cols: Taps::new(src[1], dst[1]),
-            scratch: vec![0; src[0] * dst[1] * channels],
+            round: RoundDiv::new((src[0] * src[1]) as u64),
+            narrow: 255 * src[0] <= u16::MAX as usize,
+            scratch16: vec![0; dst[0] * src[1] * channels],
+            scratch32: vec![0; dst[0] * src[1] * channels],
         }
     }
 
@@ -108,38 +130,161 @@ impl AreaResize {
         if self.src == self.dst {
             return frame.to_vec();
         }
-        let c = self.channels;
-        let (sw, dh, dw) = (self.src[1], self.dst[0], self.dst[1]);
-        for r in 0..self.src[0] {
-            let row = &frame[r * sw * c..(r + 1) * sw * c];
-            let out = &mut self.scratch[r * dw * c..(r + 1) * dw * c];
-            for j in 0..dw {
-                let acc = &mut out[j * c..(j + 1) * c];
-                acc.fill(0);
-                for (k, w) in self.cols.of(j) {
-                    for (a, &p) in acc.iter_mut().zip(&row[k * c..(k + 1) * c]) {
-                        *a += w * p as u32;
-                    }
-                }
-            }
-        }
-        let denominator = (self.src[0] * self.src[1]) as u64;
         let mut result = vec![0u8; self.dst_len()];
-        let mut acc = vec![0u32; dw * c];
-        for i in 0..dh {
-            acc.fill(0);
-            for (r, w) in self.rows.of(i) {
-                let tmp = &self.scratch[r * dw * c..(r + 1) * dw * c];
-                for (a, &t) in acc.iter_mut().zip(tmp) {
-                    *a += w * t;
-                }
-            }
-            for (o, &s) in result[i * dw * c..(i + 1) * dw * c].iter_mut().zip(&acc) {
-                // round(s / d) with halves up, in integers.
-                *o = ((2 * s as u64 + denominator) / (2 * denominator)) as u8;
-            }
+        // Row sums are at most 255 · source height: u16 lanes (twice as many per SIMD
+        // register, and a native multiply) hold them for every Atari screen.
+        if self.narrow {
+            let mut scratch = std::mem::take(&mut self.scratch16);
+            self.row_pass(frame, &mut scratch);
+            self.column_pass(&scratch, &mut result);
+            self.scratch16 = scratch;
+        } else {
+            let mut scratch = std::mem::take(&mut self.scratch32);
+            self.row_pass(frame, &mut scratch);
+            self.column_pass(&scratch, &mut result);
+            self.scratch32 = scratch;
         }
         result
+    }
+
+    /// Rows first: whole source rows scaled by one weight each, which vectorises.
+    fn row_pass<T: Lane>(&self, frame: &[u8], scratch: &mut [T]) {
+        let row = self.src[1] * self.channels;
+        for (i, acc) in scratch.chunks_exact_mut(row).enumerate() {
+            acc.fill(T::default());
+            let (first, weights) = self.rows.of(i);
+            for (t, &w) in weights.iter().enumerate() {
+                let w = T::weight(w);
+                let src = &frame[(first + t) * row..(first + t + 1) * row];
+                for (a, &p) in acc.iter_mut().zip(src) {
+                    *a = a.mul_add(w, p);
+                }
+            }
+        }
+    }
+
+    fn column_pass<T: Lane>(&self, scratch: &[T], result: &mut [u8]) {
+        // Channel count and window width known at compile time unroll the inner loops; these
+        // cover shrinking to 64 or 84 pixels from any Atari screen, gray or RGB.
+        match (self.channels, self.cols.width) {
+            (1, 2) => self.columns::<T, 1, 2>(scratch, result),
+            (1, 3) => self.columns::<T, 1, 3>(scratch, result),
+            (1, 4) => self.columns::<T, 1, 4>(scratch, result),
+            (3, 2) => self.columns::<T, 3, 2>(scratch, result),
+            (3, 3) => self.columns::<T, 3, 3>(scratch, result),
+            (3, 4) => self.columns::<T, 3, 4>(scratch, result),
+            _ => self.columns_any(scratch, result),
+        }
+    }
+
+    /// The column pass for `C` channels and windows of `W` source pixels.
+    fn columns<T: Lane, const C: usize, const W: usize>(&self, scratch: &[T], result: &mut [u8]) {
+        let row = self.src[1] * C;
+        let dw = self.dst[1];
+        for (out, sums) in result
+            .chunks_exact_mut(dw * C)
+            .zip(scratch.chunks_exact(row))
+        {
+            for (j, pixel) in out.chunks_exact_mut(C).enumerate() {
+                let (first, weights) = self.cols.of(j);
+                let weights: &[u32; W] = weights.try_into().expect("window width");
+                let window: &[T] = &sums[first * C..(first + W) * C];
+                let mut acc = [0u32; C];
+                for t in 0..W {
+                    for ch in 0..C {
+                        acc[ch] += weights[t] * window[t * C + ch].widen();
+                    }
+                }
+                for ch in 0..C {
+                    pixel[ch] = self.round.apply(acc[ch]);
+                }
+            }
+        }
+    }
+
+    fn columns_any<T: Lane>(&self, scratch: &[T], result: &mut [u8]) {
+        let c = self.channels;
+        let row = self.src[1] * c;
+        let dw = self.dst[1];
+        let width = self.cols.width;
+        for (out, sums) in result
+            .chunks_exact_mut(dw * c)
+            .zip(scratch.chunks_exact(row))
+        {
+            for (j, pixel) in out.chunks_exact_mut(c).enumerate() {
+                let (first, weights) = self.cols.of(j);
+                let window = &sums[first * c..(first + width) * c];
+                for (ch, o) in pixel.iter_mut().enumerate() {
+                    let s: u32 = (0..width)
+                        .map(|t| weights[t] * window[t * c + ch].widen())
+                        .sum();
+                    *o = self.round.apply(s);
+                }
+            }
+        }
+    }
+}
+
+/// An unsigned accumulator lane of the row pass.
+trait Lane: Copy + Default {
+    fn weight(w: u32) -> Self;
+    fn mul_add(self, w: Self, p: u8) -> Self;
+    fn widen(self) -> u32;
+}
+
+impl Lane for u16 {
+    #[inline]
+    fn weight(w: u32) -> u16 {
+        w as u16
+    }
+    #[inline]
+    fn mul_add(self, w: u16, p: u8) -> u16 {
+        self + w * p as u16
+    }
+    #[inline]
+    fn widen(self) -> u32 {
+        self as u32
+    }
+}
+
+impl Lane for u32 {
+    #[inline]
+    fn weight(w: u32) -> u32 {
+        w
+    }
+    #[inline]
+    fn mul_add(self, w: u32, p: u8) -> u32 {
+        self + w * p as u32
+    }
+    #[inline]
+    fn widen(self) -> u32 {
+        self
+    }
+}
+
+/// `round(s / d)` with halves up, as `floor((2s + d) / 2d)` by one multiplication: for a
+/// 32-bit numerator and divisor, `n / q == (n · (2^64 / q + 1)) >> 64` exactly (Lemire et al.,
+/// "Faster remainder by direct computation", 2019).
+#[derive(Clone, Copy, Debug)]
+struct RoundDiv {
+    d: u64,
+    magic: u64,
+}
+
+impl RoundDiv {
+    fn new(d: u64) -> RoundDiv {
+        assert!(2 * d < u32::MAX as u64);
+        RoundDiv {
+            d,
+            magic: u64::MAX / (2 * d) + 1,
+        }
+    }
+
+    #[inline]
+    fn apply(self, s: u32) -> u8 {
+        let n = 2 * s as u64 + self.d;
+        debug_assert!(n <= u32::MAX as u64);
+        ((n as u128 * self.magic as u128) >> 64) as u8
     }
 }
 
@@ -160,13 +305,17 @@ mod tests {
     fn taps_split_each_output_into_source_overlaps() {
         // 5 → 2: output 0 covers source [0, 2.5), output 1 covers [2.5, 5).
         let t = Taps::new(5, 2);
-        assert_eq!(t.of(0).collect::<Vec<_>>(), vec![(0, 2), (1, 2), (2, 1)]);
-        assert_eq!(t.of(1).collect::<Vec<_>>(), vec![(2, 1), (3, 2), (4, 2)]);
-        // Atari rows: every output sums to the source height.
+        assert_eq!(t.of(0), (0, &[2, 2, 1][..]));
+        assert_eq!(t.of(1), (2, &[1, 2, 2][..]));
+        // Atari rows: windows of 5 (some padded with a zero), every output summing to 210,
+        // the last window moved left to stay inside the frame.
         let t = Taps::new(210, 64);
+        assert_eq!(t.width, 5);
         for i in 0..64 {
-            assert_eq!(t.of(i).map(|(_, w)| w).sum::<u32>(), 210);
+            assert_eq!(t.of(i).1.iter().sum::<u32>(), 210);
+            assert!(t.of(i).0 + t.width <= 210);
         }
+        assert_eq!(t.of(63), (205, &[0, 18, 64, 64, 64][..]));
     }
 
     #[test]
@@ -198,10 +347,42 @@ mod tests {
     }
 
     #[test]
+    fn tall_frames_take_the_wide_path_with_the_same_result() {
+        // 300 rows exceed u16 row sums; a constant stays constant and a gradient averages.
+        let frame: Vec<u8> = (0..300 * 2)
+            .map(|i| if i < 300 { 255 } else { 0 })
+            .collect();
+        let mut r = AreaResize::new([300, 2], [3, 1], 1);
+        assert!(!r.narrow);
+        assert_eq!(r.apply(&frame), vec![255, 128, 0]);
+        let mut n = AreaResize::new([3, 2], [3, 1], 1);
+        assert!(n.narrow);
+        assert_eq!(n.apply(&[10, 20, 30, 31, 255, 255]), vec![15, 31, 255]);
+    }
+
+    #[test]
     fn same_size_is_a_copy() {
         let frame: Vec<u8> = (0..30).collect();
         let mut r = AreaResize::new([2, 5], [2, 5], 3);
         assert_eq!(r.apply(&frame), frame);
+    }
+
+    #[test]
+    fn rounding_division_is_exact() {
+        for d in [1u64, 2, 5, 33_600, 7_000_000] {
+            let r = RoundDiv::new(d);
+            let top = (255 * d) as u32;
+            let probes = (0..2000u32)
+                .chain((0..2000).map(|k| top.saturating_sub(k)))
+                .chain((1..255).flat_map(|k| {
+                    let edge = (k as u64 * d) as u32;
+                    [edge.saturating_sub(1), edge, edge + 1]
+                }));
+            for s in probes.filter(|&s| s <= top) {
+                let want = ((2 * s as u64 + d) / (2 * d)) as u8;
+                assert_eq!(r.apply(s), want, "s = {s}, d = {d}");
+            }
+        }
     }
 
     #[test]

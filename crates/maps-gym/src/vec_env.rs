@@ -4,7 +4,7 @@ use maps_env::{Action, ActionSpace, Env, Observation, ObservationSpace, Step};
 
 use crate::config::AtariConfig;
 use crate::error::GymError;
-use crate::gym_env::{GymEnv, Starting};
+use crate::gym_env::{GymEnv, Starting, Transport};
 
 /// One environment's result of [`VecEnv::step`].
 #[derive(Clone, Debug, PartialEq)]
@@ -57,10 +57,20 @@ impl VecEnv {
         config: &AtariConfig,
         seed: u64,
     ) -> Result<VecEnv, GymError> {
+        VecEnv::with_transport(tasks, config, seed, Transport::default())
+    }
+
+    /// [`VecEnv::with_tasks`] with a chosen frame transport.
+    pub fn with_transport(
+        tasks: &[String],
+        config: &AtariConfig,
+        seed: u64,
+        transport: Transport,
+    ) -> Result<VecEnv, GymError> {
         let starting = tasks
             .iter()
             .enumerate()
-            .map(|(i, t)| Starting::new(t, config, env_seed(seed, i)))
+            .map(|(i, t)| Starting::new(t, config, env_seed(seed, i), transport))
             .collect::<Result<Vec<_>, _>>()?;
         let envs = starting
             .into_iter()

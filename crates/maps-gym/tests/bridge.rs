@@ -6,7 +6,7 @@ mod common;
 
 use common::{actions, ale_available, assert_same, bridge, reference};
 use maps_env::{Env, ObsKind};
-use maps_gym::{AtariConfig, GymEnv, VecEnv};
+use maps_gym::{AtariConfig, GymEnv, Transport, VecEnv};
 
 /// An identity pipeline (one frame per step, no no-ops, native size) equals stepping the
 /// Gymnasium ALE env directly: rewards, flags, lives and full frames, sticky actions included.
@@ -27,7 +27,13 @@ fn identity_pipeline_equals_direct_ale_stepping() {
     };
     // Rewards at steps 268, 314 and 360; truncation at 400.
     let acts = actions(18, 500, 3);
-    let ours = bridge("gym:ALE/SpaceInvaders-v5", 11, &acts, &config);
+    let ours = bridge(
+        "gym:ALE/SpaceInvaders-v5",
+        11,
+        &acts,
+        &config,
+        Transport::Pipe,
+    );
     let mut theirs = reference("ALE/SpaceInvaders-v5", 11, &acts, &config, "direct");
     for i in 1..theirs.len() {
         if theirs[i].terminated || theirs[i].truncated {
@@ -54,7 +60,13 @@ fn default_pipeline_equals_the_python_reference() {
     }
     let config = AtariConfig::default();
     let acts = actions(18, 300, 2);
-    let ours = bridge("gym:ALE/SpaceInvaders-v5", 3, &acts, &config);
+    let ours = bridge(
+        "gym:ALE/SpaceInvaders-v5",
+        3,
+        &acts,
+        &config,
+        Transport::SharedMemory,
+    );
     let theirs = reference("ALE/SpaceInvaders-v5", 3, &acts, &config, "pipeline");
     assert_same(&ours, &theirs);
     assert!(
@@ -80,9 +92,23 @@ fn variant_pipeline_equals_the_python_reference() {
     };
     // A life is lost at step 273 and the next episode is truncated at step 671.
     let acts = actions(6, 700, 3);
-    let ours = bridge("gym:ALE/SpaceInvaders-v5", 4, &acts, &config);
     let theirs = reference("ALE/SpaceInvaders-v5", 4, &acts, &config, "pipeline");
+    let ours = bridge(
+        "gym:ALE/SpaceInvaders-v5",
+        4,
+        &acts,
+        &config,
+        Transport::SharedMemory,
+    );
     assert_same(&ours, &theirs);
+    let piped = bridge(
+        "gym:ALE/SpaceInvaders-v5",
+        4,
+        &acts,
+        &config,
+        Transport::Pipe,
+    );
+    assert_same(&piped, &theirs);
     assert!(
         ours.iter().any(|r| r.terminated),
         "no life lost in the rollout"
@@ -131,21 +157,25 @@ fn vec_env_steps_like_single_envs_with_auto_reset() {
     if !ale_available() {
         return;
     }
+    for transport in [Transport::SharedMemory, Transport::Pipe] {
+        vec_env_auto_reset(transport);
+    }
+}
+
+fn vec_env_auto_reset(transport: Transport) {
     let config = AtariConfig {
         max_frames: 80,
         ..AtariConfig::default()
     };
-    let mut vec = VecEnv::new("gym:ALE/SpaceInvaders-v5", &config, 2, 42).unwrap();
+    let tasks = vec!["gym:ALE/SpaceInvaders-v5".to_string(); 2];
+    let mut vec = VecEnv::with_transport(&tasks, &config, 42, transport).unwrap();
+    assert!(vec.envs().iter().all(|e| e.transport() == transport));
     let first = vec.reset(None).unwrap();
     let per_env: Vec<Vec<usize>> = (0..2).map(|i| actions(18, 30, 10 + i as u64)).collect();
     let mut singles: Vec<GymEnv> = (0..2)
         .map(|i| {
-            GymEnv::new(
-                "gym:ALE/SpaceInvaders-v5",
-                &config,
-                maps_gym::env_seed(42, i),
-            )
-            .unwrap()
+            let seed = maps_gym::env_seed(42, i);
+            GymEnv::with_transport("gym:ALE/SpaceInvaders-v5", &config, seed, transport).unwrap()
         })
         .collect();
     for (i, env) in singles.iter_mut().enumerate() {

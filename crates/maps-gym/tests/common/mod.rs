@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::process::Command;
 use std::sync::OnceLock;
 
-use maps_gym::{python_interpreter, AtariConfig, GymEnv};
+use maps_gym::{python_interpreter, AtariConfig, GymEnv, Transport};
 
 /// True when Python, gymnasium and ale-py can be imported. Otherwise the calling test is
 /// skipped with a printed reason, unless `MAPS_REQUIRE_ALE=1` (set in CI) makes it a failure.
@@ -120,8 +120,15 @@ pub fn reference(
 
 /// The same rollout through the bridge: reset with `seed`, then the actions, resetting (no
 /// seed) after every episode end.
-pub fn bridge(task: &str, seed: u64, actions: &[usize], config: &AtariConfig) -> Vec<Record> {
-    let mut env = GymEnv::new(task, config, 999).expect("bridge env");
+pub fn bridge(
+    task: &str,
+    seed: u64,
+    actions: &[usize],
+    config: &AtariConfig,
+    transport: Transport,
+) -> Vec<Record> {
+    let mut env = GymEnv::with_transport(task, config, 999, transport).expect("bridge env");
+    assert_eq!(env.transport(), transport);
     let obs = env.try_reset(Some(seed)).unwrap();
     let mut records = vec![Record {
         kind: 0,
