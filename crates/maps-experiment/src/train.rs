@@ -109,6 +109,8 @@ struct LoopState {
     task: String,
     step: u64,
     updates: u64,
+    /// Batches sampled so far (updates and skipped ones); indexes the sampling generator.
+    batches_drawn: u64,
     train_episodes: u64,
     eval_episodes: u64,
     pretrained: bool,
@@ -133,6 +135,7 @@ impl LoopState {
             task: config.env.task.clone(),
             step: 0,
             updates: 0,
+            batches_drawn: 0,
             train_episodes: 0,
             eval_episodes: 0,
             pretrained: false,
@@ -410,11 +413,8 @@ fn update(
     state: &mut LoopState,
 ) -> Result<(), ExperimentError> {
     let t = &config.train;
-    let mut rng = Rng::derive(
-        config.seed,
-        "replay-sample",
-        state.updates + state.pending.skipped,
-    );
+    let mut rng = Rng::derive(config.seed, "replay-sample", state.batches_drawn);
+    state.batches_drawn += 1;
     let batch = match replay.sample_batch(t.batch, t.length, &mut rng) {
         Ok(batch) => batch,
         // Too little data for one sequence yet (a prefill shorter than a sequence): skip.
