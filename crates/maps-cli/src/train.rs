@@ -128,6 +128,9 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             "stopped at step {}; run the same command again to resume",
             summary.step
         );
+        // As for any program stopped by Ctrl-C, so that scripts and schedulers do not take
+        // the run for finished.
+        std::process::exit(130);
     }
     Ok(())
 }
