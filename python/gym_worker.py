@@ -59,25 +59,35 @@ class BridgeError(Exception):
 
 
 class Channel:
-    """Reads requests from one fd and writes replies to another, with no buffering layer."""
+    """Reads requests from one fd and writes replies to another.
+
+    Reads are buffered so that a request (opcode and payload, written at once by the caller)
+    costs one system call; writes are not.
+    """
 
     def __init__(self, rfd, wfd):
         self.rfd = rfd
         self.wfd = wfd
+        self.pending = b""
 
     def read(self, n):
         """Exactly n bytes, or b"" when the parent closed the pipe first."""
-        chunks = []
-        left = n
-        while left:
-            chunk = os.read(self.rfd, left)
+        data = self.pending
+        while len(data) < n:
+            chunk = os.read(self.rfd, 65536)
             if not chunk:
                 return b""
-            chunks.append(chunk)
-            left -= len(chunk)
-        return chunks[0] if len(chunks) == 1 else b"".join(chunks)
+            data += chunk
+        self.pending = data[n:]
+        return data[:n]
 
     def write(self, *parts):
+        if len(parts) == 1:
+            # The common reply with frames in shared memory: the header alone.
+            view = memoryview(parts[0]).cast("B")
+            while view:
+                view = view[os.write(self.wfd, view) :]
+            return
         total = sum(memoryview(p).nbytes for p in parts)
         done = os.writev(self.wfd, parts)
         if done < total:
@@ -85,7 +95,7 @@ class Channel:
             rest = b"".join(bytes(memoryview(p).cast("B")) for p in parts)[done:]
             view = memoryview(rest)
             while view:
-                view = view[os.write(self.wfd, view):]
+                view = view[os.write(self.wfd, view) :]
 
     def write_json(self, status, value):
         body = json.dumps(value).encode()

@@ -90,16 +90,13 @@ fn bench_one(task: &str, steps: usize) -> Rate {
     env.try_reset(None).unwrap();
     let worker = env.worker_pid().to_string();
     let mut s = 1;
-    if std::env::var("SPLIT").is_ok() { eprintln!("before rust {} worker {}", cpu_ns("self"), cpu_ns(&worker)); }
     let (start, cpu) = (Instant::now(), cpu_ns("self") + cpu_ns(&worker));
     for _ in 0..steps {
         if env.try_step(lcg(&mut s)).unwrap().done() {
             env.try_reset(None).unwrap();
         }
     }
-    let (me, wk) = (cpu_ns("self"), cpu_ns(&worker));
-    if std::env::var("SPLIT").is_ok() { eprintln!("rust {} worker {}", me, wk); }
-    let cpu = me + wk - cpu;
+    let cpu = cpu_ns("self") + cpu_ns(&worker) - cpu;
     Rate {
         steps_per_s: steps as f64 / start.elapsed().as_secs_f64(),
         cpu_us: cpu as f64 / 1e3 / steps as f64,

@@ -1,6 +1,6 @@
 //! One Python worker process: starting it, talking to it, and noticing when it dies.
 
-use std::io::{Read, Write};
+use std::io::{BufReader, Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
 use std::sync::{Arc, Mutex, OnceLock};
@@ -61,7 +61,9 @@ pub(crate) struct Worker {
     python: String,
     child: Child,
     stdin: Option<ChildStdin>,
-    stdout: ChildStdout,
+    /// Buffered so that a reply's status and header cost one system call; frames larger
+    /// than the buffer are read straight into their destination.
+    stdout: BufReader<ChildStdout>,
     stderr: Arc<Mutex<Vec<u8>>>,
     stderr_reader: Option<JoinHandle<()>>,
 }
@@ -85,7 +87,8 @@ impl Worker {
                 source,
             })?;
         let stdin = child.stdin.take();
-        let stdout = child.stdout.take().expect("stdout is piped");
+        let stdout =
+            BufReader::with_capacity(64 * 1024, child.stdout.take().expect("stdout is piped"));
         let mut err_pipe = child.stderr.take().expect("stderr is piped");
         let stderr = Arc::new(Mutex::new(Vec::new()));
         // The pipe must be drained or a chatty worker would block on a full stderr buffer.
