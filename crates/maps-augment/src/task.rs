@@ -50,13 +50,28 @@ pub fn make_task_with(
     seed: u64,
     params: &AugmentParams,
 ) -> Result<Box<dyn Env>, TaskError> {
+    let parsed = TaskId::parse(id).map_err(|error| TaskError::Augment {
+        task: id.to_string(),
+        error,
+    })?;
+    let base = registry::make(&parsed.base, seed)?;
+    wrap_task(id, base, seed, params)
+}
+
+/// Wraps `base`, an environment already made for the base part of task `id` (by the registry,
+/// or by another source such as the Gymnasium bridge), in the augmentations that `id` names.
+pub fn wrap_task(
+    id: &str,
+    base: Box<dyn Env>,
+    seed: u64,
+    params: &AugmentParams,
+) -> Result<Box<dyn Env>, TaskError> {
     let wrap = |error| TaskError::Augment {
         task: id.to_string(),
         error,
     };
     let parsed = TaskId::parse(id).map_err(wrap)?;
     params.validate().map_err(wrap)?;
-    let base = registry::make(&parsed.base, seed)?;
     if parsed.augs.is_empty() {
         return Ok(base);
     }

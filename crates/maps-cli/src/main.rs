@@ -6,6 +6,7 @@ mod config;
 mod envs;
 mod eval;
 mod png_out;
+mod tasks;
 mod train;
 mod usage;
 

@@ -135,15 +135,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Environments of the CLI: native ids from `maps_env::registry`, `gym:` ids through the
-/// Gymnasium bridge.
-pub fn make_env(task: &str, seed: u64) -> anyhow::Result<Box<dyn Env>> {
-    if maps_gym::is_gym_task(task) {
-        let env = maps_gym::make(task, &maps_gym::AtariConfig::default(), seed)?;
-        return Ok(Box::new(env));
-    }
-    Ok(maps_env::registry::make(task, seed)?)
-}
+pub use crate::tasks::make_env;
 
 /// The task's spaces, from one environment made for the purpose.
 pub fn spaces(config: &Config) -> anyhow::Result<(ObservationSpace, ActionSpace)> {
