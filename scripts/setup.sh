@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
-# Installs what maps needs beside the Rust toolchain: the pinned Python reference packages the
-# differential tests compare against. Idempotent; safe to re-run.
+# Installs what maps needs beside the Rust toolchain, all pinned: the Python reference
+# packages the differential tests compare against (minigrid), PyTorch 2.13.0 (whose libtorch
+# the agent links, and the reference of the parity tests), and gymnasium + ale-py (Atari).
+# Idempotent: re-running it installs nothing that is already there.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -22,9 +24,12 @@ for line in open(sys.argv[1]):
 PY
 }
 
-for req in python/requirements-minigrid.txt; do
+for req in python/requirements-minigrid.txt python/requirements-atari.txt; do
   if need_install "$req"; then
     echo "setup: pip install -r $req" >&2
     "$PYTHON" -m pip install --quiet --disable-pip-version-check -r "$req"
   fi
 done
+
+# torch 2.13.0 with its CUDA libraries (the same binary then trains on a GPU when present).
+PYTHON="$PYTHON" bash python/install_torch.sh
