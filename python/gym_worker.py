@@ -243,7 +243,9 @@ class AlePipeline:
     def __init__(self, gymnasium, env_id, spec, atari):
         import numpy as np
 
-        check_rom(env_id, spec.kwargs.get("game"))
+        if "game" in spec.kwargs:
+            # (A subclass that names its game itself is on its own here.)
+            check_rom(env_id, spec.kwargs["game"])
         self.np = np
         self.grayscale = bool(atari["grayscale"])
         max_frames = int(atari["max_frames"])

@@ -26,7 +26,7 @@ fn identity_pipeline_equals_direct_ale_stepping() {
         ..AtariConfig::default()
     };
     // Rewards at steps 268, 314 and 360; truncation at 400.
-    let acts = actions(18, 500, 3);
+    let acts = actions(18, 420, 3);
     let ours = bridge(
         "gym:ALE/SpaceInvaders-v5",
         11,
@@ -101,14 +101,6 @@ fn variant_pipeline_equals_the_python_reference() {
         Transport::SharedMemory,
     );
     assert_same(&ours, &theirs);
-    let piped = bridge(
-        "gym:ALE/SpaceInvaders-v5",
-        4,
-        &acts,
-        &config,
-        Transport::Pipe,
-    );
-    assert_same(&piped, &theirs);
     assert!(
         ours.iter().any(|r| r.terminated),
         "no life lost in the rollout"

@@ -49,10 +49,17 @@ gym.register("MapsUser/Pepsi-v0", entry_point=MyInvaders, kwargs=dict(game="peps
 "#;
 
 fn wrapper(name: &str, body: &str) -> String {
-    let path = temp_path(name);
+    let path = root().join(name);
     std::fs::write(&path, format!("#!/bin/sh\n{body}\n")).unwrap();
     std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o755)).unwrap();
     path.to_string_lossy().into_owned()
+}
+
+/// This test's scratch folder, removed at its end.
+fn root() -> std::path::PathBuf {
+    let root = temp_path("errors");
+    std::fs::create_dir_all(&root).unwrap();
+    root
 }
 
 fn real_python() -> String {
@@ -169,13 +176,13 @@ fn error_cases_and_user_environments() {
     );
 
     // User packages, imported through the `module:` part of the id.
-    let dir = temp_path("user");
+    let dir = root().join("user");
     std::fs::create_dir_all(&dir).unwrap();
     std::fs::write(dir.join("maps_user_envs.py"), USER_MODULE).unwrap();
     std::env::set_var("PYTHONPATH", &dir);
     user_environments(&dir);
     std::env::remove_var("PYTHONPATH");
-    let _ = std::fs::remove_dir_all(dir.parent().unwrap());
+    let _ = std::fs::remove_dir_all(root());
 }
 
 fn user_environments(_dir: &Path) {

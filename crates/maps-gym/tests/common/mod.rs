@@ -41,11 +41,10 @@ pub fn repo_root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
-/// A fresh path under the temp directory for this test process.
+/// A path under the temp directory, unique to this test process and `name`; the caller
+/// removes what it creates there.
 pub fn temp_path(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("maps-gym-test-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
+    std::env::temp_dir().join(format!("maps-gym-test-{}-{name}", std::process::id()))
 }
 
 /// Deterministic actions in `0..n` (a 64-bit LCG; the tests pin behaviour, not randomness).
