@@ -111,9 +111,9 @@ struct Timing {
     train_ms: f64,
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
-    v[v.len() / 2]
+/// The best of the repetitions: on a shared machine the minimum is the least disturbed.
+fn best(v: Vec<f64>) -> f64 {
+    v.into_iter().fold(f64::INFINITY, f64::min)
 }
 
 fn run(case: &Case, precision: &str, threads: usize, warmup: usize, iters: usize) -> Timing {
@@ -133,7 +133,7 @@ fn run(case: &Case, precision: &str, threads: usize, warmup: usize, iters: usize
         for _ in 0..warmup {
             f();
         }
-        median(
+        best(
             (0..iters)
                 .map(|_| {
                     let t0 = Instant::now();

@@ -95,10 +95,13 @@ impl ActorCritic {
         let (lam, eta) = (cfg.lambda, cfg.actor_entropy);
         // Nothing below needs gradients except the actor and critic forwards at the end: the
         // REINFORCE estimator treats the sampled actions and the returns as constants.
-        let (feat, action, target, weight, value, reward) = tch::no_grad(|| {
+        let (feat, action, target, weight, value, reward, policy) = tch::no_grad(|| {
             let mut state = start.detach();
             let mut feats = vec![state.feat()];
             let mut actions = vec![];
+            // The actor's logits at the first H − 1 states are exactly the ones its loss needs
+            // (in both alignments), so they are computed once, with gradients, here.
+            let mut policy = vec![];
             if !release {
                 let n = state.deter.size()[0];
                 actions.push(Tensor::zeros(
@@ -107,7 +110,14 @@ impl ActorCritic {
                 ));
             }
             for k in 0..horizon {
-                let logits = self.actor.forward(feats.last().unwrap());
+                let feat_k = feats.last().unwrap();
+                let logits = if k < horizon - 1 {
+                    let logits = tch::with_grad(|| self.actor.forward(feat_k));
+                    policy.push(logits.shallow_clone());
+                    logits.detach()
+                } else {
+                    self.actor.forward(feat_k)
+                };
                 let a = sample_onehot_st(&logits, &noise.action.get(k));
                 // Release: H states, the action taken at state k stored at k, the last
                 // successor dropped. tf: H + 1 states, the action that led to state k at k.
@@ -146,40 +156,29 @@ impl ActorCritic {
                 weight,
                 value,
                 reward.mean(Kind::Float),
+                policy,
             )
         });
+        // Stacked with gradients enabled, so that the actor loss reaches the actor.
+        let policy = Tensor::stack(&policy, 0);
         let len = feat.size()[0];
-        let (actor_loss, ent) = if release {
-            // Online critic as baseline, advantage at the action's own index t.
-            let logits = self.actor.forward(&feat.narrow(0, 0, len - 1));
-            let logp = log_prob_onehot(&logits, &action.narrow(0, 0, len - 1));
-            let ent = entropy(&logits);
-            let baseline = tch::no_grad(|| {
-                self.critic
-                    .forward(&feat.narrow(0, 0, len - 1))
-                    .squeeze_dim(-1)
-            });
-            let objective = logp * (&target - baseline) + &ent * eta;
-            (
-                -(weight.narrow(0, 0, len - 1) * objective).mean(Kind::Float),
-                ent,
-            )
-        } else {
-            // Slow critic as baseline; the return of the action taken at t is target[t + 1].
-            let logits = self.actor.forward(&feat.narrow(0, 0, len - 2));
-            let logp = log_prob_onehot(&logits, &action.narrow(0, 1, len - 2));
-            let ent = entropy(&logits);
-            let baseline = value.narrow(0, 0, len - 2);
-            let objective = logp * (target.narrow(0, 1, len - 2) - baseline) + &ent * eta;
-            (
-                -(weight.narrow(0, 0, len - 2) * objective).mean(Kind::Float),
-                ent,
-            )
-        };
         let v = self
             .critic
             .forward(&feat.narrow(0, 0, len - 1))
             .squeeze_dim(-1);
+        let ent = entropy(&policy);
+        let actor_loss = if release {
+            // Online critic as baseline, advantage at the action's own index t.
+            let logp = log_prob_onehot(&policy, &action.narrow(0, 0, len - 1));
+            let objective = logp * (&target - v.detach()) + &ent * eta;
+            -(weight.narrow(0, 0, len - 1) * objective).mean(Kind::Float)
+        } else {
+            // Slow critic as baseline; the return of the action taken at t is target[t + 1].
+            let logp = log_prob_onehot(&policy, &action.narrow(0, 1, len - 2));
+            let baseline = value.narrow(0, 0, len - 2);
+            let objective = logp * (target.narrow(0, 1, len - 2) - baseline) + &ent * eta;
+            -(weight.narrow(0, 0, len - 2) * objective).mean(Kind::Float)
+        };
         let critic_loss =
             -(normal_log_prob(&v, &target) * weight.narrow(0, 0, len - 1)).mean(Kind::Float);
         BehaviorOutput {

@@ -13,7 +13,8 @@ use tch::{Kind, Tensor};
 /// `logits: [..., C]`, `uniform: [...]` in `[0, 1)` → `[..., C]`.
 pub fn sample_onehot_st(logits: &Tensor, uniform: &Tensor) -> Tensor {
     let probs = logits.softmax(-1, Kind::Float);
-    let onehot = sample_onehot(&probs, uniform);
+    // The index search records no autograd nodes: only `probs` carries the gradient.
+    let onehot = tch::no_grad(|| sample_onehot(&probs, uniform));
     onehot + &probs - probs.detach()
 }
 

@@ -55,6 +55,7 @@ impl LayerNormGru {
         let reset = chunks[0].sigmoid();
         let cand = (&reset * &chunks[1]).tanh();
         let update = (&chunks[2] - 1.0).sigmoid();
-        &update * cand + (1.0 - &update) * h
+        // update · cand + (1 − update) · h, as one fused op.
+        h.lerp_tensor(&cand, &update)
     }
 }

@@ -42,6 +42,21 @@ impl Linear {
         )
     }
 
+    /// The columns `start..start + len` of the weight, transposed and in the product format:
+    /// the right operand of [`Tensor::addmm`] for a split product that is repeated many times
+    /// (cast and transposed once per sequence instead of once per step).
+    pub(crate) fn cols_t(&self, start: i64, len: i64) -> Tensor {
+        self.compute.cast(&self.weight.narrow(1, start, len)).tr()
+    }
+
+    /// `acc + x · cols_t` in the product format, brought back to f32 (`acc` is f32).
+    pub(crate) fn addmm_cols(&self, acc: &Tensor, x: &Tensor, cols_t: &Tensor) -> Tensor {
+        match self.compute {
+            Compute::F32 => acc.addmm(x, cols_t),
+            Compute::Bf16 => acc + self.compute.cast(x).mm(cols_t).to_kind(tch::Kind::Float),
+        }
+    }
+
     /// The product of `x` with the columns `cols` of the weight, without bias: lets a layer
     /// over a concatenation `[a, b]` be split into `W_a a + (W_b b + bias)`, so that the part
     /// that does not depend on the recurrence is computed once for a whole sequence.
