@@ -46,6 +46,19 @@ const PURPOSE_INIT: u64 = 1;
 const PURPOSE_TRAIN: u64 = 2;
 const PURPOSE_ACT: u64 = 3;
 
+/// Factor applied to symbolic observations before `x / 255 − 0.5` (spec §3.1 decision, as the
+/// thesis code): MiniGrid's codes (objects ≤ 10, colours ≤ 5, states ≤ 3) become 0…250, so
+/// the network input spans [−0.5, 0.48] instead of [−0.5, −0.46]. Without it the observation
+/// is nearly constant and the decoder loss carries almost no signal.
+pub const SYMBOLIC_SCALE: u8 = 25;
+
+/// The bytes of symbolic observations multiplied by [`SYMBOLIC_SCALE`] (saturating).
+fn scale_symbolic(bytes: &mut [u8]) {
+    for b in bytes {
+        *b = b.saturating_mul(SYMBOLIC_SCALE);
+    }
+}
+
 /// SplitMix64-style mixing of (seed, purpose, index) into a libtorch seed.
 fn derive_seed(seed: u64, purpose: u64, index: u64) -> i64 {
     let mut z = seed
@@ -88,6 +101,8 @@ pub struct Dreamer {
     /// Calls of `act` so far.
     pub act_calls: u64,
     act_state: HashMap<ActMode, ActState>,
+    /// Whether observations are symbolic codes, scaled by [`SYMBOLIC_SCALE`] on the way in.
+    symbolic: bool,
 }
 
 impl Dreamer {
@@ -166,6 +181,7 @@ impl Dreamer {
             updates: 0,
             act_calls: 0,
             act_state: HashMap::new(),
+            symbolic: obs_space.kind == ObsKind::Symbolic,
         })
     }
 
@@ -201,6 +217,15 @@ impl Dreamer {
         &mut self,
         batch: &SequenceBatch,
     ) -> (Vec<(String, f64)>, State, Tensor) {
+        let scaled;
+        let batch = if self.symbolic {
+            let mut b = batch.clone();
+            scale_symbolic(&mut b.obs);
+            scaled = b;
+            &scaled
+        } else {
+            batch
+        };
         let data = WorldModelBatch::from_batch(batch, self.actions, self.device);
         let (b, t) = (batch.batch as i64, batch.length as i64);
         let sizes = self.world_model.rssm.sizes;
@@ -311,7 +336,10 @@ impl Dreamer {
             });
         let next = tch::no_grad(|| {
             let [d0, d1, d2] = obs[0].shape.map(|d| d as i64);
-            let bytes: Vec<u8> = obs.iter().flat_map(|o| o.data.iter().copied()).collect();
+            let mut bytes: Vec<u8> = obs.iter().flat_map(|o| o.data.iter().copied()).collect();
+            if self.symbolic {
+                scale_symbolic(&mut bytes);
+            }
             let x = Tensor::from_slice(&bytes)
                 .reshape([e, 1, d0, d1, d2])
                 .to_device(device);
@@ -548,5 +576,17 @@ impl Agent for Dreamer {
 
     fn load(&mut self, dir: &Path) -> anyhow::Result<()> {
         Ok(self.load_from(dir)?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn symbolic_codes_are_scaled_by_25_and_saturate() {
+        let mut bytes = [0u8, 1, 5, 10, 11, 255];
+        scale_symbolic(&mut bytes);
+        assert_eq!(bytes, [0, 25, 125, 250, 255, 255]);
     }
 }
