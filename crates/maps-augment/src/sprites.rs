@@ -13,12 +13,10 @@ use maps_env::grid::{Color, DoorState, Object};
 use maps_env::grid_aux::{AuxObs, GridAux};
 use maps_env::render::shapes::{circle, line, rect, rotated, triangle, Canvas};
 use maps_env::render::sprites;
+use maps_env::render::tile::{finish_tile, SUBDIVS};
 
 /// How many alternative sprite sets `sprite-set` knows.
 pub const ALT_SETS: u8 = 2;
-
-/// Supersampling factor of MiniGrid's tiles.
-const SUBDIVS: usize = 3;
 
 /// A shape a tile layer draws.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -291,37 +289,9 @@ fn draw_tile(spec: &TileSpec, tile_size: usize) -> Box<[u8]> {
     for layer in [spec.base, spec.top].into_iter().flatten() {
         draw_glyph(&mut img, layer.glyph, layer.rgb);
     }
-    if spec.highlight {
-        // MiniGrid's highlight_img: v + 0.3 · (255 − v) in f64, truncated to u8.
-        for v in img.data_mut() {
-            *v = (*v as f64 + 0.3 * (255 - *v) as f64).clamp(0.0, 255.0) as u8;
-        }
-    }
     let mut out = vec![0u8; tile_size * tile_size * 3].into_boxed_slice();
-    downsample(&img, tile_size, &mut out);
+    finish_tile(&mut img, spec.highlight, tile_size, &mut out);
     out
-}
-
-/// MiniGrid's two-pass mean over the 3×3 subpixels, truncated (rows first, then their means).
-fn downsample(img: &Canvas, tile_size: usize, out: &mut [u8]) {
-    let side = img.side();
-    let src = img.data();
-    for ty in 0..tile_size {
-        for tx in 0..tile_size {
-            for ch in 0..3 {
-                let mut acc = 0.0f64;
-                for r in 0..SUBDIVS {
-                    let row = (ty * SUBDIVS + r) * side;
-                    let mut sum = 0.0f64;
-                    for s in 0..SUBDIVS {
-                        sum += src[(row + tx * SUBDIVS + s) * 3 + ch] as f64;
-                    }
-                    acc += sum / SUBDIVS as f64;
-                }
-                out[(ty * tile_size + tx) * 3 + ch] = (acc / SUBDIVS as f64) as u8;
-            }
-        }
-    }
 }
 
 const BLACK: [u8; 3] = [0, 0, 0];

@@ -26,10 +26,18 @@ pub fn draw_tile(
     if let Some(dir) = agent_dir {
         sprites::draw_agent(&mut img, dir);
     }
+    finish_tile(&mut img, highlight, tile_size, out);
+}
+
+/// Turns a supersampled tile canvas (`tile_size * SUBDIVS` on a side) into the final
+/// `tile_size × tile_size` RGB tile in `out`: MiniGrid's highlight (when asked) and its
+/// downsampling, with numpy's roundings. Painters of other sprites use it to stay identical.
+pub fn finish_tile(img: &mut Canvas, highlight: bool, tile_size: usize, out: &mut [u8]) {
+    assert_eq!(img.side(), tile_size * SUBDIVS, "canvas side must be tile_size * SUBDIVS");
     if highlight {
         highlight_in_place(img.data_mut());
     }
-    downsample(&img, tile_size, out);
+    downsample(img, tile_size, out);
 }
 
 /// MiniGrid's `highlight_img` with white and alpha 0.3.
