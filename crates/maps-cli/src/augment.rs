@@ -61,15 +61,11 @@ pub fn run(args: AugmentArgs) -> anyhow::Result<()> {
     }
 }
 
-/// Builds any task id: native and augmented ids through maps-augment, `gym:` ids through
-/// the Gymnasium bridge.
+/// Builds any task id (native, `gym:`, augmented, a group of one) with the default `[env]`
+/// settings.
 fn make_env(id: &str, seed: u64) -> anyhow::Result<Box<dyn Env>> {
-    if id.starts_with("gym:") {
-        let env = maps_gym::task::make(id, &maps_gym::AtariConfig::default(), seed)
-            .with_context(|| format!("cannot start Gymnasium task {id}"))?;
-        return Ok(Box::new(env));
-    }
-    Ok(maps_augment::make_task(id, seed)?)
+    let defaults = crate::config::resolve_or_usage(&[], &[])?;
+    crate::tasks::make_env(&defaults.env, id, seed)
 }
 
 fn list(env: Option<&str>) -> anyhow::Result<()> {

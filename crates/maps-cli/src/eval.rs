@@ -10,7 +10,8 @@ use maps_experiment::{evaluate, ExperimentError, ReturnStats, RunDir};
 use maps_replay::rng::derive_seed;
 use serde_json::json;
 
-use crate::train::{build_agent, experiment_error, make_env, spaces};
+use crate::tasks::make_pool;
+use crate::train::{build_agent, experiment_error, spaces};
 
 #[derive(Args)]
 pub struct EvalArgs {
@@ -47,7 +48,8 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         .with_context(|| format!("cannot load the agent from {}", dir.display()))?;
 
     let seed = args.seed.unwrap_or(config.seed);
-    let mut env = make_env(&config.env.task, derive_seed(seed, "make-cli-eval-env", 0))?;
+    let env_seed = derive_seed(seed, "make-cli-eval-env", 0);
+    let mut env = make_pool(&config.env, &config.env.task, &[env_seed])?;
     eprintln!(
         "evaluating {} on {} for {} episodes (device {device})",
         args.run_dir.display(),

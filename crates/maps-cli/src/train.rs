@@ -16,6 +16,7 @@ use maps_experiment::{
 use serde_json::json;
 
 use crate::config::resolve_or_usage;
+use crate::tasks::{make_env, TaskEnvs};
 use crate::usage::UsageError;
 
 #[derive(Args)]
@@ -107,8 +108,8 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         progress: Some(&mut on_progress),
         stop: Some(&stop),
     };
-    let summary =
-        train(&config, &run, agent.as_mut(), &make_env, hooks).map_err(experiment_error)?;
+    let summary = train(&config, &run, agent.as_mut(), &TaskEnvs(&config.env), hooks)
+        .map_err(experiment_error)?;
     bar.finish_and_clear();
 
     let eval = summary
@@ -135,12 +136,9 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-pub use crate::tasks::make_env;
-
 /// The task's spaces, from one environment made for the purpose.
 pub fn spaces(config: &Config) -> anyhow::Result<(ObservationSpace, ActionSpace)> {
-    let env =
-        make_env(&config.env.task, config.seed).map_err(|e| UsageError::from_error(e.as_ref()))?;
+    let env = make_env(&config.env, &config.env.task, config.seed)?;
     Ok((env.observation_space(), env.action_space()))
 }
 
@@ -291,6 +289,107 @@ mod tests {
         assert!(usage.message.contains("train.batch: 4 -> 8"), "{usage}");
 
         crate::eval::run(parse(&["--run-dir", d, "--episodes", "1"])).unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// True when the Gymnasium bridge can start Space Invaders. Otherwise the calling test is
+    /// skipped with a printed reason, unless `MAPS_REQUIRE_ALE=1` (CI) makes it a failure.
+    fn ale_available() -> bool {
+        let config = maps_gym::AtariConfig::default();
+        match maps_gym::GymEnv::new("gym:ALE/SpaceInvaders-v5", &config, 0) {
+            Ok(_) => true,
+            Err(e) if e.is_missing_dependency() => {
+                if std::env::var("MAPS_REQUIRE_ALE").as_deref() == Ok("1") {
+                    panic!("MAPS_REQUIRE_ALE=1 but {e}");
+                }
+                eprintln!("skipped: {e}");
+                false
+            }
+            Err(e) => panic!("{e}"),
+        }
+    }
+
+    /// `maps train --preset atari,tiny` on Space Invaders: two worker processes stepped
+    /// together, a few hundred agent steps with updates, evaluations and checkpoints, then an
+    /// extension that resumes by replaying both running episodes through the pool. The
+    /// `[env.atari]` frame limit makes episodes end within the run (400 frames: at most 100
+    /// agent steps).
+    #[test]
+    fn atari_training_smoke_run() {
+        if !ale_available() {
+            return;
+        }
+        let dir = std::env::temp_dir().join(format!("maps-cli-atari-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let d = dir.to_str().unwrap();
+        let mut args = vec![
+            "--preset",
+            "atari,tiny",
+            "--task",
+            "gym:ALE/SpaceInvaders-v5",
+            "--set",
+            "train.envs=2",
+            "--set",
+            "env.atari.max_frames=400",
+            "--set",
+            "train.eval_episodes=1",
+            // One libtorch thread: the workers need the other cores.
+            "--set",
+            "agent.threads=1",
+            "--run-dir",
+            d,
+        ];
+        super::run(parse(&args)).unwrap();
+
+        let read = |name: &str| std::fs::read_to_string(dir.join(name)).unwrap();
+        assert!(read("config.toml").contains("max_frames = 400"));
+        let metrics: Vec<serde_json::Value> = read("metrics.jsonl")
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        // tiny: 300 steps, a line every 50, 1 pretrain update at the end of the 100-step
+        // prefill and one every 20 steps after it.
+        let logged: Vec<(u64, f64)> = metrics
+            .iter()
+            .filter_map(|m| Some((m["step"].as_u64()?, m.get("progress/updates")?.as_f64()?)))
+            .collect();
+        let steps: Vec<u64> = logged.iter().map(|l| l.0).collect();
+        assert_eq!(steps, [50, 100, 150, 200, 250, 300]);
+        assert_eq!(logged.last().unwrap().1, 11.0);
+        assert!(metrics.iter().any(|m| m.get("train/model_loss").is_some()));
+        let eval_steps: Vec<u64> = metrics
+            .iter()
+            .filter(|m| m.get("eval/return_mean").is_some())
+            .map(|m| m["step"].as_u64().unwrap())
+            .collect();
+        assert_eq!(eval_steps, [0, 150, 300]);
+
+        let episodes = read("episodes.csv");
+        let train: Vec<Vec<&str>> = episodes
+            .lines()
+            .filter(|l| l.contains(",train,"))
+            .map(|l| l.split(',').collect())
+            .collect();
+        // Each environment ran 150 steps: one whole episode of at most 100 steps each.
+        assert_eq!(train.len(), 2, "{episodes}");
+        for e in &train {
+            let length: u64 = e[3].parse().unwrap();
+            assert!((90..=100).contains(&length), "{episodes}");
+            assert_eq!(e[4], "gym:ALE/SpaceInvaders-v5");
+        }
+        let state: serde_json::Value =
+            serde_json::from_str(&read("checkpoint/state.json")).unwrap();
+        assert_eq!(state["step"], 300);
+        assert_eq!(state["driver"]["slots"].as_array().unwrap().len(), 2);
+
+        // Extending the run replays both running episodes (ALE is deterministic given the
+        // episode's seed) and goes on.
+        args.extend(["--steps", "340"]);
+        super::run(parse(&args)).unwrap();
+        let log = read("log.txt");
+        assert!(log.contains("resumed at step 300"), "{log}");
+        assert!(!log.contains("did not replay"), "{log}");
+        assert!(log.contains("finished: 340 steps"), "{log}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -17,12 +17,62 @@ pub struct Config {
     pub agent: AgentConfig,
 }
 
-/// `[env]`: which task to train on.
+/// `[env]`: which task to train on, and how its environments are built.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EnvConfig {
     /// A registered environment id.
     pub task: String,
+    /// Preprocessing of Atari frames, for `gym:` tasks.
+    pub atari: AtariConfig,
+}
+
+/// `[env.atari]`: DreamerV2's Atari preprocessing (spec §3.2), applied by the Gymnasium
+/// bridge (maps-gym, which re-exports this type and checks it before starting a worker).
+/// The defaults are the thesis' settings and equal `configs/defaults.toml`.
+///
+/// For ids whose entry point is ale-py's `AtariEnv` (all `ALE/…` ids, and a user's own
+/// subclass) every field applies. For other Gymnasium environments only `size` and
+/// `grayscale` do (their frames are resized and converted), the others are the env's own
+/// business. See docs/atari.md.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AtariConfig {
+    /// Emulator frames per agent step (the action is repeated); the observation is the
+    /// element-wise max of the last two of them.
+    pub frameskip: usize,
+    /// Probability that the emulator repeats the previous action instead of the new one,
+    /// drawn on every emulator frame by ALE itself (Machado et al. 2018).
+    pub sticky: f64,
+    /// At reset, a uniform number in `1..=noops` of no-op frames is played (0 disables).
+    pub noops: usize,
+    /// Output frame `[height, width]`, reached by area averaging.
+    pub size: [usize; 2],
+    /// ALE's grayscale palette instead of RGB (observation kind `Gray` with one channel).
+    pub grayscale: bool,
+    /// All 18 joystick actions instead of the game's minimal set.
+    pub full_action_space: bool,
+    /// End the episode (as terminated) when a life is lost. DreamerV2 leaves this off.
+    pub life_loss_terminal: bool,
+    /// Truncate the episode after this many emulator frames (ALE's own counter, no-op starts
+    /// included; 108,000 frames = 30 minutes = 27,000 agent steps). 0 disables the limit.
+    pub max_frames: u64,
+}
+
+impl Default for AtariConfig {
+    fn default() -> Self {
+        AtariConfig {
+            frameskip: 4,
+            sticky: 0.25,
+            noops: 30,
+            size: [64, 64],
+            // The thesis' port used RGB frames and the full action set.
+            grayscale: false,
+            full_action_space: true,
+            life_loss_terminal: false,
+            max_frames: 108_000,
+        }
+    }
 }
 
 /// `[train]`: the training loop's budget and cadences, in agent steps.
@@ -245,6 +295,24 @@ impl Config {
         ];
         let a = &self.agent;
         let unit = |x: f64| (0.0..=1.0).contains(&x);
+        let atari = &self.env.atari;
+        checks.extend([
+            (
+                "env.atari.frameskip",
+                atari.frameskip >= 1,
+                "must be at least 1".into(),
+            ),
+            (
+                "env.atari.sticky",
+                unit(atari.sticky),
+                "must be a probability within [0, 1]".into(),
+            ),
+            (
+                "env.atari.size",
+                atari.size[0] >= 1 && atari.size[1] >= 1,
+                "must be a positive [height, width]".into(),
+            ),
+        ]);
         checks.extend([
             (
                 "agent.rssm.hidden",

@@ -17,8 +17,8 @@ pub mod resolve;
 mod suggest;
 
 pub use config::{
-    ActorAlignment, ActorGrad, AgentConfig, BehaviorConfig, Config, DecoderConfig, Device,
-    EncoderConfig, EncoderKind, EnvConfig, HeadsConfig, LossConfig, OptimConfig, Precision,
+    ActorAlignment, ActorGrad, AgentConfig, AtariConfig, BehaviorConfig, Config, DecoderConfig,
+    Device, EncoderConfig, EncoderKind, EnvConfig, HeadsConfig, LossConfig, OptimConfig, Precision,
     RewardTransform, RssmConfig, TrainConfig, WeightDecayKind,
 };
 pub use diff::{diff, Difference};

@@ -360,6 +360,7 @@ mod tests {
         );
         assert_eq!((a.agent.heads.layers, a.agent.heads.units), (4, 400));
         assert_eq!(a.agent.encoder.kind, crate::EncoderKind::Conv);
+        assert_eq!(a.train.envs, 4);
 
         let (m, _) = resolve(&["microgrid"], &[]).unwrap();
         assert_eq!(
@@ -419,6 +420,31 @@ mod tests {
             ),
             (10, 1.0, 0.99)
         );
+    }
+
+    #[test]
+    fn preset_step_counts_are_multiples_of_the_environments() {
+        // A round of the loop is `envs` agent steps; counts that are multiples of it make the
+        // clocks fire at the same steps as with one environment.
+        for name in preset_names() {
+            let (c, _) = resolve(&[name], &[]).unwrap();
+            let t = &c.train;
+            let n = t.envs as u64;
+            for (key, value) in [
+                ("steps", t.steps),
+                ("prefill", t.prefill),
+                ("train_every", t.train_every),
+                ("eval_every", t.eval_every),
+                ("log_every", t.log_every),
+                ("save_every", t.save_every),
+            ] {
+                assert_eq!(
+                    value % n,
+                    0,
+                    "preset {name}: train.{key} = {value}, envs = {n}"
+                );
+            }
+        }
     }
 
     #[test]
@@ -621,6 +647,65 @@ mod tests {
             assert_eq!(c, c2, "{name}");
             assert_eq!(v, v2, "{name}");
         }
+    }
+
+    #[test]
+    fn the_atari_section_defaults_to_the_thesis_settings_and_takes_sets() {
+        let (c, _) = resolve(&[], &[]).unwrap();
+        assert_eq!(c.env.atari, crate::AtariConfig::default());
+        let a = &c.env.atari;
+        assert_eq!(
+            (a.frameskip, a.sticky, a.noops, a.size),
+            (4, 0.25, 30, [64, 64])
+        );
+        assert!(!a.grayscale && a.full_action_space && !a.life_loss_terminal);
+        assert_eq!(a.max_frames, 108_000);
+        let (atari, _) = resolve(&["atari"], &[]).unwrap();
+        assert_eq!(atari.env.atari, crate::AtariConfig::default());
+
+        let (c, _) = resolve(
+            &["atari"],
+            &sets(&["env.atari.grayscale=true", "env.atari.size=[84, 84]"]),
+        )
+        .unwrap();
+        assert!(c.env.atari.grayscale);
+        assert_eq!(c.env.atari.size, [84, 84]);
+        assert_eq!(c.env.atari.noops, 30);
+        let text = to_toml_string(&c);
+        assert!(
+            text.contains("[env.atari]") && text.contains("grayscale = true"),
+            "{text}"
+        );
+
+        let e = resolve(&[], &sets(&["env.atari.frame_skip=2"])).unwrap_err();
+        assert!(
+            matches!(&e, ConfigError::UnknownKey { suggestion: Some(s), section, .. }
+            if s == "env.atari.frameskip" && section == "section [env.atari]"),
+            "{e}"
+        );
+        let e = resolve(&[], &sets(&["env.atari.sticky=1.5"])).unwrap_err();
+        assert!(
+            matches!(&e, ConfigError::InvalidValue { key, .. } if key == "env.atari.sticky"),
+            "{e}"
+        );
+        let e = resolve(&[], &sets(&["env.atari.frameskip=0"])).unwrap_err();
+        assert!(
+            matches!(&e, ConfigError::InvalidValue { key, .. } if key == "env.atari.frameskip"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn a_stored_config_without_the_atari_section_still_loads() {
+        // Runs written before `[env.atari]` existed resume with its defaults.
+        let (c, _) = resolve(&["microgrid"], &[]).unwrap();
+        let text = to_toml_string(&c);
+        let start = text.find("[env.atari]").unwrap();
+        let end = start + text[start..].find("\n\n").unwrap();
+        let old = format!("{}{}", &text[..start], &text[end..]);
+        assert!(!old.contains("frameskip"), "{old}");
+        let (back, _) = parse_config_toml(&old, "config.toml").unwrap();
+        assert_eq!(back, c);
     }
 
     #[test]

@@ -6,13 +6,19 @@
 //! environment with the episode's seed and replays those actions, which brings a deterministic
 //! environment (MiniGrid, ALE with a seeded reset) to exactly the state it had; the last
 //! observation's hash confirms it.
+//!
+//! The environments are an [`EnvPool`]: one call steps all of them (concurrently where the
+//! pool can), a second resets those whose episodes ended. The replay receives the records in
+//! environment order, each episode's end followed by the next episode's first step, whatever
+//! the pool does in between.
 
-use maps_env::{Action, Env, Observation};
+use maps_env::{Action, Observation, Step};
 use maps_replay::rng::derive_seed;
 use maps_replay::{StepRecord, StreamKey};
 use serde::{Deserialize, Serialize};
 
 use crate::error::ExperimentError;
+use crate::pool::EnvPool;
 
 /// A finished training episode.
 #[derive(Clone, Debug, PartialEq)]
@@ -51,9 +57,9 @@ struct Slot {
     length: u64,
 }
 
-/// Steps `envs.len()` environments of one task side by side.
+/// Steps the `pool.len()` environments of one task side by side.
 pub struct Driver {
-    envs: Vec<Box<dyn Env>>,
+    pool: Box<dyn EnvPool>,
     task: String,
     task_index: u16,
     seed: u64,
@@ -66,7 +72,7 @@ impl std::fmt::Debug for Driver {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Driver")
             .field("task", &self.task)
-            .field("envs", &self.envs.len())
+            .field("envs", &self.pool.len())
             .finish()
     }
 }
@@ -91,27 +97,20 @@ type Sink<'a> = dyn FnMut(StreamKey, &StepRecord<'_>) -> Result<(), ExperimentEr
 impl Driver {
     /// Starts the first episode of every environment, handing each reset step to `sink`.
     pub fn start(
-        mut envs: Vec<Box<dyn Env>>,
+        mut pool: Box<dyn EnvPool>,
         task: &str,
         task_index: u16,
         seed: u64,
         sink: &mut Sink<'_>,
     ) -> Result<Self, ExperimentError> {
-        let mut obs = Vec::with_capacity(envs.len());
-        for (w, env) in envs.iter_mut().enumerate() {
-            let o = env.reset(Some(episode_seed(seed, w, 0)));
-            sink(
-                StreamKey {
-                    task: task_index,
-                    worker: w as u32,
-                },
-                &StepRecord::first(&o.data, None),
-            )?;
-            obs.push(o);
+        let n = pool.len();
+        let resets: Vec<_> = (0..n).map(|w| (w, episode_seed(seed, w, 0))).collect();
+        let obs = reset(pool.as_mut(), &resets, task)?;
+        for (w, o) in obs.iter().enumerate() {
+            sink(key(task_index, w), &StepRecord::first(&o.data, None))?;
         }
-        let n = envs.len();
         Ok(Driver {
-            envs,
+            pool,
             task: task.to_string(),
             task_index,
             seed,
@@ -122,84 +121,95 @@ impl Driver {
     }
 
     /// Puts the environments back where a checkpoint left them, replaying each running
-    /// episode's actions. An environment that does not come back to the same observation
-    /// (not deterministic) starts a new episode instead; the returned lines say which.
+    /// episode's actions (all environments at once, step by step). An environment that does
+    /// not come back to the same observation (not deterministic) starts a new episode
+    /// instead; the returned lines say which.
     pub fn resume(
-        mut envs: Vec<Box<dyn Env>>,
+        mut pool: Box<dyn EnvPool>,
         task: &str,
         task_index: u16,
         seed: u64,
         state: &DriverState,
         sink: &mut Sink<'_>,
     ) -> Result<(Self, Vec<String>), ExperimentError> {
-        if state.slots.len() != envs.len() {
+        let n = pool.len();
+        if state.slots.len() != n {
             return Err(ExperimentError::BadCheckpoint {
                 path: "checkpoint/state.json".into(),
                 reason: format!(
-                    "it has {} environments, the configuration {}",
+                    "it has {} environments, the configuration {n}",
                     state.slots.len(),
-                    envs.len()
                 ),
                 hint: "train.envs must not change between a run and its resume".into(),
             });
         }
-        let mut warnings = Vec::new();
-        let (mut slots, mut obs, mut is_first) = (Vec::new(), Vec::new(), Vec::new());
-        for (w, (env, saved)) in envs.iter_mut().zip(&state.slots).enumerate() {
-            let actions =
+        let actions = state
+            .slots
+            .iter()
+            .enumerate()
+            .map(|(w, saved)| {
                 decode_actions(&saved.actions).ok_or_else(|| ExperimentError::BadCheckpoint {
                     path: "checkpoint/state.json".into(),
                     reason: format!("the actions of environment {w} are not hex"),
                     hint: "the checkpoint is damaged; delete checkpoint/ to restart the run".into(),
-                })?;
-            let mut o = env.reset(Some(episode_seed(seed, w, saved.episode)));
-            let mut ended_early = false;
-            for (i, &a) in actions.iter().enumerate() {
-                let s = env
-                    .step(a as Action)
-                    .map_err(|source| ExperimentError::Env {
-                        task: task.to_string(),
-                        source,
-                    })?;
-                let done = s.done();
-                o = s.obs;
-                if done && i + 1 < actions.len() {
-                    ended_early = true;
-                    break;
-                }
+                })
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+
+        // Replay: reset every environment with its episode's seed, then apply the saved
+        // actions, round by round, to the environments that have actions left.
+        let resets: Vec<_> = (0..n)
+            .map(|w| (w, episode_seed(seed, w, state.slots[w].episode)))
+            .collect();
+        let mut obs = reset(pool.as_mut(), &resets, task)?;
+        let mut ended_early = vec![false; n];
+        let longest = actions.iter().map(Vec::len).max().unwrap_or(0);
+        for i in 0..longest {
+            let round: Vec<(usize, Action)> = (0..n)
+                .filter(|&w| !ended_early[w] && i < actions[w].len())
+                .map(|w| (w, actions[w][i] as Action))
+                .collect();
+            let steps = step(pool.as_mut(), &round, task)?;
+            for (&(w, _), s) in round.iter().zip(steps) {
+                // An episode that ends before its last saved action did not replay.
+                ended_early[w] = s.done() && i + 1 < actions[w].len();
+                obs[w] = s.obs;
             }
-            if !ended_early && hash_bytes(&o.data) == saved.obs_hash {
+        }
+
+        let mut warnings = Vec::new();
+        let mut slots = Vec::with_capacity(n);
+        let mut is_first = Vec::with_capacity(n);
+        let mut restarts = Vec::new();
+        for (w, (saved, actions)) in state.slots.iter().zip(actions).enumerate() {
+            if !ended_early[w] && hash_bytes(&obs[w].data) == saved.obs_hash {
                 slots.push(Slot {
                     episode: saved.episode,
                     actions,
                     ret: saved.ret,
                     length: saved.length,
                 });
-                obs.push(o);
                 is_first.push(saved.is_first);
             } else {
                 warnings.push(format!(
                     "environment {w} did not replay to its saved state (not deterministic?); it starts a new episode"
                 ));
                 let episode = saved.episode + 1;
-                let o = env.reset(Some(episode_seed(seed, w, episode)));
-                sink(
-                    StreamKey {
-                        task: task_index,
-                        worker: w as u32,
-                    },
-                    &StepRecord::first(&o.data, None),
-                )?;
+                restarts.push((w, episode_seed(seed, w, episode)));
                 slots.push(Slot {
                     episode,
                     ..Slot::default()
                 });
-                obs.push(o);
                 is_first.push(true);
             }
         }
+        let fresh = reset(pool.as_mut(), &restarts, task)?;
+        for (&(w, _), o) in restarts.iter().zip(fresh) {
+            sink(key(task_index, w), &StepRecord::first(&o.data, None))?;
+            obs[w] = o;
+        }
         let driver = Driver {
-            envs,
+            pool,
             task: task.to_string(),
             task_index,
             seed,
@@ -222,16 +232,16 @@ impl Driver {
 
     /// Number of environments.
     pub fn len(&self) -> usize {
-        self.envs.len()
+        self.pool.len()
     }
 
     pub fn is_empty(&self) -> bool {
-        self.envs.is_empty()
+        self.pool.is_empty()
     }
 
     /// The action space size (the same for every environment of the task).
     pub fn num_actions(&self) -> usize {
-        self.envs[0].action_space().n
+        self.pool.action_space().n
     }
 
     /// Applies one action per environment, handing each step (and each reset that follows an
@@ -241,24 +251,28 @@ impl Driver {
         actions: &[Action],
         sink: &mut Sink<'_>,
     ) -> Result<Vec<EpisodeEnd>, ExperimentError> {
-        if actions.len() != self.envs.len() {
+        let n = self.pool.len();
+        if actions.len() != n {
             return Err(ExperimentError::AgentContract {
                 got: actions.len(),
-                expected: self.envs.len(),
+                expected: n,
             });
         }
+        let all: Vec<(usize, Action)> = actions.iter().copied().enumerate().collect();
+        let steps = step(self.pool.as_mut(), &all, &self.task)?;
+
+        // Episodes that ended start again at once, each with its own seed.
+        let mut resets = Vec::new();
+        for (w, s) in steps.iter().enumerate() {
+            if s.done() {
+                resets.push((w, episode_seed(self.seed, w, self.slots[w].episode + 1)));
+            }
+        }
+        let mut fresh = reset(self.pool.as_mut(), &resets, &self.task)?.into_iter();
+
         let mut ended = Vec::new();
-        for (w, &a) in actions.iter().enumerate() {
-            let key = StreamKey {
-                task: self.task_index,
-                worker: w as u32,
-            };
-            let s = self.envs[w]
-                .step(a)
-                .map_err(|source| ExperimentError::Env {
-                    task: self.task.clone(),
-                    source,
-                })?;
+        for (w, (s, &a)) in steps.into_iter().zip(actions).enumerate() {
+            let key = key(self.task_index, w);
             sink(key, &StepRecord::from_step(a, &s, None))?;
             let slot = &mut self.slots[w];
             slot.ret += s.reward;
@@ -275,7 +289,9 @@ impl Driver {
                     episode,
                     ..Slot::default()
                 };
-                let o = self.envs[w].reset(Some(episode_seed(self.seed, w, episode)));
+                let o = fresh
+                    .next()
+                    .expect("reset() checked: one observation per reset");
                 sink(key, &StepRecord::first(&o.data, None))?;
                 self.obs[w] = o;
                 self.is_first[w] = true;
@@ -305,6 +321,48 @@ impl Driver {
                 })
                 .collect(),
         }
+    }
+}
+
+fn key(task_index: u16, worker: usize) -> StreamKey {
+    StreamKey {
+        task: task_index,
+        worker: worker as u32,
+    }
+}
+
+/// [`EnvPool::reset`], its failure (or a wrong number of observations) as a run error.
+fn reset(
+    pool: &mut dyn EnvPool,
+    which: &[(usize, u64)],
+    task: &str,
+) -> Result<Vec<Observation>, ExperimentError> {
+    let obs = pool.reset(which).map_err(|e| env_error(task, e))?;
+    if obs.len() != which.len() {
+        let e = anyhow::anyhow!("{} observations for {} resets", obs.len(), which.len());
+        return Err(env_error(task, e));
+    }
+    Ok(obs)
+}
+
+/// [`EnvPool::step`], its failure (or a wrong number of steps) as a run error.
+fn step(
+    pool: &mut dyn EnvPool,
+    actions: &[(usize, Action)],
+    task: &str,
+) -> Result<Vec<Step>, ExperimentError> {
+    let steps = pool.step(actions).map_err(|e| env_error(task, e))?;
+    if steps.len() != actions.len() {
+        let e = anyhow::anyhow!("{} steps for {} actions", steps.len(), actions.len());
+        return Err(env_error(task, e));
+    }
+    Ok(steps)
+}
+
+fn env_error(task: &str, source: anyhow::Error) -> ExperimentError {
+    ExperimentError::Env {
+        task: task.to_string(),
+        source,
     }
 }
 

@@ -60,12 +60,12 @@ pub enum ExperimentError {
         source: anyhow::Error,
     },
 
-    /// An environment rejected a step.
+    /// An environment rejected a step or failed (e.g. its worker process died).
     #[error("environment `{task}` failed: {source}")]
     Env {
         task: String,
         #[source]
-        source: maps_env::EnvError,
+        source: anyhow::Error,
     },
 
     /// The replay rejected a step or a sample.

@@ -1,11 +1,11 @@
 //! Evaluation episodes with the greedy policy, and their summary statistics.
 
-use maps_env::Env;
 use maps_replay::rng::derive_seed;
 use serde::{Deserialize, Serialize};
 
 use crate::agent::{ActMode, Agent};
 use crate::error::ExperimentError;
+use crate::pool::EnvPool;
 
 /// One finished evaluation episode.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -21,20 +21,26 @@ pub fn eval_seed(seed: u64, purpose: &str, index: u64) -> u64 {
     derive_seed(seed, purpose, index)
 }
 
-/// Runs `episodes` episodes on `env` with [`ActMode::Eval`], numbered from `first_index`.
-/// Episode `i` is reset with `derive_seed(seed, purpose, i)`, so the same seed and purpose give
-/// the same layouts whenever the evaluation runs. The agent sees env index 0 in eval mode.
+/// Runs `episodes` episodes on environment 0 of `pool` with [`ActMode::Eval`], numbered from
+/// `first_index`. Episode `i` is reset with `derive_seed(seed, purpose, i)`, so the same seed
+/// and purpose give the same layouts whenever the evaluation runs. The agent sees env index 0
+/// in eval mode.
 pub fn evaluate(
     agent: &mut dyn Agent,
-    env: &mut dyn Env,
+    pool: &mut dyn EnvPool,
     episodes: u64,
     seed: u64,
     purpose: &str,
     first_index: u64,
 ) -> Result<Vec<EvalEpisode>, ExperimentError> {
+    let task = pool.id().to_string();
+    let failed = |source| ExperimentError::Env {
+        task: task.clone(),
+        source,
+    };
     let mut out = Vec::with_capacity(episodes as usize);
     for index in first_index..first_index + episodes {
-        let mut obs = env.reset(Some(eval_seed(seed, purpose, index)));
+        let mut obs = one(pool.reset(&[(0, eval_seed(seed, purpose, index))])).map_err(failed)?;
         let mut is_first = true;
         let (mut ret, mut length) = (0.0, 0u64);
         loop {
@@ -45,10 +51,7 @@ pub fn evaluate(
                     expected: 1,
                 });
             };
-            let step = env.step(action).map_err(|source| ExperimentError::Env {
-                task: env.id().to_string(),
-                source,
-            })?;
+            let step = one(pool.step(&[(0, action)])).map_err(failed)?;
             ret += step.reward;
             length += 1;
             is_first = false;
@@ -61,6 +64,17 @@ pub fn evaluate(
         out.push(EvalEpisode { index, ret, length });
     }
     Ok(out)
+}
+
+/// The single result of a one-environment pool call.
+fn one<T>(results: anyhow::Result<Vec<T>>) -> anyhow::Result<T> {
+    let mut results = results?;
+    anyhow::ensure!(
+        results.len() == 1,
+        "the pool returned {} results for one environment",
+        results.len()
+    );
+    Ok(results.pop().expect("one result"))
 }
 
 /// Mean and spread of episode returns.

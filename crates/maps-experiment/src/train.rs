@@ -21,10 +21,12 @@ use crate::driver::{Driver, DriverState, EpisodeEnd};
 use crate::error::ExperimentError;
 use crate::eval::{evaluate, ReturnStats};
 use crate::metrics::{FileOffsets, Recorder};
+use crate::pool::{EnvFactory, EnvPool};
 use crate::replay_log::ReplayLog;
 use crate::run_dir::RunDir;
 
-/// Builds an environment from a task id and a seed (e.g. `maps_env::registry::make`).
+/// Builds an environment from a task id and a seed (e.g. `maps_env::registry::make`). Every
+/// such function is an [`EnvFactory`] whose pools step their environments one by one.
 pub type MakeEnv<'a> = dyn Fn(&str, u64) -> anyhow::Result<Box<dyn Env>> + 'a;
 
 /// What the loop is doing, for a progress display.
@@ -158,11 +160,14 @@ impl LoopState {
 /// Trains `agent` on `config.env.task` in the run directory `run`, resuming from its last
 /// checkpoint if it has one. Returns when `config.train.steps` agent steps are done (or when
 /// [`TrainHooks::stop`] is set), after a final evaluation and checkpoint.
+///
+/// `envs` builds the environments: a pool of `train.envs` for training, stepped together, and
+/// a pool of one for evaluation. Any `Fn(task, seed) -> Box<dyn Env>` will do.
 pub fn train(
     config: &Config,
     run: &RunDir,
     agent: &mut dyn Agent,
-    make_env: &MakeEnv<'_>,
+    envs: &dyn EnvFactory,
     mut hooks: TrainHooks<'_>,
 ) -> Result<TrainSummary, ExperimentError> {
     let t = &config.train;
@@ -170,19 +175,17 @@ pub fn train(
     let seed = config.seed;
 
     // Environments: `envs` side by side for training, one for evaluation.
-    let make = |purpose: &str, index: u64| {
-        make_env(task, derive_seed(seed, purpose, index)).map_err(|source| {
-            ExperimentError::MakeEnv {
+    let make = |purpose: &str, count: u64| {
+        let seeds: Vec<u64> = (0..count).map(|i| derive_seed(seed, purpose, i)).collect();
+        envs.make_pool(task, &seeds)
+            .map_err(|source| ExperimentError::MakeEnv {
                 task: task.to_string(),
                 source,
-            }
-        })
+            })
     };
-    let envs = (0..t.envs as u64)
-        .map(|w| make("make-train-env", w))
-        .collect::<Result<Vec<_>, _>>()?;
-    let mut eval_env = make("make-eval-env", 0)?;
-    let space = envs[0].observation_space();
+    let train_envs = make("make-train-env", t.envs as u64)?;
+    let mut eval_env = make("make-eval-env", 1)?;
+    let space = train_envs.observation_space();
 
     // The replay, and its copy on disk for resuming.
     let replay_config = ReplayConfig {
@@ -221,7 +224,7 @@ pub fn train(
             replay_log.restore(state.replay_added, &mut replay)?;
             let mut rec = Recorder::open(run.root(), Some(&state.files))?;
             let (driver, warnings) =
-                Driver::resume(envs, task, 0, seed, &state.driver, &mut |k, s| {
+                Driver::resume(train_envs, task, 0, seed, &state.driver, &mut |k, s| {
                     store(&mut replay, &mut replay_log, k, s)
                 })?;
             rec.log(&format!(
@@ -237,7 +240,7 @@ pub fn train(
         None => {
             replay_log.clear()?;
             let mut rec = Recorder::open(run.root(), None)?;
-            let driver = Driver::start(envs, task, 0, seed, &mut |k, s| {
+            let driver = Driver::start(train_envs, task, 0, seed, &mut |k, s| {
                 store(&mut replay, &mut replay_log, k, s)
             })?;
             rec.log(&format!(
@@ -269,8 +272,9 @@ pub fn train(
     let stop_requested = || hooks.stop.is_some_and(|s| s.load(Ordering::Relaxed));
 
     while state.step < t.steps {
-        // Evaluate the greedy policy at step 0 and every `eval_every` steps.
-        if state.should_eval.fire(state.step) {
+        // Evaluate the greedy policy at step 0 and every `eval_every` steps (not again at the
+        // step where a finished run, now extended, made its final evaluation).
+        if state.should_eval.fire(state.step) && state.last_eval_step != Some(state.step) {
             report(&state, Phase::Eval, &mut meter, true);
             let started = Instant::now();
             run_eval(config, agent, eval_env.as_mut(), &mut state, &mut rec)?;
@@ -437,7 +441,7 @@ fn update(
 fn run_eval(
     config: &Config,
     agent: &mut dyn Agent,
-    env: &mut dyn Env,
+    env: &mut dyn EnvPool,
     state: &mut LoopState,
     rec: &mut Recorder,
 ) -> Result<(), ExperimentError> {

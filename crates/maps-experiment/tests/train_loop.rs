@@ -8,7 +8,8 @@ use std::sync::atomic::AtomicBool;
 use maps_config::{resolve, Config};
 use maps_env::{Action, ActionSpace, Env, EnvError, ObsKind, Observation, ObservationSpace, Step};
 use maps_experiment::{
-    train, ActMode, Agent, ExperimentError, Provenance, RunDir, TrainHooks, TrainSummary,
+    train, ActMode, Agent, EnvFactory, EnvPool, ExperimentError, Provenance, RunDir, TrainHooks,
+    TrainSummary,
 };
 use maps_replay::{Rng, SequenceBatch};
 
@@ -380,6 +381,14 @@ fn resuming_after_a_kill_gives_the_same_run() {
     assert_eq!(sd.step, 1200);
     assert_eq!(sd.updates, 1 + (1200 - 100) / 10 * 2);
     assert!(read(&parts, "config.toml").contains("steps = 1200"));
+    // The final evaluation at step 1000 is not repeated when the run goes on from there.
+    let evals_at = |step: &str| {
+        read(&parts, "episodes.csv")
+            .lines()
+            .filter(|l| l.starts_with(&format!("{step},eval,")))
+            .count()
+    };
+    assert_eq!((evals_at("1000"), evals_at("1200")), (2, 2));
     // run.json keeps the first start and lists every resume.
     let info: serde_json::Value = serde_json::from_str(&read(&parts, "run.json")).unwrap();
     assert_eq!(info["resumes"].as_array().unwrap().len(), 4);
@@ -473,5 +482,149 @@ fn damaged_checkpoints_are_clear_errors() {
     let e = run(&c, &dir, &mut CountingAgent::new()).unwrap_err();
     assert!(matches!(e, ExperimentError::Agent { .. }), "{e}");
 
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Where an environment of a [`Watched`] pool is.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum EnvPhase {
+    Fresh,
+    Running,
+    Ended,
+}
+
+/// A pool that checks how the loop uses it: every step names running environments only,
+/// every reset names environments that are not running (no episode is cut short, nothing is
+/// reset twice), and it fails on request like a worker process that died.
+struct Watched {
+    inner: Box<dyn EnvPool>,
+    phases: Vec<EnvPhase>,
+    calls: std::rc::Rc<std::cell::RefCell<Vec<(char, usize)>>>,
+    fail_at_step: Option<usize>,
+    steps: usize,
+}
+
+impl EnvPool for Watched {
+    fn id(&self) -> &str {
+        self.inner.id()
+    }
+    fn len(&self) -> usize {
+        self.inner.len()
+    }
+    fn observation_space(&self) -> ObservationSpace {
+        self.inner.observation_space()
+    }
+    fn action_space(&self) -> ActionSpace {
+        self.inner.action_space()
+    }
+    fn reset(&mut self, which: &[(usize, u64)]) -> anyhow::Result<Vec<Observation>> {
+        for &(i, _) in which {
+            assert_ne!(self.phases[i], EnvPhase::Running, "reset of running env {i}");
+            self.phases[i] = EnvPhase::Running;
+        }
+        self.calls.borrow_mut().push(('r', which.len()));
+        self.inner.reset(which)
+    }
+    fn step(&mut self, actions: &[(usize, Action)]) -> anyhow::Result<Vec<Step>> {
+        self.steps += 1;
+        if Some(self.steps) == self.fail_at_step {
+            anyhow::bail!("the worker died (simulated)");
+        }
+        let steps = self.inner.step(actions)?;
+        for (&(i, _), s) in actions.iter().zip(&steps) {
+            assert_eq!(self.phases[i], EnvPhase::Running, "step of env {i}");
+            if s.done() {
+                self.phases[i] = EnvPhase::Ended;
+            }
+        }
+        self.calls.borrow_mut().push(('s', actions.len()));
+        Ok(steps)
+    }
+}
+
+struct WatchedFactory {
+    /// The calls of the first pool made (the training pool).
+    calls: std::rc::Rc<std::cell::RefCell<Vec<(char, usize)>>>,
+    fail_at_step: Option<usize>,
+    made: std::cell::Cell<usize>,
+}
+
+impl EnvFactory for WatchedFactory {
+    fn make_pool(&self, task: &str, seeds: &[u64]) -> anyhow::Result<Box<dyn EnvPool>> {
+        let first = self.made.replace(self.made.get() + 1) == 0;
+        Ok(Box::new(Watched {
+            inner: make_env.make_pool(task, seeds)?,
+            phases: vec![EnvPhase::Fresh; seeds.len()],
+            calls: if first {
+                self.calls.clone()
+            } else {
+                Default::default()
+            },
+            fail_at_step: if first { self.fail_at_step } else { None },
+            steps: 0,
+        }))
+    }
+}
+
+#[test]
+fn the_pool_steps_every_environment_at_once_and_resets_only_ended_episodes() {
+    let dir = temp_dir("pool");
+    let c = config(&["train.envs=3", "train.steps=600"]);
+    let factory = WatchedFactory {
+        calls: Default::default(),
+        fail_at_step: None,
+        made: Default::default(),
+    };
+    let run_dir = RunDir::open(&dir, &c, &provenance()).unwrap();
+    let s = train(
+        &c,
+        &run_dir,
+        &mut CountingAgent::new(),
+        &factory,
+        TrainHooks::default(),
+    )
+    .unwrap();
+    assert_eq!(s.step, 600);
+    let calls = factory.calls.borrow();
+    let steps: Vec<usize> = calls.iter().filter(|c| c.0 == 's').map(|c| c.1).collect();
+    // One call per round of the loop, naming all three environments.
+    assert_eq!(steps, vec![3; 200]);
+    // The start resets all three; later resets name the environments whose episodes ended
+    // (the phase checks in `Watched`), and together as many as the episodes that ended.
+    assert_eq!(calls[0], ('r', 3));
+    let later: usize = calls[1..].iter().filter(|c| c.0 == 'r').map(|c| c.1).sum();
+    assert_eq!(later as u64, s.train_episodes);
+    assert!(s.train_episodes > 600 / MAX as u64);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_failing_environment_is_a_run_error_not_a_panic() {
+    let dir = temp_dir("pool-fails");
+    let c = config(&["train.envs=2", "train.eval_every=0"]);
+    let factory = WatchedFactory {
+        calls: Default::default(),
+        fail_at_step: Some(77),
+        made: Default::default(),
+    };
+    let run_dir = RunDir::open(&dir, &c, &provenance()).unwrap();
+    let e = train(
+        &c,
+        &run_dir,
+        &mut CountingAgent::new(),
+        &factory,
+        TrainHooks::default(),
+    )
+    .unwrap_err();
+    assert!(
+        matches!(&e, ExperimentError::Env { task, .. } if task == "corridor"),
+        "{e}"
+    );
+    assert!(e.to_string().contains("the worker died"), "{e}");
+    assert!(!e.is_usage());
+    // The failure came at step 152, before the first checkpoint (save_every = 200): a re-run
+    // starts over and finishes.
+    let s = run(&c, &dir, &mut CountingAgent::new()).unwrap();
+    assert_eq!(s.step, 1000);
     std::fs::remove_dir_all(&dir).unwrap();
 }

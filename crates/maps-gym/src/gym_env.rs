@@ -78,7 +78,7 @@ impl Starting {
         seed: u64,
         transport: Transport,
     ) -> Result<Starting, GymError> {
-        config.validate()?;
+        crate::config::validate(config)?;
         let id = task_or_id.strip_prefix(TASK_PREFIX).unwrap_or(task_or_id);
         if id.is_empty() {
             return Err(GymError::InvalidTask {
@@ -90,7 +90,7 @@ impl Starting {
         let request = serde_json::json!({
             "protocol": PROTOCOL_VERSION,
             "id": id,
-            "atari": config.to_json(),
+            "atari": crate::config::to_json(config),
             "shm": shm,
         });
         worker.send(&protocol::json_request(OP_MAKE, &request))?;

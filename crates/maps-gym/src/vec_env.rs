@@ -67,10 +67,27 @@ impl VecEnv {
         seed: u64,
         transport: Transport,
     ) -> Result<VecEnv, GymError> {
+        let seeds: Vec<u64> = (0..tasks.len()).map(|i| env_seed(seed, i)).collect();
+        VecEnv::with_seeds(tasks, config, &seeds, transport)
+    }
+
+    /// One environment per entry of `tasks`, environment `i` seeded with `seeds[i]` (for a
+    /// caller that derives its own seeds). The workers start in parallel.
+    pub fn with_seeds(
+        tasks: &[String],
+        config: &AtariConfig,
+        seeds: &[u64],
+        transport: Transport,
+    ) -> Result<VecEnv, GymError> {
+        if seeds.len() != tasks.len() {
+            return Err(GymError::VecMismatch {
+                detail: format!("{} seeds for {} tasks", seeds.len(), tasks.len()),
+            });
+        }
         let starting = tasks
             .iter()
-            .enumerate()
-            .map(|(i, t)| Starting::new(t, config, env_seed(seed, i), transport))
+            .zip(seeds)
+            .map(|(t, &s)| Starting::new(t, config, s, transport))
             .collect::<Result<Vec<_>, _>>()?;
         let envs = starting
             .into_iter()
@@ -162,6 +179,74 @@ impl VecEnv {
             .into_iter()
             .map(|r| r.map(|(step, reset_obs)| VecStep { step, reset_obs }))
             .collect()
+    }
+
+    /// Resets the environments `i` of `resets`, each with its seed (`None` continues its
+    /// stream), concurrently; returns their first observations in the same order. The others
+    /// are left as they are.
+    pub fn reset_some(
+        &mut self,
+        resets: &[(usize, Option<u64>)],
+    ) -> Result<Vec<Observation>, GymError> {
+        self.check_indices(resets.iter().map(|&(i, _)| i))?;
+        let sent: Vec<_> = resets
+            .iter()
+            .map(|&(i, seed)| self.envs[i].send_reset(seed))
+            .collect();
+        // A reply is read from every worker that was sent a request, failures or not, so
+        // that the others stay in step.
+        let replies: Vec<_> = resets
+            .iter()
+            .zip(sent)
+            .map(|(&(i, _), sent)| sent.and_then(|()| self.envs[i].recv_reset()))
+            .collect();
+        replies.into_iter().collect()
+    }
+
+    /// Steps the environments `i` of `actions` with their actions, concurrently, **without**
+    /// auto-reset (Gymnasium's disabled autoreset mode): an environment whose episode ends
+    /// must be reset with [`VecEnv::reset_some`] before its next step. For a caller that
+    /// seeds every episode itself, such as the training loop (its resume replays an episode
+    /// from its seed).
+    pub fn step_some(&mut self, actions: &[(usize, Action)]) -> Result<Vec<Step>, GymError> {
+        self.check_indices(actions.iter().map(|&(i, _)| i))?;
+        for &(i, a) in actions {
+            self.envs[i].check_step(a)?;
+        }
+        let sent: Vec<_> = actions
+            .iter()
+            .map(|&(i, a)| self.envs[i].send_step(a, false))
+            .collect();
+        let replies: Vec<_> = actions
+            .iter()
+            .zip(sent)
+            .map(|(&(i, _), sent)| sent.and_then(|()| self.envs[i].recv_step().map(|r| r.0)))
+            .collect();
+        replies.into_iter().collect()
+    }
+
+    /// Indices in range and each at most once (one request in flight per worker).
+    fn check_indices(&self, indices: impl Iterator<Item = usize>) -> Result<(), GymError> {
+        let mut seen = vec![false; self.envs.len()];
+        for i in indices {
+            match seen.get_mut(i) {
+                None => {
+                    return Err(GymError::VecMismatch {
+                        detail: format!(
+                            "environment index {i} is out of range for {} environments",
+                            self.envs.len()
+                        ),
+                    })
+                }
+                Some(true) => {
+                    return Err(GymError::VecMismatch {
+                        detail: format!("environment index {i} is named twice"),
+                    })
+                }
+                Some(s) => *s = true,
+            }
+        }
+        Ok(())
     }
 }
 

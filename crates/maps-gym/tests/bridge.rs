@@ -194,6 +194,72 @@ fn vec_env_auto_reset(transport: Transport) {
     assert!(resets >= 2, "only {resets} resets");
 }
 
+/// `reset_some` and `step_some` (no auto-reset, every episode seeded by the caller, a subset
+/// of environments per call) equal lone environments driven the same way, and misuse is an
+/// error, not a desynchronised worker.
+#[test]
+fn vec_env_steps_subsets_without_auto_reset() {
+    if !ale_available() {
+        return;
+    }
+    let config = AtariConfig {
+        max_frames: 80,
+        ..AtariConfig::default()
+    };
+    let task = "gym:ALE/SpaceInvaders-v5";
+    let tasks = vec![task.to_string(); 3];
+    let mut vec = VecEnv::with_seeds(&tasks, &config, &[5, 6, 7], Transport::default()).unwrap();
+    let mut singles: Vec<GymEnv> = [5, 6, 7]
+        .iter()
+        .map(|&s| GymEnv::new(task, &config, s).unwrap())
+        .collect();
+    let episode_seed = |i: usize, episode: u64| 1000 * i as u64 + episode;
+    let first = vec
+        .reset_some(&[(2, Some(episode_seed(2, 0))), (0, Some(episode_seed(0, 0)))])
+        .unwrap();
+    assert_eq!(
+        first[0],
+        singles[2].try_reset(Some(episode_seed(2, 0))).unwrap()
+    );
+    assert_eq!(
+        first[1],
+        singles[0].try_reset(Some(episode_seed(0, 0))).unwrap()
+    );
+    // Environment 1 was never reset: stepping it is refused before anything is sent.
+    assert!(matches!(
+        vec.step_some(&[(0, 1), (1, 1)]),
+        Err(maps_gym::GymError::NotReset { .. })
+    ));
+    assert!(vec.step_some(&[(0, 1), (0, 1)]).is_err());
+    assert!(vec.step_some(&[(3, 1)]).is_err());
+
+    let mut episodes = [0u64; 3];
+    let mut ends = 0;
+    let per_env: Vec<Vec<usize>> = (0..3).map(|i| actions(18, 40, 20 + i as u64)).collect();
+    for t in 0..40 {
+        let acts = [(0, per_env[0][t]), (2, per_env[2][t])];
+        let steps = vec.step_some(&acts).unwrap();
+        let mut resets = Vec::new();
+        for (&(i, a), s) in acts.iter().zip(&steps) {
+            assert_eq!(s, &singles[i].try_step(a).unwrap(), "env {i} step {t}");
+            if s.done() {
+                ends += 1;
+                episodes[i] += 1;
+                resets.push((i, Some(episode_seed(i, episodes[i]))));
+            }
+        }
+        // Without a reset, a finished environment refuses its next step.
+        if let Some(&(i, _)) = resets.first() {
+            assert!(vec.step_some(&[(i, 0)]).is_err());
+        }
+        for ((i, seed), obs) in resets.iter().zip(vec.reset_some(&resets).unwrap()) {
+            assert_eq!(obs, singles[*i].try_reset(*seed).unwrap(), "env {i} reset");
+        }
+    }
+    // 80 frames = 20 steps minus the no-op frames: each stepped env truncated at least once.
+    assert!(ends >= 2, "only {ends} episode ends");
+}
+
 /// The ROMs of the target and of the substitute pre-training games are bundled.
 #[test]
 fn task_group_games_start() {
