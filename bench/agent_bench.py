@@ -36,7 +36,7 @@ CASES = {
     "release": dict(batch=25, length=50, obs_shape=[7, 7, 3], kind="mlp",
                     rssm=dict(hidden=200, deter=200, stoch=8, classes=8), enc=(1, 50), dec=(0, 100),
                     heads=(1, 100), clip=(100, 10, 10)),
-    "macrogrid": dict(batch=16, length=50, obs_shape=[64, 64, 3], kind="conv",
+    "macrogrid": dict(batch=4, length=50, obs_shape=[64, 64, 3], kind="conv",
                       rssm=dict(hidden=600, deter=600, stoch=32, classes=32), enc=(1, 50), dec=(1, 100),
                       heads=(4, 400), clip=(100, 100, 100)),
 }
@@ -155,7 +155,7 @@ def torch_worker(case, precision, threads, warmup, iters):
             t0 = time.perf_counter()
             f()
             samples.append((time.perf_counter() - t0) * 1e3)
-        return sorted(samples)[len(samples) // 2]
+        return min(samples)
 
     start = wm_update()
     wm_ms = timed(wm_update)
@@ -182,6 +182,13 @@ def run_json(cmd):
     return json.loads(out.strip().splitlines()[-1])
 
 
+def best_of(a, b):
+    """Per-field minimum of two measurements (times and peak RSS)."""
+    if a is None:
+        return b
+    return {k: (min(a[k], b[k]) if isinstance(a[k], float) else a[k]) for k in a}
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--cases", default="microgrid,release,macrogrid")
@@ -189,6 +196,8 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--iters", type=int, default=5)
     ap.add_argument("--warmup", type=int, default=2)
+    ap.add_argument("--rounds", type=int, default=2,
+                    help="alternate the two implementations this many times and keep each one's best")
     ap.add_argument("--worker", nargs=2, metavar=("CASE", "PRECISION"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.worker:
@@ -199,12 +208,13 @@ def main():
     rows = []
     for case in args.cases.split(","):
         for precision in args.precisions.split(","):
-            py = run_json([sys.executable, __file__, "--worker", case, precision] + common)
-            rs = run_json([exe, "--case", case, "--precision", precision, "--json"] + common)
+            py, rs = None, None
+            for _ in range(args.rounds):
+                py = best_of(py, run_json([sys.executable, __file__, "--worker", case, precision] + common))
+                rs = best_of(rs, run_json([exe, "--case", case, "--precision", precision, "--json"] + common))
             rows.append((case, precision, py, rs))
-            print(f"agent_bench: {case} {precision}: torch {py['train_ms']:.1f} ms, maps {rs['train_ms']:.1f} ms",
-                  file=sys.stderr)
-    print(f"threads {args.threads}, median of {args.iters} after {args.warmup} warm-up; ms per update "
+            print(f"agent_bench: {json.dumps(py)}\nagent_bench: {json.dumps(rs)}", file=sys.stderr, flush=True)
+    print(f"threads {args.threads}, best of {args.iters} after {args.warmup} warm-up, best of {args.rounds} rounds; ms per update "
           f"(speed-up = torch f32 / maps), peak RSS MiB\n")
     print("| case | precision | part | PyTorch ms | maps ms | speed-up vs torch f32 | speed-up vs torch same precision |")
     print("|---|---|---|---:|---:|---:|---:|")

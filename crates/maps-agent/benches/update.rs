@@ -51,11 +51,12 @@ fn cases() -> Vec<Case> {
             obs: symbolic,
             actions: 7,
         },
-        // MacroGrid's Atari-sized network (conv 48, heads 4×400) at a reduced batch of 16×50.
+        // MacroGrid's Atari-sized network (conv 48, heads 4×400) at a reduced batch of 4×50
+        // (a full 50×50 conv update takes minutes on two CPU cores).
         Case {
             name: "macrogrid",
             preset: "macrogrid",
-            batch: 16,
+            batch: 4,
             length: 50,
             obs: rgb,
             actions: 7,

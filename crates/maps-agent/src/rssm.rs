@@ -197,28 +197,45 @@ impl Rssm {
         let (t_len, b) = (embed.size()[0], embed.size()[1]);
         let keep = (is_first.neg() + 1.0).unsqueeze(-1);
         let action = action * &keep;
-        let action_part = self.img_in.forward_cols(&action, s.stoch_flat(), s.actions, true);
+        let action_part = self
+            .img_in
+            .forward_cols(&action, s.stoch_flat(), s.actions, true);
         let embed_part = self.post_hidden.forward_cols(embed, s.deter, s.embed, true);
         let stoch_w = self.img_in.cols_t(0, s.stoch_flat());
         let deter_w = self.post_hidden.cols_t(0, s.deter);
+        let gru_linear = self.gru.linear.prepare();
+        let post_logits = self.post_logits.prepare();
         // Steps where some sequence starts a new episode (read once on the host); elsewhere
         // the state needs no masking.
-        let resets: Vec<bool> = Vec::<f32>::try_from(is_first.sum_dim_intlist(1, false, Kind::Float).to_device(tch::Device::Cpu))
-            .expect("is_first counts")
-            .into_iter()
-            .map(|c| c > 0.0)
-            .collect();
+        let resets: Vec<bool> = Vec::<f32>::try_from(
+            is_first
+                .sum_dim_intlist(1, false, Kind::Float)
+                .to_device(tch::Device::Cpu),
+        )
+        .expect("is_first counts")
+        .into_iter()
+        .map(|c| c > 0.0)
+        .collect();
         let mut state = State::zeros(b, &s, embed.device());
         let (mut deters, mut stochs, mut logits) = (vec![], vec![], vec![]);
         for t in 0..t_len {
             if t > 0 && resets[t as usize] {
                 let keep_t = keep.get(t);
-                state = State { deter: &state.deter * &keep_t, stoch: &state.stoch * &keep_t };
+                state = State {
+                    deter: &state.deter * &keep_t,
+                    stoch: &state.stoch * &keep_t,
+                };
             }
-            let x = self.img_in.addmm_cols(&action_part.get(t), &state.stoch, &stoch_w).elu();
-            let deter = self.gru.forward(&x, &state.deter);
-            let h = self.post_hidden.addmm_cols(&embed_part.get(t), &deter, &deter_w).elu();
-            let post = self.post_logits.forward(&h).reshape([b, s.stoch, s.classes]);
+            let x = self
+                .img_in
+                .addmm_cols(&action_part.get(t), &state.stoch, &stoch_w)
+                .elu();
+            let deter = self.gru.forward_prepared(&gru_linear, &x, &state.deter);
+            let h = self
+                .post_hidden
+                .addmm_cols(&embed_part.get(t), &deter, &deter_w)
+                .elu();
+            let post = post_logits.forward(&h).reshape([b, s.stoch, s.classes]);
             let stoch = sample_onehot_st(&post, &uniform.get(t)).reshape([b, s.stoch_flat()]);
             deters.push(deter.shallow_clone());
             stochs.push(stoch.shallow_clone());

@@ -42,6 +42,17 @@ impl LayerNormGru {
         self.finish(&parts, h)
     }
 
+    /// [`Self::forward`] with the linear layer prepared once for a whole sequence.
+    pub(crate) fn forward_prepared(
+        &self,
+        linear: &super::PreparedLinear,
+        x: &Tensor,
+        h: &Tensor,
+    ) -> Tensor {
+        let parts = linear.forward(&Tensor::cat(&[x, h], -1));
+        self.finish(&parts, h)
+    }
+
     /// The cell given its pre-activations `linear([x, h])`.
     pub(crate) fn finish(&self, parts: &Tensor, h: &Tensor) -> Tensor {
         let parts = parts.layer_norm(

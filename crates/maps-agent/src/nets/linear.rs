@@ -42,6 +42,17 @@ impl Linear {
         )
     }
 
+    /// The weight cast once for many products (one step of a recurrence after another): in
+    /// bf16 the cast and its backward then happen once per sequence, not once per step, as
+    /// autocast's weight cache does.
+    pub(crate) fn prepare(&self) -> PreparedLinear {
+        PreparedLinear {
+            weight_t: self.compute.cast(&self.weight).tr(),
+            bias: self.bias.shallow_clone(),
+            compute: self.compute,
+        }
+    }
+
     /// The columns `start..start + len` of the weight, transposed and in the product format:
     /// the right operand of [`Tensor::addmm`] for a split product that is repeated many times
     /// (cast and transposed once per sequence instead of once per step).
@@ -68,5 +79,30 @@ impl Linear {
         let w = self.weight.narrow(1, start, len);
         let b = with_bias.then(|| c.cast(&self.bias));
         c.back(c.cast(x).linear(&c.cast(&w), b))
+    }
+}
+
+/// A [`Linear`] whose weight is already transposed and cast (see [`Linear::prepare`]).
+#[derive(Debug)]
+pub struct PreparedLinear {
+    weight_t: Tensor,
+    bias: Tensor,
+    compute: Compute,
+}
+
+impl PreparedLinear {
+    /// # Shapes
+    /// `x: [N, in]` → `[N, out]`.
+    pub fn forward(&self, x: &Tensor) -> Tensor {
+        match self.compute {
+            Compute::F32 => self.bias.addmm(x, &self.weight_t),
+            Compute::Bf16 => {
+                self.compute
+                    .cast(x)
+                    .mm(&self.weight_t)
+                    .to_kind(tch::Kind::Float)
+                    + &self.bias
+            }
+        }
     }
 }
