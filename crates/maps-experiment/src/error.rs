@@ -60,8 +60,10 @@ pub enum ExperimentError {
         source: anyhow::Error,
     },
 
-    /// An environment rejected a step or failed (e.g. its worker process died).
-    #[error("environment `{task}` failed: {source}")]
+    /// An environment rejected a step or failed (e.g. its worker process died). The message
+    /// leaves the cause to the error chain (`{:#}`, or `maps`' "caused by" lines), so that it
+    /// is printed once.
+    #[error("environment `{task}` failed")]
     Env {
         task: String,
         #[source]

@@ -620,7 +620,8 @@ fn a_failing_environment_is_a_run_error_not_a_panic() {
         matches!(&e, ExperimentError::Env { task, .. } if task == "corridor"),
         "{e}"
     );
-    assert!(e.to_string().contains("the worker died"), "{e}");
+    let cause = std::error::Error::source(&e).unwrap().to_string();
+    assert_eq!(cause, "the worker died (simulated)");
     assert!(!e.is_usage());
     // The failure came at step 152, before the first checkpoint (save_every = 200): a re-run
     // starts over and finishes.
