@@ -12,6 +12,11 @@ fn main() {
     let lib = std::env::var("DEP_TCH_LIBTORCH_LIB")
         .expect("torch-sys did not report libtorch's lib directory");
     println!("cargo:rustc-link-arg=-Wl,-rpath,{lib}");
+    // torch-sys links libtorch_cuda.so whenever the wheel has it. After
+    // `install_torch.sh --cpu-only` its CUDA dependencies are absent and GNU ld would refuse the
+    // link over their undefined symbols, although `--as-needed` drops libtorch_cuda from the
+    // binary anyway (it is loaded at run time by device.rs when wanted).
+    println!("cargo:rustc-link-arg=-Wl,--allow-shlib-undefined");
     println!("cargo:rustc-env=MAPS_TORCH_LIB_DIR={lib}");
     println!("cargo:libtorch_lib={lib}");
 }
