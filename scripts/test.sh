@@ -25,3 +25,7 @@ MAPS_MINIGRID_LIVE="$live/minigrid.jsonl" cargo test -q -p maps-env --test diffe
 # The CLI's rollout against Python minigrid on fresh random seeds, actions and observation modes.
 cargo build -q -p maps-cli
 python3 python/compare_rollout.py --maps target/debug/maps --cases 60 --seed-base "$seed_base"
+
+# The agent's maths against the PyTorch reference, on fixtures made now from a fresh seed.
+python3 python/dreamer_reference.py --out "$live/agent" --seed "$(( seed_base % 100000 ))"
+MAPS_AGENT_FIXTURES="$live/agent" cargo nextest run -p maps-agent --test parity

@@ -7,4 +7,7 @@ fn main() {
     let lib = std::env::var("DEP_MAPS_AGENT_TORCH_LIBTORCH_LIB")
         .expect("maps-agent did not report libtorch's lib directory");
     println!("cargo:rustc-link-arg=-Wl,-rpath,{lib}");
+    // As in maps-agent: a CPU-only torch install (python/install_torch.sh --cpu-only) leaves the
+    // CUDA libraries that libtorch_cuda.so names absent; they are only loaded on a GPU.
+    println!("cargo:rustc-link-arg=-Wl,--allow-shlib-undefined");
 }
