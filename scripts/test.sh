@@ -8,6 +8,8 @@ bash scripts/setup.sh
 # The packages are installed, so a test that finds them missing must fail rather than skip.
 export MAPS_REQUIRE_ALE=1
 
+# Every cargo command selects the whole workspace, so that features unify the same way each
+# time and nothing is compiled twice.
 if cargo nextest --version >/dev/null 2>&1; then
   cargo nextest run --workspace --no-fail-fast
 else
@@ -20,12 +22,12 @@ trap 'rm -rf "$live"' EXIT
 seed_base=${MAPS_LIVE_SEED:-$(( (RANDOM << 15 | RANDOM) ))}
 echo "live minigrid comparison, seed base $seed_base" >&2
 python3 python/minigrid_dump.py --out "$live/minigrid.jsonl" --episodes 240 --seed-base "$seed_base" --sizes 5,6,8,16
-MAPS_MINIGRID_LIVE="$live/minigrid.jsonl" cargo test -q -p maps-env --test differential -- --nocapture
+MAPS_MINIGRID_LIVE="$live/minigrid.jsonl" cargo test -q --workspace --test differential -- --nocapture
 
 # The CLI's rollout against Python minigrid on fresh random seeds, actions and observation modes.
-cargo build -q -p maps-cli
+# (The test run above built target/debug/maps for the CLI's own tests.)
 python3 python/compare_rollout.py --maps target/debug/maps --cases 60 --seed-base "$seed_base"
 
 # The agent's maths against the PyTorch reference, on fixtures made now from a fresh seed.
 python3 python/dreamer_reference.py --out "$live/agent" --seed "$(( seed_base % 100000 ))"
-MAPS_AGENT_FIXTURES="$live/agent" cargo nextest run -p maps-agent --test parity
+MAPS_AGENT_FIXTURES="$live/agent" cargo test -q --workspace --test parity
