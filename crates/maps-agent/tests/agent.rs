@@ -218,6 +218,22 @@ fn component_transfer_loads_only_the_chosen_prefixes() {
 }
 
 #[test]
+fn frozen_components_stay_fixed_while_the_rest_trains() {
+    let mut a = agent(&[], 3);
+    let before = agent(&[], 3);
+    let frozen = Component::Transition.prefixes();
+    a.freeze(frozen);
+    a.train(&batch(4, 8, 5));
+    a.train(&batch(4, 8, 6));
+    for p in frozen {
+        assert!(params_equal(&a, &before, p), "{p} changed while frozen");
+    }
+    assert!(!params_equal(&a, &before, "world_model.encoder."));
+    assert!(!params_equal(&a, &before, "actor."));
+    assert!(!params_equal(&a, &before, "critic."));
+}
+
+#[test]
 fn tensors_are_plain_f32_on_the_cpu_by_default() {
     let a = agent(&[], 0);
     let w = &a.vs.variables()["world_model.rssm.img_in.weight"];
