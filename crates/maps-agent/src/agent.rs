@@ -122,6 +122,7 @@ impl Dreamer {
             maps_config::Device::Cuda => DeviceRequest::Cuda,
         };
         let device = select_device(request)?;
+        crate::alloc::keep_freed_memory();
         if config.threads > 0 {
             tch::set_num_threads(config.threads as i32);
         }

@@ -96,17 +96,27 @@ impl ActorCritic {
         // Nothing below needs gradients except the actor and critic forwards at the end: the
         // REINFORCE estimator treats the sampled actions and the returns as constants.
         let (feat, action, target, weight, value, reward, policy) = tch::no_grad(|| {
-            let mut state = start.detach();
-            let mut feats = vec![state.feat()];
+            // The imagined stochastic states are exact one-hot samples; the rollout and the
+            // heads that need no gradient read them by class index (`forward_onehot`), the
+            // actor and critic, which are trained, by the dense features.
+            let rssm = &wm.rssm;
+            let classes = rssm.sizes.classes;
+            let weights = rssm.imagination_weights();
+            let start = start.detach();
+            let mut deter = start.deter.shallow_clone();
+            let mut index = rssm.stoch_index(&start.stoch);
+            let mut feats = vec![start.feat()];
+            let (mut deters, mut indices) =
+                (vec![deter.shallow_clone()], vec![index.shallow_clone()]);
             let mut actions = vec![];
             // The actor's logits at the first H − 1 states are exactly the ones its loss needs
             // (in both alignments), so they are computed once, with gradients, here.
             let mut policy = vec![];
             if !release {
-                let n = state.deter.size()[0];
+                let n = deter.size()[0];
                 actions.push(Tensor::zeros(
-                    [n, wm.rssm.sizes.actions],
-                    (Kind::Float, state.deter.device()),
+                    [n, rssm.sizes.actions],
+                    (Kind::Float, deter.device()),
                 ));
             }
             for k in 0..horizon {
@@ -122,20 +132,28 @@ impl ActorCritic {
                 // Release: H states, the action taken at state k stored at k, the last
                 // successor dropped. tf: H + 1 states, the action that led to state k at k.
                 if !release || k < horizon - 1 {
-                    state = wm.rssm.img_step(&state, &a, &noise.stoch.get(k));
-                    feats.push(state.feat());
+                    (deter, index) =
+                        rssm.img_step_index(&weights, &deter, &index, &a, &noise.stoch.get(k));
+                    feats.push(Tensor::cat(
+                        &[rssm.stoch_onehot(&index), deter.shallow_clone()],
+                        -1,
+                    ));
+                    deters.push(deter.shallow_clone());
+                    indices.push(index.shallow_clone());
                 }
                 actions.push(a);
             }
             let feat = Tensor::stack(&feats, 0);
             let action = Tensor::stack(&actions, 0);
-            let reward = wm.reward.forward(&feat).squeeze_dim(-1);
-            let mut disc = wm.discount.forward(&feat).squeeze_dim(-1).sigmoid();
+            let (deter, index) = (Tensor::stack(&deters, 0), Tensor::stack(&indices, 0));
+            let head = |m: &Mlp| m.forward_onehot(&index, classes, &deter).squeeze_dim(-1);
+            let reward = head(&wm.reward);
+            let mut disc = head(&wm.discount).sigmoid();
             if !release {
                 let first = (start_terminal.neg() + 1.0) * cfg.discount;
                 disc = Tensor::cat(&[first.unsqueeze(0), disc.narrow(0, 1, horizon)], 0);
             }
-            let value = self.slow_critic.forward(&feat).squeeze_dim(-1);
+            let value = head(&self.slow_critic);
             let len = feat.size()[0];
             let target = lambda_return(
                 &reward.narrow(0, 0, len - 1),

@@ -27,14 +27,24 @@ pub fn sample_onehot(probs: &Tensor, uniform: &Tensor) -> Tensor {
         .size()
         .last()
         .expect("probabilities need a class dimension");
-    let cdf = probs.detach().cumsum(-1, Kind::Float);
-    let index = cdf
-        .lt_tensor(&uniform.unsqueeze(-1))
-        .sum_dim_intlist(-1, false, Kind::Int64);
-    index
-        .clamp_max(classes - 1)
+    sample_index(probs, uniform)
         .one_hot(classes)
         .to_kind(Kind::Float)
+}
+
+/// The class index drawn by [`sample_onehot`] (the same draw), without gradient.
+///
+/// # Shapes
+/// `probs: [..., C]`, `uniform: [...]` → `[...]` (int64).
+pub fn sample_index(probs: &Tensor, uniform: &Tensor) -> Tensor {
+    let classes = *probs
+        .size()
+        .last()
+        .expect("probabilities need a class dimension");
+    let cdf = probs.detach().cumsum(-1, Kind::Float);
+    cdf.lt_tensor(&uniform.unsqueeze(-1))
+        .sum_dim_intlist(-1, false, Kind::Int64)
+        .clamp_max(classes - 1)
 }
 
 /// The most likely class as a one-hot vector.

@@ -3,6 +3,7 @@
 //! neural-network framework.
 
 pub mod agent;
+pub mod alloc;
 pub mod behavior;
 pub mod checkpoint;
 pub mod device;

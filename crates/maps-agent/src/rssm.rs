@@ -4,8 +4,8 @@
 use tch::nn::Path;
 use tch::{Kind, Tensor};
 
-use crate::dist::sample_onehot_st;
-use crate::nets::{Compute, LayerNormGru, Linear};
+use crate::dist::{sample_index, sample_onehot_st};
+use crate::nets::{Compute, LayerNormGru, Linear, OneHotTable, PreparedLinear};
 
 /// Sizes of the RSSM.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -81,6 +81,13 @@ impl Observed {
     }
 }
 
+/// The `img_in` columns and GRU weights prepared once for a whole imagination.
+#[derive(Debug)]
+pub struct ImagWeights {
+    img_in: OneHotTable,
+    gru: PreparedLinear,
+}
+
 /// Parameters: `img_in`, `gru.{linear,norm}`, `prior.{hidden,logits}`,
 /// `posterior.{hidden,logits}`.
 #[derive(Debug)]
@@ -153,6 +160,62 @@ impl Rssm {
         let n = deter.size()[0];
         let stoch = sample_onehot_st(&logits, uniform).reshape([n, self.sizes.stoch_flat()]);
         State { deter, stoch }
+    }
+
+    /// The class index of each group of a one-hot stochastic state.
+    ///
+    /// # Shapes
+    /// `stoch: [..., S·C]` → `[..., S]` (int64).
+    pub fn stoch_index(&self, stoch: &Tensor) -> Tensor {
+        let mut shape = stoch.size();
+        shape.pop();
+        shape.extend([self.sizes.stoch, self.sizes.classes]);
+        stoch.reshape(shape).argmax(-1, false)
+    }
+
+    /// The one-hot stochastic state of class indices.
+    ///
+    /// # Shapes
+    /// `index: [..., S]` → `[..., S·C]`.
+    pub fn stoch_onehot(&self, index: &Tensor) -> Tensor {
+        index
+            .one_hot(self.sizes.classes)
+            .to_kind(Kind::Float)
+            .flatten(-2, -1)
+    }
+
+    /// What [`Self::img_step_index`] reuses from step to step.
+    pub fn imagination_weights(&self) -> ImagWeights {
+        ImagWeights {
+            img_in: self
+                .img_in
+                .onehot_table(0, self.sizes.stoch, self.sizes.classes),
+            gru: self.gru.linear.prepare(),
+        }
+    }
+
+    /// [`Self::img_step`] for rollouts without gradients, with the stochastic state as class
+    /// indices: `img_in` reads the previous state by look-up (see [`Linear::forward_onehot`]).
+    /// The sample is the one `img_step` draws from the same noise.
+    ///
+    /// # Shapes
+    /// `deter: [N, D]`, `index: [N, S]`, `action: [N, A]`, `uniform: [N, S]` →
+    /// `([N, D], [N, S])`.
+    pub fn img_step_index(
+        &self,
+        weights: &ImagWeights,
+        deter: &Tensor,
+        index: &Tensor,
+        action: &Tensor,
+        uniform: &Tensor,
+    ) -> (Tensor, Tensor) {
+        let x = self
+            .img_in
+            .forward_onehot(&weights.img_in, index, action)
+            .elu();
+        let deter = self.gru.forward_prepared(&weights.gru, &x, deter);
+        let probs = self.prior(&deter).softmax(-1, Kind::Float);
+        (deter, sample_index(&probs, uniform))
     }
 
     /// One observation step: transition, then a sample from the posterior given the embedding.

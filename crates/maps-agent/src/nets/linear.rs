@@ -68,6 +68,39 @@ impl Linear {
         }
     }
 
+    /// The columns `start..start + groups·classes` of the weight as a lookup table, for an input
+    /// part made of `groups` one-hot vectors of `classes` entries (the RSSM's stochastic state).
+    pub(crate) fn onehot_table(&self, start: i64, groups: i64, classes: i64) -> OneHotTable {
+        OneHotTable {
+            table: self
+                .weight
+                .narrow(1, start, groups * classes)
+                .tr()
+                .contiguous(),
+            groups,
+            classes,
+        }
+    }
+
+    /// The layer over `[one-hot part, rest]` (the one-hot part first, as in the RSSM's features
+    /// and the input of `img_in`), with the one-hot part given by its class indices: the same
+    /// sum as the dense product, as `groups` row look-ups instead of `groups·classes`
+    /// multiply-adds per output. Not differentiable in the one-hot part: for rollouts without
+    /// gradients. The look-up is exact in f32 in both precisions.
+    ///
+    /// # Shapes
+    /// `index: [..., groups]` (int64), `rest: [..., in − groups·classes]` → `[..., out]`.
+    pub(crate) fn forward_onehot(
+        &self,
+        table: &OneHotTable,
+        index: &Tensor,
+        rest: &Tensor,
+    ) -> Tensor {
+        let start = table.groups * table.classes;
+        let len = self.weight.size()[1] - start;
+        table.lookup(index) + self.forward_cols(rest, start, len, true)
+    }
+
     /// The product of `x` with the columns `cols` of the weight, without bias: lets a layer
     /// over a concatenation `[a, b]` be split into `W_a a + (W_b b + bias)`, so that the part
     /// that does not depend on the recurrence is computed once for a whole sequence.
@@ -104,5 +137,52 @@ impl PreparedLinear {
                     + &self.bias
             }
         }
+    }
+}
+
+/// Some columns of a weight, transposed, read by class index (see [`Linear::forward_onehot`]).
+#[derive(Debug)]
+pub struct OneHotTable {
+    /// `[groups·classes, out]`.
+    table: Tensor,
+    groups: i64,
+    classes: i64,
+}
+
+impl OneHotTable {
+    /// `Σ_g table[g·classes + index[..., g]]`, one embedding bag per leading position.
+    ///
+    /// # Shapes
+    /// `index: [..., groups]` (int64) → `[..., out]`.
+    pub fn lookup(&self, index: &Tensor) -> Tensor {
+        let mut shape = index.size();
+        assert_eq!(shape.pop(), Some(self.groups), "one class index per group");
+        let bags: i64 = shape.iter().product();
+        let device = index.device();
+        let group_start = Tensor::arange_start_step(
+            0,
+            self.groups * self.classes,
+            self.classes,
+            (tch::Kind::Int64, device),
+        );
+        let flat = (index + group_start).reshape([-1]);
+        let offsets = Tensor::arange_start_step(
+            0,
+            bags * self.groups,
+            self.groups,
+            (tch::Kind::Int64, device),
+        );
+        let (sum, _, _, _) = Tensor::embedding_bag::<Tensor>(
+            &self.table,
+            &flat,
+            &offsets,
+            false,
+            0,
+            false,
+            None,
+            false,
+        );
+        shape.push(self.table.size()[1]);
+        sum.reshape(shape)
     }
 }

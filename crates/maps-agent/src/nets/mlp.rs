@@ -55,4 +55,31 @@ impl Mlp {
             None => h,
         }
     }
+
+    /// [`Self::forward`] on features `[one-hot part, rest]` whose one-hot part (`groups` vectors
+    /// of `classes` entries) is given by its class indices (see [`Linear::forward_onehot`]):
+    /// for rollouts without gradients.
+    ///
+    /// # Shapes
+    /// `index: [..., groups]` (int64), `rest: [..., inputs − groups·classes]` → `[..., outputs]`.
+    pub fn forward_onehot(&self, index: &Tensor, classes: i64, rest: &Tensor) -> Tensor {
+        let groups = *index.size().last().expect("index needs a group dimension");
+        let (first, later) = match self.hidden.split_first() {
+            Some((first, later)) => (first, later),
+            None => (self.out.as_ref().expect("an MLP needs a layer"), &[][..]),
+        };
+        let table = first.onehot_table(0, groups, classes);
+        let mut h = first.forward_onehot(&table, index, rest);
+        if self.hidden.is_empty() {
+            return h;
+        }
+        h = h.elu();
+        for layer in later {
+            h = layer.forward(&h).elu();
+        }
+        match &self.out {
+            Some(o) => o.forward(&h),
+            None => h,
+        }
+    }
 }

@@ -9,7 +9,7 @@ pub mod mlp;
 
 pub use conv::{ConvDecoder, ConvEncoder};
 pub use gru::LayerNormGru;
-pub use linear::{Linear, PreparedLinear};
+pub use linear::{Linear, OneHotTable, PreparedLinear};
 pub use mlp::Mlp;
 
 /// Number format of the matrix products (config `agent.precision`).
