@@ -106,8 +106,7 @@ impl ActorCritic {
             let mut deter = start.deter.shallow_clone();
             let mut index = rssm.stoch_index(&start.stoch);
             let mut feats = vec![start.feat()];
-            let (mut deters, mut indices) =
-                (vec![deter.shallow_clone()], vec![index.shallow_clone()]);
+            let mut indices = vec![index.shallow_clone()];
             let mut actions = vec![];
             // The actor's logits at the first H − 1 states are exactly the ones its loss needs
             // (in both alignments), so they are computed once, with gradients, here.
@@ -138,14 +137,16 @@ impl ActorCritic {
                         &[rssm.stoch_onehot(&index), deter.shallow_clone()],
                         -1,
                     ));
-                    deters.push(deter.shallow_clone());
                     indices.push(index.shallow_clone());
                 }
                 actions.push(a);
             }
             let feat = Tensor::stack(&feats, 0);
             let action = Tensor::stack(&actions, 0);
-            let (deter, index) = (Tensor::stack(&deters, 0), Tensor::stack(&indices, 0));
+            // The features are `[one-hot, deter]`: the heads read the indices and a view of h.
+            let stoch_flat = rssm.sizes.stoch_flat();
+            let deter = feat.narrow(-1, stoch_flat, feat.size()[2] - stoch_flat);
+            let index = Tensor::stack(&indices, 0);
             let head = |m: &Mlp| m.forward_onehot(&index, classes, &deter).squeeze_dim(-1);
             let reward = head(&wm.reward);
             let mut disc = head(&wm.discount).sigmoid();

@@ -150,18 +150,6 @@ impl Rssm {
         self.gru.forward(&x, &prev.deter)
     }
 
-    /// One imagination step: transition, then a sample from the prior.
-    ///
-    /// # Shapes
-    /// `action: [N, A]`, `uniform: [N, S]` → state of `N`.
-    pub fn img_step(&self, prev: &State, action: &Tensor, uniform: &Tensor) -> State {
-        let deter = self.deter_step(prev, action);
-        let logits = self.prior(&deter);
-        let n = deter.size()[0];
-        let stoch = sample_onehot_st(&logits, uniform).reshape([n, self.sizes.stoch_flat()]);
-        State { deter, stoch }
-    }
-
     /// The class index of each group of a one-hot stochastic state.
     ///
     /// # Shapes
@@ -189,14 +177,14 @@ impl Rssm {
         ImagWeights {
             img_in: self
                 .img_in
-                .onehot_table(0, self.sizes.stoch, self.sizes.classes),
+                .onehot_table(self.sizes.stoch, self.sizes.classes),
             gru: self.gru.linear.prepare(),
         }
     }
 
-    /// [`Self::img_step`] for rollouts without gradients, with the stochastic state as class
-    /// indices: `img_in` reads the previous state by look-up (see [`Linear::forward_onehot`]).
-    /// The sample is the one `img_step` draws from the same noise.
+    /// One imagination step without gradients: transition, then a sample from the prior. The
+    /// stochastic state is given by its class indices, and `img_in` reads it by look-up (see
+    /// [`Linear::forward_onehot`]): the same values as the dense one-hot product.
     ///
     /// # Shapes
     /// `deter: [N, D]`, `index: [N, S]`, `action: [N, A]`, `uniform: [N, S]` →

@@ -68,15 +68,11 @@ impl Linear {
         }
     }
 
-    /// The columns `start..start + groups·classes` of the weight as a lookup table, for an input
-    /// part made of `groups` one-hot vectors of `classes` entries (the RSSM's stochastic state).
-    pub(crate) fn onehot_table(&self, start: i64, groups: i64, classes: i64) -> OneHotTable {
+    /// The first `groups·classes` columns of the weight as a lookup table, for an input whose
+    /// first part is `groups` one-hot vectors of `classes` entries (the RSSM's stochastic state).
+    pub(crate) fn onehot_table(&self, groups: i64, classes: i64) -> OneHotTable {
         OneHotTable {
-            table: self
-                .weight
-                .narrow(1, start, groups * classes)
-                .tr()
-                .contiguous(),
+            table: self.weight.narrow(1, 0, groups * classes).tr().contiguous(),
             groups,
             classes,
         }

@@ -46,13 +46,9 @@ impl Mlp {
     /// # Shapes
     /// `x: [..., inputs]` → `[..., outputs]` (or `[..., units]` without an output layer).
     pub fn forward(&self, x: &Tensor) -> Tensor {
-        let mut h = x.shallow_clone();
-        for layer in &self.hidden {
-            h = layer.forward(&h).elu();
-        }
-        match &self.out {
-            Some(o) => o.forward(&h),
-            None => h,
+        match self.hidden.first() {
+            Some(first) => self.after_first(first.forward(x)),
+            None => self.out.as_ref().expect("an MLP needs a layer").forward(x),
         }
     }
 
@@ -64,17 +60,23 @@ impl Mlp {
     /// `index: [..., groups]` (int64), `rest: [..., inputs − groups·classes]` → `[..., outputs]`.
     pub fn forward_onehot(&self, index: &Tensor, classes: i64, rest: &Tensor) -> Tensor {
         let groups = *index.size().last().expect("index needs a group dimension");
-        let (first, later) = match self.hidden.split_first() {
-            Some((first, later)) => (first, later),
-            None => (self.out.as_ref().expect("an MLP needs a layer"), &[][..]),
-        };
-        let table = first.onehot_table(0, groups, classes);
-        let mut h = first.forward_onehot(&table, index, rest);
+        let first = self
+            .hidden
+            .first()
+            .or(self.out.as_ref())
+            .expect("an MLP needs a layer");
+        let y = first.forward_onehot(&first.onehot_table(groups, classes), index, rest);
         if self.hidden.is_empty() {
-            return h;
+            y
+        } else {
+            self.after_first(y)
         }
-        h = h.elu();
-        for layer in later {
+    }
+
+    /// The rest of the MLP after the first hidden layer's product `y`.
+    fn after_first(&self, y: Tensor) -> Tensor {
+        let mut h = y.elu();
+        for layer in &self.hidden[1..] {
             h = layer.forward(&h).elu();
         }
         match &self.out {
