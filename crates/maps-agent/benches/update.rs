@@ -144,7 +144,8 @@ fn run(case: &Case, precision: &str, threads: usize, warmup: usize, iters: usize
                 .collect(),
         )
     };
-    let (_, start, start_terminal) = agent.update_world_model(&data);
+    let model = agent.update_world_model(&data);
+    let (start, start_terminal) = (model.start, model.start_terminal);
     let wm_ms = time(&mut || {
         let _ = agent.update_world_model(&data);
     });

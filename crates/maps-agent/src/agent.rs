@@ -6,7 +6,7 @@ use std::path::Path;
 
 use maps_config::AgentConfig;
 use maps_env::{Action, ActionSpace, ObsKind, Observation, ObservationSpace};
-use maps_experiment::{ActMode, Agent};
+use maps_experiment::{ActMode, Agent, UpdateKind, UpdateReport};
 use maps_replay::SequenceBatch;
 use tch::nn::VarStore;
 use tch::{Kind, Tensor};
@@ -103,6 +103,21 @@ pub struct Dreamer {
     act_state: HashMap<ActMode, ActState>,
     /// Whether observations are symbolic codes, scaled by [`SYMBOLIC_SCALE`] on the way in.
     symbolic: bool,
+    /// Reptile's θ: copies of the parameters [`Agent::snapshot`] remembered.
+    snapshot: Option<Vec<(Tensor, Tensor)>>,
+}
+
+/// What [`Dreamer::update_world_model`] did.
+#[derive(Debug)]
+pub struct ModelUpdate {
+    /// Scalar metrics of the step.
+    pub metrics: Vec<(String, f64)>,
+    /// Each sequence's loss terms (see [`crate::world_model::WorldModelOutput::per_sequence`]).
+    pub per_sequence: Vec<(String, Vec<f64>)>,
+    /// The imagination start states: every posterior state but the last step's, `[N]`.
+    pub start: State,
+    /// Their `is_terminal` flags, `[N]`.
+    pub start_terminal: Tensor,
 }
 
 impl Dreamer {
@@ -183,6 +198,7 @@ impl Dreamer {
             act_calls: 0,
             act_state: HashMap::new(),
             symbolic: obs_space.kind == ObsKind::Symbolic,
+            snapshot: None,
         })
     }
 
@@ -204,20 +220,29 @@ impl Dreamer {
     /// batch's posterior states (taken before the model step, imagined with the updated model,
     /// as DreamerV2 does).
     pub fn train_step(&mut self, batch: &SequenceBatch) -> Vec<(String, f64)> {
+        self.update_of(batch, UpdateKind::Full).scalars
+    }
+
+    /// One update of `kind`: the world model, then (for [`UpdateKind::Full`]) the behaviour.
+    pub fn update_of(&mut self, batch: &SequenceBatch, kind: UpdateKind) -> UpdateReport {
         tch::manual_seed(derive_seed(self.seed, PURPOSE_TRAIN, self.updates));
-        let (mut metrics, start, start_terminal) = self.update_world_model(batch);
-        metrics.extend(self.update_behavior(&start, &start_terminal));
+        let model = self.update_world_model(batch);
+        let mut scalars = model.metrics;
+        if kind == UpdateKind::Full {
+            scalars.extend(self.update_behavior(&model.start, &model.start_terminal));
+        }
         self.updates += 1;
-        metrics
+        UpdateReport {
+            scalars,
+            per_sequence: model.per_sequence,
+        }
     }
 
     /// The world-model half of [`Self::train_step`]: one optimizer step on the model loss.
-    /// Returns its metrics and the imagination start states (every posterior state but the
-    /// last step's, which could be terminal) with their `is_terminal` flags.
-    pub fn update_world_model(
-        &mut self,
-        batch: &SequenceBatch,
-    ) -> (Vec<(String, f64)>, State, Tensor) {
+    /// Returns its metrics, each sequence's loss terms, and the imagination start states
+    /// (every posterior state but the last step's, which could be terminal) with their
+    /// `is_terminal` flags.
+    pub fn update_world_model(&mut self, batch: &SequenceBatch) -> ModelUpdate {
         let scaled;
         let batch = if self.symbolic {
             let mut b = batch.clone();
@@ -263,7 +288,21 @@ impl Dreamer {
             ("discount_loss".into(), scalar(&out.discount_loss)),
             ("model_grad_norm".into(), stats.grad_norm),
         ];
-        (metrics, start, start_terminal)
+        let per_sequence = out
+            .per_sequence()
+            .into_iter()
+            .map(|(name, t)| {
+                let values: Vec<f64> = Vec::try_from(t.to_kind(Kind::Double).to_device(tch::Device::Cpu))
+                    .expect("a [B] tensor of losses");
+                (name.to_string(), values)
+            })
+            .collect();
+        ModelUpdate {
+            metrics,
+            per_sequence,
+            start,
+            start_terminal,
+        }
     }
 
     /// The behaviour half of [`Self::train_step`]: imagination from `start` `[N]` with the
@@ -472,6 +511,7 @@ impl Dreamer {
             opt.step = int(&format!("optim.{group}.step"));
         }
         self.act_state.clear();
+        self.snapshot = None;
         for (mode, label) in [(ActMode::Train, "train"), (ActMode::Eval, "eval")] {
             let get = |k: &str| {
                 source
@@ -504,9 +544,59 @@ impl Dreamer {
         checkpoint::load_components(&dir.join(CHECKPOINT_FILE), &self.vs.variables(), prefixes)
     }
 
+    /// The parameters an update of `kind` trains (the slow critic is a copy, not trained).
+    fn trained(&self, kind: UpdateKind) -> Vec<(String, Tensor)> {
+        let prefixes: &[&str] = match kind {
+            UpdateKind::WorldModel => &["world_model."],
+            UpdateKind::Full => &["world_model.", "actor.", "critic."],
+        };
+        let mut vars: Vec<(String, Tensor)> = self
+            .vs
+            .variables()
+            .into_iter()
+            .filter(|(n, _)| prefixes.iter().any(|p| n.starts_with(p)))
+            .collect();
+        vars.sort_by(|a, b| a.0.cmp(&b.0));
+        vars
+    }
+
+    /// Remembers a copy of the parameters an update of `kind` trains (Reptile's θ).
+    pub fn take_snapshot(&mut self, kind: UpdateKind) {
+        let pairs = tch::no_grad(|| {
+            self.trained(kind)
+                .into_iter()
+                .map(|(_, p)| (p.copy(), p))
+                .collect()
+        });
+        self.snapshot = Some(pairs);
+    }
+
+    /// Reptile's outer step from the snapshot θ to the parameters now θ':
+    /// `θ ← θ + ε (θ' − θ)`, in place; drops the snapshot. False when there was none.
+    pub fn interpolate_to(&mut self, epsilon: f64) -> bool {
+        let Some(pairs) = self.snapshot.take() else {
+            return false;
+        };
+        tch::no_grad(|| {
+            for (theta, p) in pairs {
+                // p = θ + ε (p − θ) = θ·(1 − ε) + ε·p, written as an in-place lerp.
+                let target = p.shallow_clone();
+                let mut p = p;
+                let _ = p.copy_(&theta.lerp(&target, epsilon));
+            }
+        });
+        true
+    }
+
     /// Stops training the parameters under `prefixes` (optional freezing of transferred
-    /// components): they leave their optimizer.
+    /// components): they leave their optimizer (no moments, no weight decay) and compute no
+    /// gradient.
     pub fn freeze(&mut self, prefixes: &[&str]) {
+        for (name, p) in self.vs.variables() {
+            if prefixes.iter().any(|pre| name.starts_with(pre)) {
+                let _ = p.set_requires_grad(false);
+            }
+        }
         for opt in [
             &mut self.model_opt,
             &mut self.actor_opt,
@@ -567,8 +657,8 @@ impl Agent for Dreamer {
         self.act_step(mode, obs, is_first)
     }
 
-    fn train(&mut self, batch: &SequenceBatch) -> Vec<(String, f64)> {
-        self.train_step(batch)
+    fn update(&mut self, batch: &SequenceBatch, kind: UpdateKind) -> UpdateReport {
+        self.update_of(batch, kind)
     }
 
     fn save(&self, dir: &Path) -> anyhow::Result<()> {
@@ -577,6 +667,18 @@ impl Agent for Dreamer {
 
     fn load(&mut self, dir: &Path) -> anyhow::Result<()> {
         Ok(self.load_from(dir)?)
+    }
+
+    fn snapshot(&mut self, kind: UpdateKind) {
+        self.take_snapshot(kind);
+    }
+
+    fn interpolate(&mut self, epsilon: f64) -> anyhow::Result<()> {
+        anyhow::ensure!(
+            self.interpolate_to(epsilon),
+            "there is no snapshot to interpolate from (snapshot() must come first)"
+        );
+        Ok(())
     }
 }
 

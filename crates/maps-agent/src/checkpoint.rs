@@ -36,6 +36,8 @@ pub enum CheckpointError {
     Unexpected { path: PathBuf, name: String },
     #[error("no parameter of this agent starts with {prefix:?}\nhint: component prefixes look like \"world_model.rssm.gru.\" or \"actor.\"")]
     UnknownPrefix { prefix: String },
+    #[error("unknown component `{name}`\nhint: components are S (representation), P (transition), R (reward), decoder, discount, actor, critic, world-model (S+P+R+decoder+discount), all, none; join them with `+` or `,`, e.g. S+P+R")]
+    UnknownComponent { name: String },
 }
 
 /// Writes `tensors` to `path` through a temporary file in the same directory and a rename, so
@@ -200,6 +202,84 @@ impl Component {
             Component::Critic => &["critic.", "slow_critic."],
             Component::WorldModel => &["world_model."],
         }
+    }
+
+    /// Every component once, the world model's parts first.
+    pub const ALL: [Component; 7] = [
+        Component::Representation,
+        Component::Transition,
+        Component::Reward,
+        Component::Decoder,
+        Component::Discount,
+        Component::Actor,
+        Component::Critic,
+    ];
+
+    /// The short name used in configs, `transfer.json` and reports (`S`, `P`, `R`, …).
+    pub fn label(self) -> &'static str {
+        match self {
+            Component::Representation => "S",
+            Component::Transition => "P",
+            Component::Reward => "R",
+            Component::Decoder => "decoder",
+            Component::Discount => "discount",
+            Component::Actor => "actor",
+            Component::Critic => "critic",
+            Component::WorldModel => "world-model",
+        }
+    }
+
+    /// Whether the component's tensors depend on the observation's shape (the encoder's
+    /// input layer, the decoder's output layer).
+    pub fn reads_observations(self) -> bool {
+        matches!(
+            self,
+            Component::Representation | Component::Decoder | Component::WorldModel
+        )
+    }
+
+    /// Whether the component's tensors depend on the number of actions (the transition's
+    /// input takes the previous action, the actor's output is one logit per action).
+    pub fn reads_actions(self) -> bool {
+        matches!(
+            self,
+            Component::Transition | Component::Actor | Component::WorldModel
+        )
+    }
+
+    /// Parses a list of components as the command line and configs write them: items
+    /// separated by `,` or `+`, each a component name, `all` (every component) or `none`.
+    /// Duplicates are dropped; `world-model` expands to its five parts so that lists compare
+    /// by what they load.
+    pub fn parse_list<S: AsRef<str>>(items: &[S]) -> Result<Vec<Component>, CheckpointError> {
+        let mut out: Vec<Component> = Vec::new();
+        for name in items
+            .iter()
+            .flat_map(|i| i.as_ref().split([',', '+']))
+            .map(str::trim)
+            .filter(|n| !n.is_empty())
+        {
+            let add: Vec<Component> = match name.to_ascii_lowercase().as_str() {
+                "none" => vec![],
+                "all" => Component::ALL.to_vec(),
+                _ => match Component::parse(name) {
+                    Some(Component::WorldModel) => Component::ALL[..5].to_vec(),
+                    Some(c) => vec![c],
+                    None => {
+                        return Err(CheckpointError::UnknownComponent {
+                            name: name.to_string(),
+                        })
+                    }
+                },
+            };
+            for c in add {
+                if !out.contains(&c) {
+                    out.push(c);
+                }
+            }
+        }
+        out.sort_by_key(|c| Component::ALL.iter().position(|a| a == c));
+        Ok(out)
     }
 
     /// Parses the names used in configs and on the command line (`representation` or `S`, …).

@@ -131,8 +131,35 @@ pub struct WorldModelOutput {
     pub image_loss: Tensor,
     pub reward_loss: Tensor,
     pub discount_loss: Tensor,
+    /// The same per step, `[T, B]`, for [`WorldModelOutput::per_sequence`].
+    nll: [Tensor; 3],
     /// The posterior states.
     pub post: Observed,
+}
+
+impl WorldModelOutput {
+    /// Each sequence's loss terms, averaged over its steps and detached: `image_loss`,
+    /// `reward_loss`, `discount_loss` (negative log-likelihoods) and `model_kl`
+    /// (`KL(post ‖ prior)` summed over the stochastic variables). MAPS reports them per
+    /// augmentation.
+    ///
+    /// # Shapes
+    /// Each `[B]`.
+    pub fn per_sequence(&self) -> Vec<(&'static str, Tensor)> {
+        let over_time = |t: &Tensor| t.detach().mean_dim(0, false, Kind::Float);
+        let kl = categorical_kl(
+            &self.post.post_logits.detach(),
+            &self.post.prior_logits.detach(),
+        )
+        .sum_dim_intlist(-1, false, Kind::Float);
+        let [image, reward, discount] = &self.nll;
+        vec![
+            ("image_loss", over_time(image)),
+            ("reward_loss", over_time(reward)),
+            ("discount_loss", over_time(discount)),
+            ("model_kl", over_time(&kl)),
+        ]
+    }
 }
 
 /// Encoder (`encoder`), RSSM (`rssm`), decoder (`decoder`), reward and discount heads
@@ -297,21 +324,22 @@ impl WorldModel {
 
         let mean = self.decode(&feat);
         let event_dims: Vec<i64> = (2..x.dim() as i64).collect();
-        let image_loss = -normal_log_prob(&mean, &x)
-            .sum_dim_intlist(event_dims.as_slice(), false, Kind::Float)
-            .mean(Kind::Float);
+        let image_nll =
+            -normal_log_prob(&mean, &x).sum_dim_intlist(event_dims.as_slice(), false, Kind::Float);
+        let image_loss = image_nll.mean(Kind::Float);
 
         let reward = tm(&batch.reward);
         let reward = match l.reward_transform {
             maps_config::RewardTransform::Tanh => reward.tanh(),
             maps_config::RewardTransform::None => reward,
         };
-        let reward_loss = -normal_log_prob(&self.reward.forward(&feat).squeeze_dim(-1), &reward)
-            .mean(Kind::Float);
+        let reward_nll = -normal_log_prob(&self.reward.forward(&feat).squeeze_dim(-1), &reward);
+        let reward_loss = reward_nll.mean(Kind::Float);
 
         let disc_target = (tm(&batch.is_terminal).neg() + 1.0) * cfg.discount;
         let disc_logits = self.discount.forward(&feat).squeeze_dim(-1);
-        let discount_loss = -bernoulli_log_prob(&disc_logits, &disc_target).mean(Kind::Float);
+        let discount_nll = -bernoulli_log_prob(&disc_logits, &disc_target);
+        let discount_loss = discount_nll.mean(Kind::Float);
 
         let loss = &kl_loss * l.kl_scale
             + &image_loss * l.image_scale
@@ -324,6 +352,7 @@ impl WorldModel {
             image_loss,
             reward_loss,
             discount_loss,
+            nll: [image_nll, reward_nll, discount_nll],
             post,
         }
     }

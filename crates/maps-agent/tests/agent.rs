@@ -94,7 +94,7 @@ fn acts_and_trains_with_finite_metrics() {
     let eval = a.act(ActMode::Eval, &[obs(1)], &[true]);
     assert!(eval[0] < 7);
     let before = a.vs.variables()["world_model.rssm.gru.linear.weight"].copy();
-    let metrics = a.train(&batch(4, 8, 0));
+    let metrics = a.train_step(&batch(4, 8, 0));
     assert!(metrics.iter().all(|(_, v)| v.is_finite()), "{metrics:?}");
     let names: Vec<&str> = metrics.iter().map(|(n, _)| n.as_str()).collect();
     for key in [
@@ -123,7 +123,7 @@ fn same_seed_same_run_and_other_seed_other_run() {
     let run = |seed| {
         let mut a = agent(&[], seed);
         let acts = a.act(ActMode::Train, &[obs(4), obs(5)], &[true, true]);
-        let m = a.train(&batch(4, 8, 1));
+        let m = a.train_step(&batch(4, 8, 1));
         (acts, m, a)
     };
     let (acts1, m1, a1) = run(3);
@@ -140,15 +140,15 @@ fn resume_from_a_checkpoint_continues_exactly() {
     let dir = std::env::temp_dir().join(format!("maps-agent-resume-{}", std::process::id()));
     let mut a = agent(&[], 5);
     a.act(ActMode::Train, &[obs(1), obs(2)], &[true, true]);
-    a.train(&batch(4, 8, 2));
+    a.train_step(&batch(4, 8, 2));
     a.save(&dir).unwrap();
     let acts_a = a.act(ActMode::Train, &[obs(3), obs(4)], &[false, false]);
-    let m_a = a.train(&batch(4, 8, 3));
+    let m_a = a.train_step(&batch(4, 8, 3));
 
     let mut b = agent(&[], 99); // other seed and init: everything must come from the file
     b.load(&dir).unwrap();
     let acts_b = b.act(ActMode::Train, &[obs(3), obs(4)], &[false, false]);
-    let m_b = b.train(&batch(4, 8, 3));
+    let m_b = b.train_step(&batch(4, 8, 3));
     assert_eq!(acts_a, acts_b);
     assert_eq!(m_a, m_b);
     assert!(params_equal(&a, &b, ""));
@@ -183,7 +183,7 @@ fn loading_a_checkpoint_of_another_architecture_names_the_tensor_and_both_shapes
 fn component_transfer_loads_only_the_chosen_prefixes() {
     let dir = std::env::temp_dir().join(format!("maps-agent-transfer-{}", std::process::id()));
     let mut source = agent(&[], 1);
-    source.train(&batch(4, 8, 4));
+    source.train_step(&batch(4, 8, 4));
     source.save(&dir).unwrap();
     let fresh = agent(&[], 2);
     let mut target = agent(&[], 2);
@@ -223,8 +223,8 @@ fn frozen_components_stay_fixed_while_the_rest_trains() {
     let before = agent(&[], 3);
     let frozen = Component::Transition.prefixes();
     a.freeze(frozen);
-    a.train(&batch(4, 8, 5));
-    a.train(&batch(4, 8, 6));
+    a.train_step(&batch(4, 8, 5));
+    a.train_step(&batch(4, 8, 6));
     for p in frozen {
         assert!(params_equal(&a, &before, p), "{p} changed while frozen");
     }

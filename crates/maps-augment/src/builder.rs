@@ -14,10 +14,13 @@ use crate::set::AugmentationSet;
 /// The metric name under which the identity is counted.
 pub const IDENTITY: &str = "identity";
 
-/// How many sequences of a batch each augmentation (or the identity) was applied to.
+/// How many sequences of a batch each augmentation (or the identity) was applied to, and which
+/// one each row got.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct AugmentCounts {
     pub counts: BTreeMap<&'static str, usize>,
+    /// The augmentation of each batch row, in row order ([`IDENTITY`] for clean rows).
+    pub labels: Vec<&'static str>,
 }
 
 impl AugmentCounts {
@@ -29,13 +32,27 @@ impl AugmentCounts {
             .collect()
     }
 
-    /// Adds another batch's counts.
+    /// Adds another batch's counts (and appends its rows' labels).
     pub fn add(&mut self, other: &AugmentCounts) {
         for (k, v) in &other.counts {
             *self.counts.entry(k).or_default() += v;
         }
+        self.labels.extend_from_slice(&other.labels);
     }
 }
+
+/// What the sequences of one batch are drawn from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Plan {
+    /// MAPS (Algorithm 4.1): every sequence samples its task, then one augmentation of that
+    /// task's set (the identity included).
+    Mixed,
+    /// One (task, augmentation) pair for the whole batch, a Reptile "task": sequences of replay
+    /// task `task` only, each with augmentation `aug` of its set (`None`: the identity), its
+    /// random parameters still drawn per sequence.
+    Fixed { task: u16, aug: Option<usize> },
+}
+
 
 /// Builds MAPS training batches from a replay of one or more tasks.
 ///
@@ -101,6 +118,22 @@ impl MapsBatchBuilder {
         self.built
     }
 
+    /// Continues a run that had built `built` batches (after a resume), so that the next batch
+    /// is the one an uninterrupted run would build.
+    pub fn set_built(&mut self, built: u64) {
+        self.built = built;
+    }
+
+    /// The augmentation set of replay task `task`.
+    pub fn set(&self, task: u16) -> Option<&AugmentationSet> {
+        self.sets.get(task as usize)
+    }
+
+    /// Number of tasks.
+    pub fn tasks(&self) -> usize {
+        self.tasks.len()
+    }
+
     /// One batch of `batch` sequences of `length` steps, and how often each augmentation was
     /// used in it.
     ///
@@ -112,6 +145,34 @@ impl MapsBatchBuilder {
         batch: usize,
         length: usize,
     ) -> Result<(SequenceBatch, AugmentCounts), AugmentError> {
+        self.build_planned(replay, batch, length, Plan::Mixed)
+    }
+
+    /// One batch drawn according to `plan` (see [`Plan`]); [`Self::build`] is `Plan::Mixed`.
+    ///
+    /// # Shapes
+    /// Returns `[batch, length, …]` arrays (see [`SequenceBatch`]).
+    pub fn build_planned(
+        &mut self,
+        replay: &Replay,
+        batch: usize,
+        length: usize,
+        plan: Plan,
+    ) -> Result<(SequenceBatch, AugmentCounts), AugmentError> {
+        if let Plan::Fixed { task, aug } = plan {
+            let set = self.sets.get(task as usize).ok_or(AugmentError::BadPlan {
+                reason: format!("task {task} is out of range for {} tasks", self.sets.len()),
+            })?;
+            if aug.is_some_and(|a| a >= set.entries.len()) {
+                return Err(AugmentError::BadPlan {
+                    reason: format!(
+                        "augmentation {} is out of range for a set of {}",
+                        aug.unwrap_or(0),
+                        set.entries.len()
+                    ),
+                });
+            }
+        }
         let batch_seed = derive_seed(self.seed, "maps-batch", self.built);
         self.built += 1;
         let space = replay.observation_space();
@@ -170,6 +231,7 @@ impl MapsBatchBuilder {
                 replay,
                 tasks,
                 sets,
+                plan,
                 batch_seed,
                 length,
                 slots,
@@ -182,7 +244,7 @@ impl MapsBatchBuilder {
                     .zip(self.workers.iter_mut())
                     .map(|(slots, worker)| {
                         s.spawn(move || {
-                            fill(replay, tasks, sets, batch_seed, length, slots, worker)
+                            fill(replay, tasks, sets, plan, batch_seed, length, slots, worker)
                         })
                     })
                     .collect();
@@ -201,10 +263,12 @@ impl MapsBatchBuilder {
 }
 
 /// Samples, augments and writes the sequences of one share of a batch.
+#[allow(clippy::too_many_arguments)]
 fn fill(
     replay: &Replay,
     tasks: &[TaskInfo],
     sets: &[AugmentationSet],
+    plan: Plan,
     batch_seed: u64,
     length: usize,
     slots: Slots<'_>,
@@ -218,9 +282,17 @@ fn fill(
     let mut counts = AugmentCounts::default();
     for (j, task_slot) in slots.task.iter_mut().enumerate() {
         let mut rng = Rng::derive(batch_seed, "sequence", (slots.first + j) as u64);
-        let task = replay.sample_task(length, &mut rng)?;
-        replay.sample_sequence(task, length, &mut rng, seq)?;
-        let aug = sets[task as usize].draw(&mut rng);
+        let (task, aug) = match plan {
+            Plan::Mixed => {
+                let task = replay.sample_task(length, &mut rng)?;
+                replay.sample_sequence(task, length, &mut rng, seq)?;
+                (task, sets[task as usize].draw(&mut rng))
+            }
+            Plan::Fixed { task, aug } => {
+                replay.sample_sequence(task, length, &mut rng, seq)?;
+                (task, aug.map(|a| &sets[task as usize].entries[a].0))
+            }
+        };
         let aug_seed = rng.next_u64();
         let name = match aug {
             Some(aug) => {
@@ -230,6 +302,7 @@ fn fill(
             None => IDENTITY,
         };
         *counts.counts.entry(name).or_default() += 1;
+        counts.labels.push(name);
         let r = j * length..(j + 1) * length;
         slots.obs[j * n..(j + 1) * n].copy_from_slice(&seq.obs);
         slots.action[r.clone()].copy_from_slice(&seq.action);

@@ -29,6 +29,8 @@ pub enum AugmentError {
     MissingAux { aug: &'static str },
     #[error("{0}")]
     Aux(#[from] AuxError),
+    #[error("a fixed batch plan is not valid: {reason}\nhint: a plan names a task of the builder and an augmentation of that task's set")]
+    BadPlan { reason: String },
     #[error(transparent)]
     Replay(#[from] maps_replay::ReplayError),
 }

@@ -29,7 +29,7 @@ pub mod task;
 pub mod wrapper;
 
 pub use augmentation::{apply_obs_chain, Augmentation, Draw, Drawn, TaskInfo, Workspace};
-pub use builder::{AugmentCounts, MapsBatchBuilder, IDENTITY};
+pub use builder::{AugmentCounts, MapsBatchBuilder, Plan, IDENTITY};
 pub use catalog::{AugId, Kind, Target};
 pub use error::AugmentError;
 pub use params::AugmentParams;

@@ -215,3 +215,74 @@ fn batches_are_seeded_counted_and_per_task() {
         .iter()
         .any(|(k, _)| k == "maps/aug/identity"));
 }
+
+/// The per-augmentation counts of MAPS batches follow the configured mix: `hflip:3`,
+/// `color-static:1` and the identity at the mean weight 2 draw with probabilities 1/2, 1/6
+/// and 1/3. Over 2,000 sequences each count lies within 4.5 standard deviations of its
+/// binomial mean (a false failure about once in 10⁵ runs, and the seed is fixed).
+#[test]
+fn per_augmentation_counts_follow_the_configured_mix() {
+    let p = AugmentParams::default();
+    let micro = TaskInfo::of_env(common::microgrid(0).as_ref());
+    let mut env = common::microgrid(3);
+    let aux_len = env.aux().unwrap().len();
+    let mut replay = Replay::new(
+        ReplayConfig::default(),
+        env.observation_space(),
+        aux_len,
+        vec!["microgrid".into()],
+    )
+    .unwrap();
+    fill(&mut replay, 0, env.as_mut(), 2_000, 4);
+    let set = AugmentationSet::parse("hflip:3,color-static:1", &micro, &p).unwrap();
+    let mut builder = MapsBatchBuilder::new(vec![micro], vec![set], 11);
+    let mut total = maps_augment::AugmentCounts::default();
+    for _ in 0..50 {
+        let (batch, counts) = builder.build(&replay, 40, 8).unwrap();
+        assert_eq!(counts.labels.len(), batch.batch);
+        total.add(&counts);
+    }
+    let n = 2_000.0f64;
+    for (name, prob) in [("hflip", 0.5f64), ("color-static", 1.0 / 6.0), (IDENTITY, 1.0 / 3.0)] {
+        let got = total.counts[name] as f64;
+        let sd = (n * prob * (1.0 - prob)).sqrt();
+        assert!((got - n * prob).abs() < 4.5 * sd, "{name}: {got} of {n}, expected {}", n * prob);
+        let labelled = total.labels.iter().filter(|l| **l == name).count();
+        assert_eq!(labelled as f64, got, "labels and counts agree");
+    }
+}
+
+/// A fixed plan (a Reptile task) gives every row the same task and augmentation; resuming the
+/// builder's count continues its batches exactly.
+#[test]
+fn fixed_plans_use_one_task_and_augmentation_and_builders_resume() {
+    let p = AugmentParams::default();
+    let info = macro_info();
+    let mut replay = Replay::new(
+        ReplayConfig::default(),
+        common::macrogrid(0).observation_space(),
+        223,
+        vec!["a".into(), "b".into()],
+    )
+    .unwrap();
+    fill(&mut replay, 0, common::macrogrid(1).as_mut(), 200, 1);
+    fill(&mut replay, 1, common::macrogrid(2).as_mut(), 200, 2);
+    let set = AugmentationSet::parse("hflip,color-static", &info, &p).unwrap();
+    let make = || MapsBatchBuilder::new(vec![info.clone(), info.clone()], vec![set.clone(), set.clone()], 5);
+    let mut b = make();
+    let plan = maps_augment::Plan::Fixed { task: 1, aug: Some(1) };
+    let (batch, counts) = b.build_planned(&replay, 6, 10, plan).unwrap();
+    assert!(batch.task.iter().all(|&t| t == 1));
+    assert_eq!(counts.labels, vec!["color-static"; 6]);
+    let identity = maps_augment::Plan::Fixed { task: 0, aug: None };
+    let (batch, counts) = b.build_planned(&replay, 3, 10, identity).unwrap();
+    assert!(batch.task.iter().all(|&t| t == 0));
+    assert_eq!(counts.labels, vec![IDENTITY; 3]);
+    let bad = maps_augment::Plan::Fixed { task: 0, aug: Some(2) };
+    assert!(b.build_planned(&replay, 3, 10, bad).is_err());
+    // The third batch of an uninterrupted builder equals the first of one resumed at 2.
+    let third = b.build(&replay, 4, 10).unwrap();
+    let mut resumed = make();
+    resumed.set_built(2);
+    assert_eq!(resumed.build(&replay, 4, 10).unwrap(), third);
+}

@@ -5,7 +5,10 @@ mod augment;
 mod config;
 mod envs;
 mod eval;
+mod finetune;
 mod png_out;
+mod pretrain;
+mod runner;
 mod tasks;
 mod train;
 mod usage;
@@ -31,6 +34,13 @@ enum Command {
     /// Train an agent on one task; re-running the same command resumes
     /// (`maps train --preset microgrid-cpu --task microgrid`).
     Train(train::TrainArgs),
+    /// Pre-train a world model for transfer with MAPS, naively or with Reptile, on one or
+    /// several tasks (`maps pretrain --preset microgrid-cpu --task microgrid --method maps
+    /// --augment P+D`).
+    Pretrain(pretrain::PretrainArgs),
+    /// Fine-tune a fresh agent on a task with components transferred from a run
+    /// (`maps finetune --from RUN --components S+P+R --task microgrid+hflip`).
+    Finetune(finetune::FinetuneArgs),
     /// Greedy evaluation episodes of a run's last checkpoint (`maps eval --run-dir DIR`).
     Eval(eval::EvalArgs),
     /// Show resolved configurations and list presets (`maps config show --preset atari`).
@@ -43,6 +53,8 @@ fn main() -> ExitCode {
         Command::Envs(args) => envs::run(args),
         Command::Augment(args) => augment::run(args),
         Command::Train(args) => train::run(args),
+        Command::Pretrain(args) => pretrain::run(args),
+        Command::Finetune(args) => finetune::run(args),
         Command::Eval(args) => eval::run(args),
         Command::Config(args) => config::run(args),
     };

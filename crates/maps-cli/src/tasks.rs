@@ -61,7 +61,6 @@ impl EnvFactory for TaskEnvs<'_> {
 
 /// Expands task groups in a list of task ids (`atari-similar-multi` → its three games); other
 /// ids pass through unchanged.
-#[allow(dead_code)] // Used by the multi-task pre-training command.
 pub fn expand_tasks(tasks: &[String]) -> Vec<String> {
     tasks
         .iter()

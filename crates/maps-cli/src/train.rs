@@ -1,30 +1,16 @@
 //! `maps train`: train a DreamerV2 agent on one task in a run directory; re-running the same
 //! command resumes it.
 
-use std::io::IsTerminal;
-use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
-
 use clap::Args;
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use maps_config::Config;
 use maps_env::{ActionSpace, Env, ObservationSpace};
-use maps_experiment::{
-    train, Agent, ExperimentError, Phase, Progress, Provenance, RunDir, TrainHooks,
-};
-use serde_json::json;
 
 use crate::config::resolve_or_usage;
-use crate::tasks::{make_env, TaskEnvs};
-use crate::usage::UsageError;
+use crate::runner::{announce, build_agent, default_run_dir, run_phase, Job, RunArgs};
+use crate::tasks::make_env;
 
 #[derive(Args)]
 pub struct TrainArgs {
-    /// Presets applied left to right over the defaults: built-in names (`maps config list`)
-    /// or paths to .toml files, comma-separated or repeated, e.g. `--preset microgrid,cpu`.
-    #[arg(long, value_delimiter = ',')]
-    preset: Vec<String>,
     /// The task to train on (sets `env.task`), e.g. `--task microgrid` or
     /// `--task gym:ALE/SpaceInvaders-v5`.
     #[arg(long)]
@@ -33,201 +19,43 @@ pub struct TrainArgs {
     /// finished run extends the run.
     #[arg(long)]
     steps: Option<u64>,
-    /// Seed of the run (sets `seed`), e.g. `--seed 3`.
-    #[arg(long)]
-    seed: Option<u64>,
-    /// The run directory; an existing one is resumed. Default:
-    /// `runs/<presets>-<task>-seed<seed>`, so that re-running the same command resumes.
-    #[arg(long)]
-    run_dir: Option<PathBuf>,
-    /// Override one key after the presets, e.g. `--set train.batch=16` (repeatable; the value
-    /// is TOML, bare words are strings).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    set: Vec<String>,
+    #[command(flatten)]
+    run: RunArgs,
 }
 
 /// Runs `maps train …`.
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     // The flags are shorthands for `--set`, applied after the explicit ones.
-    let mut sets = args.set.clone();
+    let mut sets = args.run.sets();
     if let Some(task) = &args.task {
         sets.push(format!("env.task={}", toml::Value::String(task.clone())));
     }
     if let Some(steps) = args.steps {
         sets.push(format!("train.steps={steps}"));
     }
-    if let Some(seed) = args.seed {
-        sets.push(format!("seed={seed}"));
-    }
-    let config = resolve_or_usage(&args.preset, &sets)?;
-    let run_dir = args
-        .run_dir
-        .clone()
-        .unwrap_or_else(|| default_run_dir(&args.preset, &config));
+    let config = resolve_or_usage(&args.run.preset, &sets)?;
+    let run_dir = args.run.run_dir.clone().unwrap_or_else(|| {
+        default_run_dir("", &args.run.preset, &config.env.task, config.seed)
+    });
 
     let (obs_space, action_space) = spaces(&config)?;
     let (mut agent, device) = build_agent(&config, obs_space, action_space)?;
-    let provenance = Provenance::current(env!("CARGO_PKG_VERSION"), &device);
-    let run = RunDir::open(&run_dir, &config, &provenance).map_err(experiment_error)?;
-    eprintln!(
-        "{} run {} on {} ({} steps, device {device})",
-        match run.start() {
-            maps_experiment::RunStart::Fresh => "starting",
-            maps_experiment::RunStart::Resumed => "resuming",
-        },
-        run_dir.display(),
-        config.env.task,
-        config.train.steps,
-    );
-
-    // Ctrl-C asks the loop to checkpoint and stop; a second Ctrl-C ends the process at once.
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        let _ = ctrlc::set_handler(move || {
-            if stop.swap(true, Ordering::Relaxed) {
-                std::process::exit(130);
-            }
-            eprintln!("\nstopping: writing a checkpoint (Ctrl-C again to quit at once)");
-        });
-    }
-
-    let bar = progress_bar(config.train.steps);
-    let mut first = true;
-    let mut on_progress = |p: &Progress| {
-        if first {
-            bar.set_position(p.step);
-            bar.reset_eta();
-            first = false;
-        }
-        bar.set_position(p.step);
-        bar.set_prefix(phase_name(p.phase));
-        bar.set_message(progress_message(p));
-    };
-    let hooks = TrainHooks {
-        progress: Some(&mut on_progress),
-        stop: Some(&stop),
-    };
-    let summary = train(&config, &run, agent.as_mut(), &TaskEnvs(&config.env), hooks)
-        .map_err(experiment_error)?;
-    bar.finish_and_clear();
-
-    let eval = summary
-        .last_eval
-        .map(|e| json!({ "mean": e.mean, "std": e.std, "episodes": e.episodes }));
-    let line = json!({
-        "run_dir": run_dir.display().to_string(),
-        "step": summary.step,
-        "updates": summary.updates,
-        "train_episodes": summary.train_episodes,
-        "eval_return": eval,
-        "stopped": summary.stopped,
-    });
-    println!("{line}");
-    if summary.stopped {
-        eprintln!(
-            "stopped at step {}; run the same command again to resume",
-            summary.step
-        );
-        // As for any program stopped by Ctrl-C, so that scripts and schedulers do not take
-        // the run for finished.
-        std::process::exit(130);
-    }
-    Ok(())
+    let what = format!("{}, {} steps", config.env.task, config.train.steps);
+    run_phase(&config, &run_dir, agent.as_mut(), &device, Job::Train, &mut |run| {
+        announce(run, &what, &device);
+        Ok(())
+    })
 }
 
-/// The task's spaces, from one environment made for the purpose.
-pub fn spaces(config: &Config) -> anyhow::Result<(ObservationSpace, ActionSpace)> {
-    let env = make_env(&config.env, &config.env.task, config.seed)?;
+/// The spaces of `task`, from one environment made for the purpose.
+pub fn spaces_of(config: &Config, task: &str) -> anyhow::Result<(ObservationSpace, ActionSpace)> {
+    let env = make_env(&config.env, task, config.seed)?;
     Ok((env.observation_space(), env.action_space()))
 }
 
-/// The DreamerV2 agent for `config` and the task's spaces, with a description of its device.
-///
-/// A configuration the agent cannot build (CUDA requested where there is none, a conv encoder
-/// for symbolic observations) is a usage error.
-pub fn build_agent(
-    config: &Config,
-    obs_space: ObservationSpace,
-    action_space: ActionSpace,
-) -> anyhow::Result<(Box<dyn Agent>, String)> {
-    let dreamer =
-        maps_agent::agent::Dreamer::new(&config.agent, &obs_space, &action_space, config.seed)
-            .map_err(|e| UsageError::from_error(&e))?;
-    let device = format!(
-        "{:?}, {} parameters",
-        dreamer.device,
-        dreamer.parameter_count()
-    );
-    Ok((Box::new(dreamer), device))
-}
-
-/// `runs/<presets>-<task>-seed<seed>`, with characters unsafe in file names replaced.
-fn default_run_dir(presets: &[String], config: &Config) -> PathBuf {
-    let presets = if presets.is_empty() {
-        "defaults".to_string()
-    } else {
-        presets.join("+")
-    };
-    let name = format!("{presets}-{}-seed{}", config.env.task, config.seed);
-    let safe: String = name
-        .chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || "-_+.".contains(c) {
-                c
-            } else {
-                '_'
-            }
-        })
-        .collect();
-    Path::new("runs").join(safe)
-}
-
-fn progress_bar(total: u64) -> ProgressBar {
-    let bar = ProgressBar::new(total);
-    if !std::io::stderr().is_terminal() {
-        bar.set_draw_target(ProgressDrawTarget::hidden());
-    }
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{prefix:>7} [{bar:30}] {human_pos}/{human_len} {msg} ETA {eta}",
-        )
-        .expect("a valid template")
-        .progress_chars("=> "),
-    );
-    bar
-}
-
-fn phase_name(phase: Phase) -> &'static str {
-    match phase {
-        Phase::Prefill => "prefill",
-        Phase::Train => "train",
-        Phase::Eval => "eval",
-        Phase::Done => "done",
-    }
-}
-
-fn progress_message(p: &Progress) -> String {
-    let mut msg = format!(
-        "| {:.0} steps/s | {:.1} updates/s",
-        p.env_steps_per_s, p.updates_per_s
-    );
-    if let Some(r) = p.last_return {
-        msg.push_str(&format!(" | return {r:.2}"));
-    }
-    if let Some(r) = p.last_eval_return {
-        msg.push_str(&format!(" | eval {r:.2}"));
-    }
-    msg
-}
-
-/// Usage errors of the experiment layer (a changed config, a wrong directory) exit with 2.
-pub fn experiment_error(e: ExperimentError) -> anyhow::Error {
-    if e.is_usage() {
-        UsageError::from_error(&e).into()
-    } else {
-        anyhow::Error::new(e)
-    }
+/// The run task's spaces.
+pub fn spaces(config: &Config) -> anyhow::Result<(ObservationSpace, ActionSpace)> {
+    spaces_of(config, &config.env.task)
 }
 
 #[cfg(test)]
@@ -380,7 +208,7 @@ mod tests {
         let state: serde_json::Value =
             serde_json::from_str(&read("checkpoint/state.json")).unwrap();
         assert_eq!(state["step"], 300);
-        assert_eq!(state["driver"]["slots"].as_array().unwrap().len(), 2);
+        assert_eq!(state["drivers"][0]["slots"].as_array().unwrap().len(), 2);
 
         // Extending the run replays both running episodes (ALE is deterministic given the
         // episode's seed) and goes on.

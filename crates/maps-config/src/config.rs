@@ -12,8 +12,13 @@ use crate::error::ConfigError;
 pub struct Config {
     /// Seed from which every random stream of the run is derived.
     pub seed: u64,
+    /// The run's method as reports name it (`maps report` groups runs by task, label and
+    /// seed); empty lets the report derive one.
+    pub label: String,
     pub env: EnvConfig,
     pub train: TrainConfig,
+    pub pretrain: PretrainConfig,
+    pub finetune: FinetuneConfig,
     pub agent: AgentConfig,
 }
 
@@ -83,8 +88,9 @@ pub struct TrainConfig {
     pub steps: u64,
     /// Random-policy steps before the first update.
     pub prefill: u64,
-    /// Updates made once right after the prefill.
-    pub pretrain: u64,
+    /// Updates made once right after the prefill (DreamerV2's `pretrain`; not MAPS
+    /// pre-training, which is [`PretrainConfig`]).
+    pub prefill_updates: u64,
     /// Agent steps between rounds of updates.
     pub train_every: u64,
     /// Updates per round.
@@ -107,6 +113,82 @@ pub struct TrainConfig {
     pub save_every: u64,
     /// Environments stepped side by side.
     pub envs: usize,
+}
+
+/// How `maps pretrain` trains the world model (spec §5, §7).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PretrainMethod {
+    /// MAPS: every sequence of a batch gets one augmentation drawn from the set.
+    Maps,
+    /// The same tasks without augmentation.
+    Naive,
+    /// First-order Reptile over (task, augmentation) pairs.
+    Reptile,
+}
+
+/// Where pre-training data comes from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PretrainCollect {
+    /// A fixed random-policy prefill of every task (thesis Algorithm 4.1).
+    Prefill,
+    /// After the prefill the agent keeps collecting on the tasks in turn, `train.train_every`
+    /// agent steps between updates.
+    Online,
+}
+
+/// `[pretrain]`: pre-training on one or several tasks, for transfer (`maps pretrain`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PretrainConfig {
+    pub method: PretrainMethod,
+    /// Pre-training task ids (groups such as `atari-similar-multi` expand to their members).
+    pub tasks: Vec<String>,
+    /// The augmentation set: groups (`P`, `P+D`, …), ids, `item:weight`, comma-separated.
+    pub augment: String,
+    /// Augmentation ids left out of the set.
+    pub holdout: Vec<String>,
+    /// The identity's weight relative to the mean augmentation weight.
+    pub identity_weight: f64,
+    /// Random-policy steps per task before the first update.
+    pub prefill: u64,
+    /// World-model updates in all (the budget every method gets).
+    pub updates: u64,
+    pub collect: PretrainCollect,
+    /// Also train the actor-critic in imagination on every batch.
+    pub behavior: bool,
+    /// Updates between metric lines.
+    pub log_every: u64,
+    /// Updates between evaluations on the pre-training tasks (0: never).
+    pub eval_every: u64,
+    /// Updates between checkpoints (0: only after the prefill and at the end).
+    pub save_every: u64,
+    pub reptile: ReptileConfig,
+}
+
+/// `[pretrain.reptile]`: first-order Reptile (Nichol et al. 2018; spec §7).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReptileConfig {
+    /// Inner Adam updates on one (task, augmentation) before each outer step.
+    pub inner_steps: u64,
+    /// Outer step size ε at the first outer step, annealed linearly to `epsilon_end` at the
+    /// last.
+    pub epsilon_start: f64,
+    pub epsilon_end: f64,
+}
+
+/// `[finetune]`: where a fine-tuning run's agent comes from (`maps finetune` sets it).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FinetuneConfig {
+    /// The source run directory; empty for a run that starts from scratch.
+    pub from: String,
+    /// Components loaded from the source (`S`, `P`, `R`, `decoder`, …).
+    pub components: Vec<String>,
+    /// Components that are not trained.
+    pub freeze: Vec<String>,
 }
 
 /// `[agent]`: DreamerV2's networks, losses and optimisers.
@@ -250,7 +332,8 @@ pub struct BehaviorConfig {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum WeightDecayKind {
-    /// `p -= wd · lr · p` after the Adam step (the release code).
+    /// `p -= wd · lr · p`, applied to the parameters before the Adam step adds its update
+    /// (the release code's order).
     Decoupled,
     None,
 }
@@ -296,6 +379,37 @@ impl Config {
         let a = &self.agent;
         let unit = |x: f64| (0.0..=1.0).contains(&x);
         let atari = &self.env.atari;
+        let p = &self.pretrain;
+        checks.extend([
+            ("pretrain.tasks", !p.tasks.is_empty(), "must name at least one task".into()),
+            ("pretrain.updates", p.updates >= 1, "must be at least 1".into()),
+            ("pretrain.log_every", p.log_every >= 1, "must be at least 1".into()),
+            (
+                "pretrain.identity_weight",
+                p.identity_weight.is_finite() && p.identity_weight >= 0.0,
+                "must be a finite weight >= 0".into(),
+            ),
+            (
+                "pretrain.behavior",
+                p.behavior || p.collect != PretrainCollect::Online,
+                "must be true when pretrain.collect = \"online\" (the agent's actor collects the data)".into(),
+            ),
+            (
+                "pretrain.reptile.inner_steps",
+                p.reptile.inner_steps >= 1,
+                "must be at least 1".into(),
+            ),
+            (
+                "pretrain.reptile.epsilon_start",
+                p.reptile.epsilon_start.is_finite() && p.reptile.epsilon_start >= 0.0,
+                "must be a finite step size >= 0".into(),
+            ),
+            (
+                "pretrain.reptile.epsilon_end",
+                p.reptile.epsilon_end.is_finite() && p.reptile.epsilon_end >= 0.0,
+                "must be a finite step size >= 0".into(),
+            ),
+        ]);
         checks.extend([
             (
                 "env.atari.frameskip",

@@ -18,10 +18,11 @@ mod suggest;
 
 pub use config::{
     ActorAlignment, ActorGrad, AgentConfig, AtariConfig, BehaviorConfig, Config, DecoderConfig,
-    Device, EncoderConfig, EncoderKind, EnvConfig, HeadsConfig, LossConfig, OptimConfig, Precision,
-    RewardTransform, RssmConfig, TrainConfig, WeightDecayKind,
+    Device, EncoderConfig, EncoderKind, EnvConfig, FinetuneConfig, HeadsConfig, LossConfig, OptimConfig,
+    Precision, PretrainCollect, PretrainConfig, PretrainMethod, ReptileConfig, RewardTransform,
+    RssmConfig, TrainConfig, WeightDecayKind,
 };
 pub use diff::{diff, Difference};
 pub use error::ConfigError;
 pub use presets::{preset_names, preset_text, DEFAULTS_TOML};
-pub use resolve::{parse_config_toml, parse_set, resolve, to_toml_string};
+pub use resolve::{parse_config_toml, parse_set, resolve, resolve_over, to_toml_string};

@@ -18,8 +18,29 @@ use crate::suggest::closest;
 /// Overrides are applied after all presets, in order. Returns the typed configuration and the
 /// same configuration as a TOML value (what a run directory's `config.toml` stores).
 pub fn resolve(presets: &[&str], sets: &[String]) -> Result<(Config, Value), ConfigError> {
+    resolve_from(defaults(), presets, sets)
+}
+
+/// Like [`resolve`], but on top of a stored configuration (`config.toml` text, e.g. the source
+/// run's of a fine-tuning run) instead of the defaults alone.
+pub fn resolve_over(
+    base: &str,
+    origin: &str,
+    presets: &[&str],
+    sets: &[String],
+) -> Result<(Config, Value), ConfigError> {
     let schema = defaults();
     let mut merged = schema.clone();
+    merge_checked(&mut merged, &schema, &schema, parse_table(base, origin)?, "", origin)?;
+    resolve_from(merged, presets, sets)
+}
+
+fn resolve_from(
+    mut merged: Table,
+    presets: &[&str],
+    sets: &[String],
+) -> Result<(Config, Value), ConfigError> {
+    let schema = defaults();
     for name in presets
         .iter()
         .flat_map(|p| p.split(','))
@@ -51,9 +72,20 @@ pub fn resolve(presets: &[&str], sets: &[String]) -> Result<(Config, Value), Con
 pub fn parse_config_toml(text: &str, origin: &str) -> Result<(Config, Value), ConfigError> {
     let schema = defaults();
     let mut merged = schema.clone();
-    let overlay = parse_table(text, origin)?;
+    let mut overlay = parse_table(text, origin)?;
+    rename_old_keys(&mut overlay);
     merge_checked(&mut merged, &schema, &schema, overlay, "", origin)?;
     finish(merged)
+}
+
+/// Keys that were renamed, under their new names, so that older run directories still load:
+/// `train.pretrain` became `train.prefill_updates` (not to be confused with `[pretrain]`).
+fn rename_old_keys(config: &mut Table) {
+    if let Some(Value::Table(train)) = config.get_mut("train") {
+        if let Some(v) = train.remove("pretrain") {
+            train.entry("prefill_updates").or_insert(v);
+        }
+    }
 }
 
 /// The configuration as TOML text, sections in the order of [`Config`]'s fields.
@@ -708,6 +740,30 @@ mod tests {
         assert_eq!(back, c);
     }
 
+
+    #[test]
+    fn a_stored_config_with_the_old_prefill_updates_name_still_loads() {
+        let (c, _) = resolve(&["microgrid-cpu"], &[]).unwrap();
+        let old = to_toml_string(&c).replace("prefill_updates =", "pretrain =");
+        let (back, _) = parse_config_toml(&old, "config.toml").unwrap();
+        assert_eq!(back.train.prefill_updates, 100);
+        assert_eq!(back, c);
+    }
+
+    #[test]
+    fn presets_and_sets_resolve_over_a_stored_config() {
+        // A fine-tuning run starts from its source run's configuration.
+        let (source, _) = resolve(&["microgrid-cpu"], &["seed=4".into()]).unwrap();
+        let text = to_toml_string(&source);
+        let (c, _) = resolve_over(&text, "source", &["tiny"], &["env.task=macrogrid".into()])
+            .unwrap();
+        assert_eq!(c.seed, 4, "kept from the source");
+        assert_eq!(c.agent.optim.model_lr, 1e-3, "kept from the source");
+        assert_eq!(c.train.batch, 4, "the preset applies on top");
+        assert_eq!(c.env.task, "macrogrid", "and the set last");
+        let e = resolve_over("train.nope = 1", "source", &[], &[]).unwrap_err();
+        assert!(e.to_string().contains("nope"), "{e}");
+    }
     #[test]
     fn defaults_file_comments_every_key() {
         // Every key line of defaults.toml is preceded by a comment line (or by another key

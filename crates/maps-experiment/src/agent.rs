@@ -1,9 +1,10 @@
-//! The interface between the training loop and an agent (DreamerV2 in `maps-agent`).
+//! The interface between the loops and an agent (DreamerV2 in `maps-agent`).
 
 use std::path::Path;
 
 use maps_env::{Action, Observation};
 use maps_replay::SequenceBatch;
+use serde::{Deserialize, Serialize};
 
 /// How an agent chooses actions.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -14,15 +15,40 @@ pub enum ActMode {
     Eval,
 }
 
-/// A learning agent as the training loop sees it.
+/// What one update trains.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum UpdateKind {
+    /// The world model, then the actor and critic in imagination (DreamerV2's update).
+    Full,
+    /// The world model only (MAPS pre-training, thesis Algorithm 4.1).
+    WorldModel,
+}
+
+/// What one update reports.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct UpdateReport {
+    /// Scalars, averaged over the updates between two metric lines as `train/<name>`.
+    pub scalars: Vec<(String, f64)>,
+    /// World-model loss terms of each batch row, `(name, one value per sequence)`, so that a
+    /// MAPS run can report them per augmentation.
+    pub per_sequence: Vec<(String, Vec<f64>)>,
+}
+
+/// A learning agent as the loops see it.
 pub trait Agent {
     /// One action per environment. The agent keeps one recurrent state per (mode, env index);
     /// `is_first[i]` resets env i's state (and previous action) before observing.
     fn act(&mut self, mode: ActMode, obs: &[Observation], is_first: &[bool]) -> Vec<Action>;
-    /// One update of world model and actor-critic on a batch; returns scalar metrics.
-    fn train(&mut self, batch: &SequenceBatch) -> Vec<(String, f64)>;
+    /// One update on a batch.
+    fn update(&mut self, batch: &SequenceBatch, kind: UpdateKind) -> UpdateReport;
     /// Everything needed to resume exactly (weights, optimizer moments, counters, RNG states),
-    /// as safetensors written atomically into `dir`.
+    /// as files written atomically into `dir`.
     fn save(&self, dir: &Path) -> anyhow::Result<()>;
     fn load(&mut self, dir: &Path) -> anyhow::Result<()>;
+    /// Reptile: remembers the parameters an update of `kind` trains (θ), replacing any earlier
+    /// snapshot.
+    fn snapshot(&mut self, kind: UpdateKind);
+    /// Reptile's outer step: with θ the snapshot and θ' the parameters now,
+    /// `θ ← θ + ε (θ' − θ)`; the snapshot is then dropped. An error when there is none.
+    fn interpolate(&mut self, epsilon: f64) -> anyhow::Result<()>;
 }

@@ -46,6 +46,16 @@ pub fn find(run: &Path) -> Result<Option<PathBuf>, ExperimentError> {
     Ok(None)
 }
 
+/// The run's newest complete checkpoint, for readers (`maps eval`, a fine-tuning run's
+/// source): like [`find`], but it changes nothing in the directory, so it is safe while the
+/// run is still being written.
+pub fn locate(run: &Path) -> Option<PathBuf> {
+    ["checkpoint", "checkpoint.old"]
+        .iter()
+        .map(|name| run.join(name))
+        .find(|dir| dir.join(STATE).exists())
+}
+
 /// The agent's directory inside a checkpoint.
 pub fn agent_dir(checkpoint: &Path) -> PathBuf {
     checkpoint.join(AGENT)

@@ -1,7 +1,8 @@
 //! The driver: steps the training environments, hands every step to the replay, and keeps
 //! what a checkpoint needs to put the environments back where they were.
 //!
-//! Every episode is reset with its own seed, derived from (run seed, "train-env-W", episode),
+//! Every episode is reset with its own seed, derived from (run seed, "train-env-W", episode)
+//! ("train-env-K-W" for the environments of the run's task K > 0),
 //! and the driver remembers the actions of each running episode. Resuming resets each
 //! environment with the episode's seed and replays those actions, which brings a deterministic
 //! environment (MiniGrid, ALE with a seeded reset) to exactly the state it had; the last
@@ -57,12 +58,27 @@ struct Slot {
     length: u64,
 }
 
+/// Which stream of a run a driver feeds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct DriverSpec<'a> {
+    /// The task id, for messages.
+    pub task: &'a str,
+    /// The task's index in the run's task list (the replay's task index).
+    pub task_index: u16,
+    /// The run seed, from which every episode's seed derives.
+    pub seed: u64,
+    /// Hand each step's [`EnvPool::aux`] record to the replay (needed by sequence-form
+    /// augmentations; skipped otherwise, as it costs an encoding per step).
+    pub aux: bool,
+}
+
 /// Steps the `pool.len()` environments of one task side by side.
 pub struct Driver {
     pool: Box<dyn EnvPool>,
     task: String,
     task_index: u16,
     seed: u64,
+    aux: bool,
     slots: Vec<Slot>,
     obs: Vec<Observation>,
     is_first: Vec<bool>,
@@ -77,9 +93,14 @@ impl std::fmt::Debug for Driver {
     }
 }
 
-/// The seed of episode `episode` of training environment `worker`.
-pub fn episode_seed(seed: u64, worker: usize, episode: u64) -> u64 {
-    derive_seed(seed, &format!("train-env-{worker}"), episode)
+/// The seed of episode `episode` of training environment `worker` of the run's task
+/// `task_index` (the first task's purpose names have no task index, as before multi-task runs).
+pub fn episode_seed(seed: u64, task_index: u16, worker: usize, episode: u64) -> u64 {
+    if task_index == 0 {
+        derive_seed(seed, &format!("train-env-{worker}"), episode)
+    } else {
+        derive_seed(seed, &format!("train-env-{task_index}-{worker}"), episode)
+    }
 }
 
 /// FNV-1a over bytes.
@@ -98,22 +119,30 @@ impl Driver {
     /// Starts the first episode of every environment, handing each reset step to `sink`.
     pub fn start(
         mut pool: Box<dyn EnvPool>,
-        task: &str,
-        task_index: u16,
-        seed: u64,
+        spec: DriverSpec<'_>,
         sink: &mut Sink<'_>,
     ) -> Result<Self, ExperimentError> {
+        let DriverSpec {
+            task,
+            task_index,
+            seed,
+            aux,
+        } = spec;
         let n = pool.len();
-        let resets: Vec<_> = (0..n).map(|w| (w, episode_seed(seed, w, 0))).collect();
+        let resets: Vec<_> = (0..n)
+            .map(|w| (w, episode_seed(seed, task_index, w, 0)))
+            .collect();
         let obs = reset(pool.as_mut(), &resets, task)?;
         for (w, o) in obs.iter().enumerate() {
-            sink(key(task_index, w), &StepRecord::first(&o.data, None))?;
+            let a = aux.then(|| pool.aux(w)).flatten();
+            sink(key(task_index, w), &StepRecord::first(&o.data, a.as_deref()))?;
         }
         Ok(Driver {
             pool,
             task: task.to_string(),
             task_index,
             seed,
+            aux,
             slots: (0..n).map(|_| Slot::default()).collect(),
             obs,
             is_first: vec![true; n],
@@ -126,12 +155,16 @@ impl Driver {
     /// instead; the returned lines say which.
     pub fn resume(
         mut pool: Box<dyn EnvPool>,
-        task: &str,
-        task_index: u16,
-        seed: u64,
+        spec: DriverSpec<'_>,
         state: &DriverState,
         sink: &mut Sink<'_>,
     ) -> Result<(Self, Vec<String>), ExperimentError> {
+        let DriverSpec {
+            task,
+            task_index,
+            seed,
+            aux,
+        } = spec;
         let n = pool.len();
         if state.slots.len() != n {
             return Err(ExperimentError::BadCheckpoint {
@@ -159,7 +192,7 @@ impl Driver {
         // Replay: reset every environment with its episode's seed, then apply the saved
         // actions, round by round, to the environments that have actions left.
         let resets: Vec<_> = (0..n)
-            .map(|w| (w, episode_seed(seed, w, state.slots[w].episode)))
+            .map(|w| (w, episode_seed(seed, task_index, w, state.slots[w].episode)))
             .collect();
         let mut obs = reset(pool.as_mut(), &resets, task)?;
         let mut ended_early = vec![false; n];
@@ -195,7 +228,7 @@ impl Driver {
                     "environment {w} did not replay to its saved state (not deterministic?); it starts a new episode"
                 ));
                 let episode = saved.episode + 1;
-                restarts.push((w, episode_seed(seed, w, episode)));
+                restarts.push((w, episode_seed(seed, task_index, w, episode)));
                 slots.push(Slot {
                     episode,
                     ..Slot::default()
@@ -205,7 +238,8 @@ impl Driver {
         }
         let fresh = reset(pool.as_mut(), &restarts, task)?;
         for (&(w, _), o) in restarts.iter().zip(fresh) {
-            sink(key(task_index, w), &StepRecord::first(&o.data, None))?;
+            let a = aux.then(|| pool.aux(w)).flatten();
+            sink(key(task_index, w), &StepRecord::first(&o.data, a.as_deref()))?;
             obs[w] = o;
         }
         let driver = Driver {
@@ -213,6 +247,7 @@ impl Driver {
             task: task.to_string(),
             task_index,
             seed,
+            aux,
             slots,
             obs,
             is_first,
@@ -244,6 +279,16 @@ impl Driver {
         self.pool.action_space().n
     }
 
+    /// The task id.
+    pub fn task(&self) -> &str {
+        &self.task
+    }
+
+    /// The environments.
+    pub fn pool(&self) -> &dyn EnvPool {
+        self.pool.as_ref()
+    }
+
     /// Applies one action per environment, handing each step (and each reset that follows an
     /// episode's end) to `sink`. Returns the episodes that ended.
     pub fn step(
@@ -260,20 +305,25 @@ impl Driver {
         }
         let all: Vec<(usize, Action)> = actions.iter().copied().enumerate().collect();
         let steps = step(self.pool.as_mut(), &all, &self.task)?;
+        // The records of the states the steps reached, before resets replace them.
+        let step_aux: Vec<Option<Vec<u8>>> = (0..n)
+            .map(|w| self.aux.then(|| self.pool.aux(w)).flatten())
+            .collect();
 
         // Episodes that ended start again at once, each with its own seed.
         let mut resets = Vec::new();
         for (w, s) in steps.iter().enumerate() {
             if s.done() {
-                resets.push((w, episode_seed(self.seed, w, self.slots[w].episode + 1)));
+                let seed = episode_seed(self.seed, self.task_index, w, self.slots[w].episode + 1);
+                resets.push((w, seed));
             }
         }
         let mut fresh = reset(self.pool.as_mut(), &resets, &self.task)?.into_iter();
 
         let mut ended = Vec::new();
-        for (w, (s, &a)) in steps.into_iter().zip(actions).enumerate() {
+        for (w, ((s, &a), aux)) in steps.into_iter().zip(actions).zip(step_aux).enumerate() {
             let key = key(self.task_index, w);
-            sink(key, &StepRecord::from_step(a, &s, None))?;
+            sink(key, &StepRecord::from_step(a, &s, aux.as_deref()))?;
             let slot = &mut self.slots[w];
             slot.ret += s.reward;
             slot.length += 1;
@@ -292,7 +342,8 @@ impl Driver {
                 let o = fresh
                     .next()
                     .expect("reset() checked: one observation per reset");
-                sink(key, &StepRecord::first(&o.data, None))?;
+                let aux = self.aux.then(|| self.pool.aux(w)).flatten();
+                sink(key, &StepRecord::first(&o.data, aux.as_deref()))?;
                 self.obs[w] = o;
                 self.is_first[w] = true;
             } else {

@@ -83,6 +83,30 @@ pub enum ExperimentError {
         source: anyhow::Error,
     },
 
+    /// The tasks of a run cannot share one replay and agent.
+    #[error("the run's tasks do not fit together: {reason}\nhint: pre-train on tasks with the same observation and action spaces (e.g. all MicroGrid, or all Atari at one frame size)")]
+    Tasks { reason: String },
+
+    /// Pre-training found no full sequence in its replay.
+    #[error("the replay holds no sequence of train.length = {length} steps after the prefill ({prefill} steps per task, {envs} environments each)\nhint: raise pretrain.prefill to at least train.length × train.envs, or lower train.length")]
+    NoSequences {
+        length: usize,
+        prefill: u64,
+        envs: usize,
+    },
+
+    /// The augmentation set or a batch could not be built.
+    #[error(transparent)]
+    Augment(maps_augment::AugmentError),
+
+    /// An agent operation (Reptile's interpolation) failed.
+    #[error("the agent could not {action}: {source:#}")]
+    AgentOp {
+        action: &'static str,
+        #[source]
+        source: anyhow::Error,
+    },
+
     /// The agent broke the [`crate::Agent`] contract.
     #[error("the agent returned {got} actions for {expected} environments")]
     AgentContract { got: usize, expected: usize },
@@ -92,6 +116,16 @@ impl ExperimentError {
     /// True for errors the user causes with arguments or configuration (exit code 2), as
     /// opposed to a run that failed.
     pub fn is_usage(&self) -> bool {
+        use maps_augment::AugmentError as A;
+        if let ExperimentError::Augment(e) = self {
+            return matches!(
+                e,
+                A::UnknownAugmentation { .. }
+                    | A::Unsupported { .. }
+                    | A::BadSet { .. }
+                    | A::BadParam { .. }
+            );
+        }
         matches!(
             self,
             ExperimentError::ConfigChanged { .. }
@@ -99,6 +133,8 @@ impl ExperimentError {
                 | ExperimentError::NotARunDir { .. }
                 | ExperimentError::NoCheckpoint { .. }
                 | ExperimentError::MakeEnv { .. }
+                | ExperimentError::Tasks { .. }
+                | ExperimentError::NoSequences { .. }
         )
     }
 }

@@ -39,6 +39,13 @@ pub trait EnvPool {
     /// Applies action `a` to environment `i` for each `(i, a)`; returns the steps in the same
     /// order.
     fn step(&mut self, actions: &[(usize, Action)]) -> anyhow::Result<Vec<Step>>;
+
+    /// The auxiliary record of environment `i`'s current state ([`Env::aux`]: a grid world's
+    /// [`maps_env::grid_aux::GridAux`]), which the replay stores beside the observation so
+    /// that sequence-form augmentations can redraw it. `None` for environments without one.
+    fn aux(&self, _i: usize) -> Option<Vec<u8>> {
+        None
+    }
 }
 
 /// In-process environments, stepped one after another in the caller's thread.
@@ -108,6 +115,10 @@ impl EnvPool for SerialPool {
             .iter()
             .map(|&(i, a)| Ok(self.env(i)?.step(a)?))
             .collect()
+    }
+
+    fn aux(&self, i: usize) -> Option<Vec<u8>> {
+        self.envs.get(i).and_then(|e| e.aux())
     }
 }
 

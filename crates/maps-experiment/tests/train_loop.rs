@@ -2,219 +2,16 @@
 //! evaluation cadence, resume after a kill, refusal of a changed configuration, and bad
 //! checkpoints.
 
-use std::path::{Path, PathBuf};
+mod common;
+
+use std::path::Path;
 use std::sync::atomic::AtomicBool;
 
-use maps_config::{resolve, Config};
-use maps_env::{Action, ActionSpace, Env, EnvError, ObsKind, Observation, ObservationSpace, Step};
-use maps_experiment::{
-    train, ActMode, Agent, EnvFactory, EnvPool, ExperimentError, Provenance, RunDir, TrainHooks,
-    TrainSummary,
-};
-use maps_replay::{Rng, SequenceBatch};
+use common::*;
+use maps_config::Config;
+use maps_env::{Action, ActionSpace, Observation, ObservationSpace, Step};
+use maps_experiment::{train, EnvFactory, EnvPool, ExperimentError, Hooks, RunDir};
 
-/// A corridor of `LEN` cells: action 1 moves right, 0 left, anything else stays. Reaching the
-/// right end terminates with reward 1; `MAX` steps truncate. The start cell comes from the
-/// reset seed, so episodes depend on seeds like MiniGrid's layouts do.
-struct Corridor {
-    pos: usize,
-    t: usize,
-    rng: Rng,
-}
-
-const LEN: usize = 6;
-const MAX: usize = 12;
-
-impl Corridor {
-    fn obs(&self) -> Observation {
-        let mut data = vec![0u8; LEN];
-        data[self.pos] = 255;
-        data[0] = data[0].wrapping_add(self.t as u8);
-        Observation::new(ObsKind::Symbolic, [1, LEN, 1], data)
-    }
-}
-
-impl Env for Corridor {
-    fn id(&self) -> &str {
-        "corridor"
-    }
-    fn observation_space(&self) -> ObservationSpace {
-        ObservationSpace {
-            kind: ObsKind::Symbolic,
-            shape: [1, LEN, 1],
-            high: 255,
-        }
-    }
-    fn action_space(&self) -> ActionSpace {
-        ActionSpace { n: 3 }
-    }
-    fn reset(&mut self, seed: Option<u64>) -> Observation {
-        if let Some(seed) = seed {
-            self.rng = Rng::new(seed);
-        }
-        self.pos = self.rng.index(LEN - 1);
-        self.t = 0;
-        self.obs()
-    }
-    fn step(&mut self, action: Action) -> Result<Step, EnvError> {
-        match action {
-            0 => self.pos = self.pos.saturating_sub(1),
-            1 => self.pos = (self.pos + 1).min(LEN - 1),
-            2 => {}
-            _ => return Err(EnvError::InvalidAction { action, n: 3 }),
-        }
-        self.t += 1;
-        let terminated = self.pos == LEN - 1;
-        Ok(Step {
-            obs: self.obs(),
-            reward: if terminated { 1.0 } else { 0.0 },
-            terminated,
-            truncated: self.t >= MAX,
-        })
-    }
-}
-
-fn make_env(task: &str, seed: u64) -> anyhow::Result<Box<dyn Env>> {
-    anyhow::ensure!(task == "corridor", "unknown task {task}");
-    Ok(Box::new(Corridor {
-        pos: 0,
-        t: 0,
-        rng: Rng::new(seed),
-    }))
-}
-
-/// The test agent: random actions from its own saved generator, counts its calls, and
-/// reports a metric computed from each batch's contents (so a resumed run that samples other
-/// batches shows up in metrics.jsonl). Never used outside tests.
-#[derive(Debug, serde::Serialize, serde::Deserialize)]
-struct CountingAgent {
-    rng_seed: u64,
-    draws: u64,
-    train_calls: u64,
-    act_train: u64,
-    act_eval: u64,
-    /// Panics (a simulated kill) when `act_train` reaches this count.
-    #[serde(skip)]
-    kill_at: Option<u64>,
-}
-
-impl CountingAgent {
-    fn new() -> Self {
-        CountingAgent {
-            rng_seed: 99,
-            draws: 0,
-            train_calls: 0,
-            act_train: 0,
-            act_eval: 0,
-            kill_at: None,
-        }
-    }
-}
-
-impl Agent for CountingAgent {
-    fn act(&mut self, mode: ActMode, obs: &[Observation], _is_first: &[bool]) -> Vec<Action> {
-        match mode {
-            ActMode::Train => {
-                self.act_train += obs.len() as u64;
-                if self.kill_at.is_some_and(|k| self.act_train >= k) {
-                    panic!("killed");
-                }
-            }
-            ActMode::Eval => self.act_eval += obs.len() as u64,
-        }
-        obs.iter()
-            .map(|_| {
-                self.draws += 1;
-                // Mostly right, so that episodes end by termination as well as truncation.
-                let u = Rng::derive(self.rng_seed, "act", self.draws).index(4);
-                if mode == ActMode::Eval {
-                    1
-                } else {
-                    u.min(2)
-                }
-            })
-            .collect()
-    }
-    fn train(&mut self, batch: &SequenceBatch) -> Vec<(String, f64)> {
-        self.train_calls += 1;
-        let obs: f64 = batch.obs.iter().map(|&b| f64::from(b)).sum();
-        let reward: f64 = batch.reward.iter().map(|&r| f64::from(r)).sum();
-        let firsts = batch.is_first.iter().filter(|&&f| f).count() as f64;
-        vec![
-            ("obs_sum".into(), obs),
-            ("reward_sum".into(), reward),
-            ("firsts".into(), firsts),
-        ]
-    }
-    fn save(&self, dir: &Path) -> anyhow::Result<()> {
-        std::fs::write(dir.join("agent.json"), serde_json::to_vec(self)?)?;
-        Ok(())
-    }
-    fn load(&mut self, dir: &Path) -> anyhow::Result<()> {
-        *self = serde_json::from_slice(&std::fs::read(dir.join("agent.json"))?)?;
-        Ok(())
-    }
-}
-
-fn config(sets: &[&str]) -> Config {
-    let mut all = vec![
-        "env.task=corridor".to_string(),
-        "train.steps=1000".into(),
-        "train.prefill=100".into(),
-        "train.pretrain=1".into(),
-        "train.train_every=10".into(),
-        "train.train_steps=2".into(),
-        "train.batch=3".into(),
-        "train.length=5".into(),
-        "train.replay_size=400".into(),
-        "train.eval_every=250".into(),
-        "train.eval_episodes=2".into(),
-        "train.log_every=100".into(),
-        "train.save_every=200".into(),
-    ];
-    all.extend(sets.iter().map(|s| s.to_string()));
-    resolve(&[], &all).unwrap().0
-}
-
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("maps-loop-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
-}
-
-fn provenance() -> Provenance {
-    Provenance {
-        command: vec!["test".into()],
-        version: "0".into(),
-        device: "none".into(),
-    }
-}
-
-fn run(
-    config: &Config,
-    dir: &Path,
-    agent: &mut CountingAgent,
-) -> Result<TrainSummary, ExperimentError> {
-    let run = RunDir::open(dir, config, &provenance())?;
-    train(config, &run, agent, &make_env, TrainHooks::default())
-}
-
-fn read(dir: &Path, name: &str) -> String {
-    std::fs::read_to_string(dir.join(name)).unwrap()
-}
-
-/// metrics.jsonl without the wall-clock fields (time and perf/*), which differ between runs.
-fn metrics_without_timing(dir: &Path) -> Vec<serde_json::Value> {
-    read(dir, "metrics.jsonl")
-        .lines()
-        .map(|l| {
-            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
-            let obj = v.as_object_mut().unwrap();
-            obj.retain(|k, _| k != "time" && !k.starts_with("perf/"));
-            v
-        })
-        .collect()
-}
 
 #[test]
 fn counts_steps_updates_and_evaluations() {
@@ -330,7 +127,7 @@ fn run_killed(config: &Config, dir: &Path, kill_at: u64) {
     let mut agent = CountingAgent::new();
     agent.kill_at = Some(kill_at);
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        let _ = train(config, &run, &mut agent, &make_env, TrainHooks::default());
+        let _ = train(config, &run, &mut agent, &make_env, Hooks::default());
     }));
     assert!(result.is_err(), "the run was not killed");
 }
@@ -409,7 +206,7 @@ fn a_stop_request_checkpoints_and_resumes() {
             stop.store(true, std::sync::atomic::Ordering::Relaxed);
         }
     };
-    let hooks = TrainHooks {
+    let hooks = Hooks {
         progress: Some(&mut progress),
         stop: Some(&stop),
     };
@@ -581,7 +378,7 @@ fn the_pool_steps_every_environment_at_once_and_resets_only_ended_episodes() {
         &run_dir,
         &mut CountingAgent::new(),
         &factory,
-        TrainHooks::default(),
+        Hooks::default(),
     )
     .unwrap();
     assert_eq!(s.step, 600);
@@ -613,7 +410,7 @@ fn a_failing_environment_is_a_run_error_not_a_panic() {
         &run_dir,
         &mut CountingAgent::new(),
         &factory,
-        TrainHooks::default(),
+        Hooks::default(),
     )
     .unwrap_err();
     assert!(

@@ -1,0 +1,855 @@
+//! The loop core every phase stands on: a [`Session`] owns a run's environments (one
+//! [`Driver`] per task), its replay and the replay's copy on disk, the record files, the loop
+//! state with its clocks, and the rate meter. A phase (`train`, `pretrain`, Reptile) is a
+//! short loop over the session's steps — [`Session::collect`], [`Session::update`],
+//! [`Session::evaluate`], [`Session::tick`] — and [`Session::finish`].
+//!
+//! Opening a session on a run directory with a checkpoint resumes it: the agent, the replay,
+//! the record files, the environments' running episodes and every counter and clock come back
+//! as they were, so the phase continues exactly as an uninterrupted run would.
+
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use maps_config::Config;
+use maps_env::{Action, Observation, ObservationSpace};
+use maps_replay::rng::derive_seed;
+use maps_replay::{Replay, ReplayConfig, Rng, StepRecord, StreamKey, TaskSampling};
+use serde::{Deserialize, Serialize};
+
+use crate::agent::{ActMode, Agent, UpdateKind};
+use crate::batches::Batches;
+use crate::checkpoint::{self, agent_dir};
+use crate::clock::Every;
+use crate::driver::{Driver, DriverSpec, DriverState, EpisodeEnd};
+use crate::error::ExperimentError;
+use crate::eval::{evaluate, ReturnStats};
+use crate::meter::Meter;
+use crate::metrics::{FileOffsets, Recorder};
+use crate::pool::{EnvFactory, EnvPool};
+use crate::replay_log::ReplayLog;
+use crate::run_dir::RunDir;
+
+/// What the loop is doing, for a progress display.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Phase {
+    /// Acting with the random policy before the first update.
+    Prefill,
+    /// Acting with the agent and updating it.
+    Train,
+    /// Pre-training updates.
+    Pretrain,
+    /// Running evaluation episodes.
+    Eval,
+    /// Finished.
+    Done,
+}
+
+/// What a progress display counts towards its total.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Unit {
+    /// Agent steps (`maps train`).
+    Steps,
+    /// Updates (`maps pretrain`).
+    Updates,
+}
+
+/// A snapshot of the loop for progress displays.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Progress {
+    pub phase: Phase,
+    pub step: u64,
+    pub updates: u64,
+    /// The budget, in `unit`s.
+    pub total: u64,
+    pub unit: Unit,
+    pub train_episodes: u64,
+    /// Return of the last finished training episode.
+    pub last_return: Option<f64>,
+    /// Mean return of the last evaluation.
+    pub last_eval_return: Option<f64>,
+    /// Agent steps per second over the last few seconds.
+    pub env_steps_per_s: f64,
+    /// Updates per second over the last few seconds.
+    pub updates_per_s: f64,
+}
+
+impl Progress {
+    /// How far the run is, in `unit`s.
+    pub fn position(&self) -> u64 {
+        match self.unit {
+            Unit::Steps => self.step,
+            Unit::Updates => self.updates,
+        }
+    }
+}
+
+/// Optional connections of the loop to its caller.
+#[derive(Default)]
+pub struct Hooks<'a> {
+    /// Called often (at most every 50 ms, and at each phase change) with the loop's state.
+    pub progress: Option<&'a mut dyn FnMut(&Progress)>,
+    /// When this becomes true the loop writes a checkpoint and returns (Ctrl-C, SIGTERM).
+    pub stop: Option<&'a AtomicBool>,
+}
+
+impl std::fmt::Debug for Hooks<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Hooks")
+            .field("progress", &self.progress.is_some())
+            .field("stop", &self.stop)
+            .finish()
+    }
+}
+
+/// How a phase ended.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Summary {
+    pub step: u64,
+    pub updates: u64,
+    pub train_episodes: u64,
+    pub last_eval: Option<ReturnStats>,
+    /// Where the run resumed from (in the session's unit), if it resumed.
+    pub resumed_from: Option<u64>,
+    /// The loop stopped early because [`Hooks::stop`] was set.
+    pub stopped: bool,
+}
+
+/// The named clocks of a phase, all part of the checkpoint. They fire on the phase's unit
+/// (agent steps for `train`, updates for `pretrain`).
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Clocks {
+    pub train: Every,
+    pub eval: Every,
+    pub log: Every,
+    pub save: Every,
+}
+
+/// How a phase opens its session.
+#[derive(Clone, Debug)]
+pub struct SessionSpec {
+    /// The phase's name, stored in the checkpoint: a run directory of one phase is never
+    /// resumed by another.
+    pub phase: &'static str,
+    /// The tasks the drivers collect on, in replay task order.
+    pub tasks: Vec<String>,
+    /// Store each step's auxiliary record (sequence-form augmentations need it).
+    pub aux: bool,
+    /// The clocks of a fresh run.
+    pub clocks: Clocks,
+    /// The budget, for progress displays and log lines.
+    pub total: u64,
+    pub unit: Unit,
+}
+
+/// Metric sums since the last log line.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+struct Pending {
+    /// Agent metric name → (sum, count).
+    agent: BTreeMap<String, (f64, u64)>,
+    /// `aug/<augmentation>/<term>` → (sum over sequences, sequences).
+    #[serde(default)]
+    per_aug: BTreeMap<String, (f64, u64)>,
+    episodes: u64,
+    return_sum: f64,
+    length_sum: u64,
+    updates: u64,
+    /// Updates skipped because the replay held no full sequence yet.
+    skipped: u64,
+}
+
+/// Everything a phase needs to continue exactly; `checkpoint/state.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LoopState {
+    pub format: u32,
+    pub phase: String,
+    pub tasks: Vec<String>,
+    /// The tasks' spaces, so that a fine-tuning run can say why a component cannot transfer.
+    pub obs_kind: String,
+    pub obs_shape: [usize; 3],
+    pub actions: usize,
+    /// Agent steps taken, all tasks and environments together.
+    pub step: u64,
+    pub updates: u64,
+    /// Batches drawn so far (updates and skipped ones); indexes the batch generators.
+    pub batches_drawn: u64,
+    pub train_episodes: u64,
+    /// Evaluation episodes run on each task (they index the evaluation seeds).
+    pub eval_episodes: Vec<u64>,
+    /// `train`: the updates after the prefill are done; `pretrain`: the prefill is done.
+    pub prefilled: bool,
+    /// Reptile: outer steps done.
+    pub outer_steps: u64,
+    /// Where (in the session's unit) the last evaluation ran.
+    pub last_eval_at: Option<u64>,
+    pub last_return: Option<f64>,
+    pub last_eval: Option<ReturnStats>,
+    pub clocks: Clocks,
+    pub drivers: Vec<DriverState>,
+    pub replay_added: u64,
+    pub files: FileOffsets,
+    pending: Pending,
+}
+
+/// How the environments act in [`Session::collect`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Policy {
+    /// Uniformly random actions, derived from (run seed, step), as DreamerV2's prefill.
+    Random,
+    /// The agent's sampled policy.
+    Agent,
+}
+
+/// A run's environments, replay, records and loop state (see the module docs).
+pub struct Session<'a> {
+    config: &'a Config,
+    run: &'a RunDir,
+    pub agent: &'a mut dyn Agent,
+    drivers: Vec<Driver>,
+    eval_pools: Vec<Box<dyn EnvPool>>,
+    store: Store,
+    rec: Recorder,
+    pub state: LoopState,
+    meter: Meter,
+    hooks: Hooks<'a>,
+    spec: SessionSpec,
+    resumed_from: Option<u64>,
+}
+
+impl std::fmt::Debug for Session<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Session")
+            .field("run", &self.run.root())
+            .field("phase", &self.spec.phase)
+            .field("tasks", &self.spec.tasks)
+            .field("step", &self.state.step)
+            .field("updates", &self.state.updates)
+            .finish()
+    }
+}
+
+impl<'a> Session<'a> {
+    /// Opens the session of `run`: builds `train.envs` environments per task (and one per task
+    /// for evaluation), then resumes from the run's checkpoint or starts afresh.
+    pub fn open(
+        config: &'a Config,
+        run: &'a RunDir,
+        agent: &'a mut dyn Agent,
+        envs: &dyn EnvFactory,
+        spec: SessionSpec,
+        hooks: Hooks<'a>,
+    ) -> Result<Self, ExperimentError> {
+        let t = &config.train;
+        let seed = config.seed;
+        if spec.tasks.is_empty() || spec.tasks.len() > usize::from(u16::MAX) {
+            return Err(ExperimentError::Tasks {
+                reason: format!("{} tasks", spec.tasks.len()),
+            });
+        }
+        let make = |task: &str, purpose: &str, count: u64| {
+            let seeds: Vec<u64> = (0..count).map(|i| derive_seed(seed, purpose, i)).collect();
+            envs.make_pool(task, &seeds)
+                .map_err(|source| ExperimentError::MakeEnv {
+                    task: task.to_string(),
+                    source,
+                })
+        };
+        let mut train_pools = Vec::new();
+        let mut eval_pools = Vec::new();
+        for (k, task) in spec.tasks.iter().enumerate() {
+            let suffix = if k == 0 { String::new() } else { format!("-{k}") };
+            train_pools.push(make(task, &format!("make-train-env{suffix}"), t.envs as u64)?);
+            eval_pools.push(make(task, &format!("make-eval-env{suffix}"), 1)?);
+        }
+        let space = train_pools[0].observation_space();
+        let actions = train_pools[0].action_space().n;
+        for pool in &train_pools[1..] {
+            if pool.observation_space() != space || pool.action_space().n != actions {
+                return Err(ExperimentError::Tasks {
+                    reason: format!(
+                        "`{}` has observations {:?} {:?} and {} actions, `{}` {:?} {:?} and {}; one replay and one agent need the same spaces",
+                        spec.tasks[0], space.kind, space.shape, actions,
+                        pool.id(), pool.observation_space().kind, pool.observation_space().shape, pool.action_space().n,
+                    ),
+                });
+            }
+        }
+        let aux_len = if spec.aux {
+            aux_len(&mut train_pools[0], &spec.tasks[0])?
+        } else {
+            0
+        };
+
+        // The replay, and its copy on disk for resuming.
+        let replay_config = ReplayConfig {
+            capacity: t.replay_size,
+            ends_offset: if t.prioritize_ends { t.length - 1 } else { 0 },
+            task_sampling: TaskSampling::Uniform,
+        };
+        let replay = Replay::new(replay_config, space, aux_len, spec.tasks.clone())?;
+        let log = ReplayLog::new(&run.replay_dir(), space, aux_len)?;
+        let mut store = Store { replay, log };
+        let driver_spec = |k: usize| DriverSpec {
+            task: &spec.tasks[k],
+            task_index: k as u16,
+            seed,
+            aux: aux_len > 0,
+        };
+
+        let (state, drivers, mut rec, resumed_from, warnings) = match checkpoint::find(run.root())? {
+            Some(ckpt) => {
+                let state: LoopState = checkpoint::read_state(&ckpt)?;
+                if state.phase != spec.phase || state.tasks != spec.tasks {
+                    return Err(ExperimentError::BadCheckpoint {
+                        path: ckpt,
+                        reason: format!(
+                            "it was written by `{}` on {:?}, this run is `{}` on {:?}",
+                            state.phase, state.tasks, spec.phase, spec.tasks
+                        ),
+                        hint: "use a new --run-dir for another phase or other tasks".into(),
+                    });
+                }
+                if state.drivers.len() != train_pools.len() {
+                    return Err(ExperimentError::BadCheckpoint {
+                        path: ckpt,
+                        reason: format!("it has {} drivers", state.drivers.len()),
+                        hint: "the checkpoint is damaged; delete checkpoint/ to restart the run"
+                            .into(),
+                    });
+                }
+                let dir = agent_dir(&ckpt);
+                agent.load(&dir).map_err(|source| ExperimentError::Agent {
+                    action: "load itself from",
+                    path: dir,
+                    source,
+                })?;
+                store.log.restore(state.replay_added, &mut store.replay)?;
+                let rec = Recorder::open(run.root(), Some(&state.files))?;
+                let mut drivers = Vec::new();
+                let mut warnings = Vec::new();
+                for (k, pool) in train_pools.into_iter().enumerate() {
+                    let (driver, w) = Driver::resume(
+                        pool,
+                        driver_spec(k),
+                        &state.drivers[k],
+                        &mut |key, step| store.add(key, step),
+                    )?;
+                    drivers.push(driver);
+                    warnings.extend(w);
+                }
+                let from = match spec.unit {
+                    Unit::Steps => state.step,
+                    Unit::Updates => state.updates,
+                };
+                (state, drivers, rec, Some(from), warnings)
+            }
+            None => {
+                store.log.clear()?;
+                let rec = Recorder::open(run.root(), None)?;
+                let mut drivers = Vec::new();
+                for (k, pool) in train_pools.into_iter().enumerate() {
+                    drivers.push(Driver::start(pool, driver_spec(k), &mut |key, step| {
+                        store.add(key, step)
+                    })?);
+                }
+                let state = LoopState {
+                    format: checkpoint::FORMAT,
+                    phase: spec.phase.to_string(),
+                    tasks: spec.tasks.clone(),
+                    obs_kind: space.kind.name().to_string(),
+                    obs_shape: space.shape,
+                    actions,
+                    step: 0,
+                    updates: 0,
+                    batches_drawn: 0,
+                    train_episodes: 0,
+                    eval_episodes: vec![0; spec.tasks.len()],
+                    prefilled: false,
+                    outer_steps: 0,
+                    last_eval_at: None,
+                    last_return: None,
+                    last_eval: None,
+                    clocks: spec.clocks.clone(),
+                    drivers: Vec::new(),
+                    replay_added: 0,
+                    files: FileOffsets::default(),
+                    pending: Pending::default(),
+                };
+                (state, drivers, rec, None, Vec::new())
+            }
+        };
+        let unit = unit_name(spec.unit);
+        match (resumed_from, spec.unit) {
+            (Some(_), Unit::Steps) => rec.log(&format!(
+                "resumed at step {} of {} ({} updates)",
+                state.step, spec.total, state.updates
+            ))?,
+            (Some(_), Unit::Updates) => rec.log(&format!(
+                "resumed at update {} of {} (step {})",
+                state.updates, spec.total, state.step
+            ))?,
+            (None, _) => rec.log(&format!(
+                "started {}: tasks {}, {} {unit}, seed {seed}",
+                spec.phase,
+                spec.tasks.join(", "),
+                spec.total,
+            ))?,
+        }
+        for w in warnings {
+            rec.log(&w)?;
+        }
+        let meter = Meter::new(state.step, state.updates);
+        Ok(Session {
+            config,
+            run,
+            agent,
+            drivers,
+            eval_pools,
+            store,
+            rec,
+            state,
+            meter,
+            hooks,
+            spec,
+            resumed_from,
+        })
+    }
+
+    /// Where the run is in its unit (steps or updates).
+    pub fn at(&self) -> u64 {
+        match self.spec.unit {
+            Unit::Steps => self.state.step,
+            Unit::Updates => self.state.updates,
+        }
+    }
+
+    /// The tasks' drivers, in task order.
+    pub fn drivers(&self) -> &[Driver] {
+        &self.drivers
+    }
+
+    /// Agent steps one round of [`Self::collect`] takes (every environment of every task).
+    pub fn round(&self) -> u64 {
+        self.drivers.iter().map(|d| d.len() as u64).sum()
+    }
+
+    /// One action for every environment of every task (one agent call for all of them, so
+    /// that each environment keeps its own recurrent state), one step each; finished
+    /// episodes are recorded and restart.
+    pub fn collect(&mut self, policy: Policy) -> Result<(), ExperimentError> {
+        let total = self.round() as usize;
+        let actions: Vec<Action> = match policy {
+            Policy::Random => random_actions(
+                self.config.seed,
+                self.state.step,
+                total,
+                self.drivers[0].num_actions(),
+            ),
+            Policy::Agent if self.drivers.len() == 1 => {
+                let d = &self.drivers[0];
+                self.agent.act(ActMode::Train, d.obs(), d.is_first())
+            }
+            Policy::Agent => {
+                let obs: Vec<Observation> = self
+                    .drivers
+                    .iter()
+                    .flat_map(|d| d.obs().iter().cloned())
+                    .collect();
+                let first: Vec<bool> = self
+                    .drivers
+                    .iter()
+                    .flat_map(|d| d.is_first().iter().copied())
+                    .collect();
+                self.agent.act(ActMode::Train, &obs, &first)
+            }
+        };
+        if actions.len() != total {
+            return Err(ExperimentError::AgentContract {
+                got: actions.len(),
+                expected: total,
+            });
+        }
+        let store = &mut self.store;
+        let mut offset = 0;
+        let mut ended: Vec<(usize, EpisodeEnd)> = Vec::new();
+        for (k, d) in self.drivers.iter_mut().enumerate() {
+            let n = d.len();
+            let sink = &mut |key, step: &StepRecord<'_>| store.add(key, step);
+            for e in d.step(&actions[offset..offset + n], sink)? {
+                ended.push((k, e));
+            }
+            offset += n;
+        }
+        self.state.step += total as u64;
+        for (k, e) in ended {
+            self.record_episode(k, &e)?;
+        }
+        Ok(())
+    }
+
+    fn record_episode(&mut self, task: usize, e: &EpisodeEnd) -> Result<(), ExperimentError> {
+        let s = &mut self.state;
+        s.train_episodes += 1;
+        s.last_return = Some(e.ret);
+        s.pending.episodes += 1;
+        s.pending.return_sum += e.ret;
+        s.pending.length_sum += e.length;
+        self.rec
+            .episode(s.step, "train", e.ret, e.length, &self.spec.tasks[task])
+    }
+
+    /// One update of `kind` on the next batch of `batches` (batch number
+    /// `state.batches_drawn`, so a resumed run draws the same batches). Returns false when the
+    /// replay held no full sequence yet and the update was skipped.
+    pub fn update(
+        &mut self,
+        batches: &mut Batches,
+        kind: UpdateKind,
+    ) -> Result<bool, ExperimentError> {
+        let t = &self.config.train;
+        let index = self.state.batches_drawn;
+        self.state.batches_drawn += 1;
+        let Some(drawn) = batches.draw(&self.store.replay, t.batch, t.length, index)? else {
+            self.state.pending.skipped += 1;
+            return Ok(false);
+        };
+        let report = self.agent.update(&drawn.batch, kind);
+        let pending = &mut self.state.pending;
+        for (name, value) in report.scalars {
+            let entry = pending.agent.entry(name).or_insert((0.0, 0));
+            entry.0 += value;
+            entry.1 += 1;
+        }
+        if let Some(labels) = &drawn.labels {
+            for (term, values) in &report.per_sequence {
+                for (label, value) in labels.iter().zip(values) {
+                    let entry = pending
+                        .per_aug
+                        .entry(format!("aug/{label}/{term}"))
+                        .or_insert((0.0, 0));
+                    entry.0 += value;
+                    entry.1 += 1;
+                }
+            }
+            for label in labels {
+                let entry = pending
+                    .per_aug
+                    .entry(format!("aug/{label}/sequences"))
+                    .or_insert((0.0, 0));
+                entry.0 += 1.0;
+            }
+        }
+        self.state.updates += 1;
+        pending.updates += 1;
+        Ok(true)
+    }
+
+    /// Greedy evaluation on every task when the eval clock fires at `at` (not twice at the
+    /// same point: a finished run that is extended made its last evaluation there).
+    pub fn maybe_evaluate(&mut self, at: u64) -> Result<(), ExperimentError> {
+        if self.state.clocks.eval.fire(at) && self.state.last_eval_at != Some(at) {
+            self.evaluate(at)?;
+        }
+        Ok(())
+    }
+
+    /// `train.eval_episodes` greedy episodes on each task, logged as `eval/*` (one task) or
+    /// `eval/<task>/*` and the mean over tasks as `eval/return_mean` (several).
+    pub fn evaluate(&mut self, at: u64) -> Result<(), ExperimentError> {
+        self.report(Phase::Eval, true);
+        let started = Instant::now();
+        let several = self.spec.tasks.len() > 1;
+        let mut means = Vec::new();
+        let mut scalars = Vec::new();
+        for (k, pool) in self.eval_pools.iter_mut().enumerate() {
+            let task = &self.spec.tasks[k];
+            let purpose = if k == 0 {
+                "eval-env".to_string()
+            } else {
+                format!("eval-env-{k}")
+            };
+            let episodes = evaluate(
+                self.agent,
+                pool.as_mut(),
+                self.config.train.eval_episodes,
+                self.config.seed,
+                &purpose,
+                self.state.eval_episodes[k],
+            )?;
+            self.state.eval_episodes[k] += episodes.len() as u64;
+            for e in &episodes {
+                self.rec
+                    .episode(self.state.step, "eval", e.ret, e.length, task)?;
+            }
+            let Some(stats) = ReturnStats::of(&episodes) else {
+                continue;
+            };
+            let prefix = if several {
+                format!("eval/{task}/")
+            } else {
+                "eval/".to_string()
+            };
+            scalars.extend([
+                (format!("{prefix}return_mean"), stats.mean),
+                (format!("{prefix}return_std"), stats.std),
+                (format!("{prefix}return_min"), stats.min),
+                (format!("{prefix}return_max"), stats.max),
+                (format!("{prefix}length_mean"), stats.mean_length),
+                (format!("{prefix}episodes"), stats.episodes as f64),
+            ]);
+            self.rec.log(&format!(
+                "eval at step {}{}: return {:.3} ± {:.3} (std, {} episodes, mean length {:.1})",
+                self.state.step,
+                if several {
+                    format!(" on {task}")
+                } else {
+                    String::new()
+                },
+                stats.mean,
+                stats.std,
+                stats.episodes,
+                stats.mean_length
+            ))?;
+            means.push(stats);
+        }
+        if means.is_empty() {
+            return Ok(());
+        }
+        let overall = if several {
+            let mean = means.iter().map(|s| s.mean).sum::<f64>() / means.len() as f64;
+            scalars.push(("eval/return_mean".into(), mean));
+            ReturnStats { mean, ..means[0] }
+        } else {
+            means[0]
+        };
+        scalars.push(("perf/eval_seconds".into(), started.elapsed().as_secs_f64()));
+        if self.spec.unit == Unit::Updates {
+            scalars.push(("progress/updates".into(), self.state.updates as f64));
+        }
+        self.rec.metrics(self.state.step, &scalars)?;
+        self.state.last_eval_at = Some(at);
+        self.state.last_eval = Some(overall);
+        self.meter.exclude(started.elapsed());
+        Ok(())
+    }
+
+    /// The clocks of a loop iteration at `at`: a metrics line, a checkpoint, a progress
+    /// report as they fall due; then the stop request. Returns true when the phase must stop
+    /// (a checkpoint has been written).
+    pub fn tick(&mut self, at: u64, phase: Phase) -> Result<bool, ExperimentError> {
+        if self.state.clocks.log.fire(at) {
+            self.write_log()?;
+        }
+        if self.state.clocks.save.fire(at) {
+            self.save()?;
+        }
+        self.report(phase, false);
+        if self.stop_requested() {
+            self.stop()?;
+            return Ok(true);
+        }
+        Ok(false)
+    }
+
+    /// Whether the caller asked the loop to stop.
+    pub fn stop_requested(&self) -> bool {
+        self.hooks.stop.is_some_and(|s| s.load(Ordering::Relaxed))
+    }
+
+    /// Stops on request: a line in log.txt and a checkpoint.
+    pub fn stop(&mut self) -> Result<(), ExperimentError> {
+        self.rec
+            .log(&format!("stopped at step {} on request", self.state.step))?;
+        self.save()
+    }
+
+    /// The summary of a phase that stopped on request.
+    pub fn stopped(&self) -> Summary {
+        self.summary(true)
+    }
+
+    /// Adds a scalar of the phase's own (Reptile's ε) to the next metrics line, averaged like
+    /// the agent's as `train/<name>`.
+    pub fn note(&mut self, name: &str, value: f64) {
+        let entry = self
+            .state
+            .pending
+            .agent
+            .entry(name.to_string())
+            .or_insert((0.0, 0));
+        entry.0 += value;
+        entry.1 += 1;
+    }
+
+    /// The end of a phase: an evaluation at `at` (when evaluations are on and none ran there),
+    /// the last metrics, a checkpoint and a closing line.
+    pub fn finish(mut self, at: u64, evaluations: bool) -> Result<Summary, ExperimentError> {
+        if evaluations && self.state.last_eval_at != Some(at) {
+            self.evaluate(at)?;
+        }
+        if self.state.pending != Pending::default() {
+            self.write_log()?;
+        }
+        self.save()?;
+        self.rec.log(&format!(
+            "finished: {} steps, {} updates, {} episodes",
+            self.state.step, self.state.updates, self.state.train_episodes
+        ))?;
+        self.report(Phase::Done, true);
+        Ok(self.summary(false))
+    }
+
+    fn summary(&self, stopped: bool) -> Summary {
+        Summary {
+            step: self.state.step,
+            updates: self.state.updates,
+            train_episodes: self.state.train_episodes,
+            last_eval: self.state.last_eval,
+            resumed_from: self.resumed_from,
+            stopped,
+        }
+    }
+
+    /// Appends a line to log.txt.
+    pub fn log(&mut self, message: &str) -> Result<(), ExperimentError> {
+        self.rec.log(message)
+    }
+
+    /// Writes one metrics line of everything since the previous one.
+    pub fn write_log(&mut self) -> Result<(), ExperimentError> {
+        let state = &mut self.state;
+        let p = std::mem::take(&mut state.pending);
+        let mut scalars: Vec<(String, f64)> = p
+            .agent
+            .iter()
+            .map(|(name, (sum, n))| (format!("train/{name}"), sum / *n as f64))
+            .collect();
+        for (name, (sum, n)) in &p.per_aug {
+            // Sequence counts are sums; loss terms are means over the sequences.
+            let value = if name.ends_with("/sequences") {
+                *sum
+            } else {
+                sum / (*n).max(1) as f64
+            };
+            scalars.push((name.clone(), value));
+        }
+        if p.episodes > 0 {
+            scalars.push(("episode/return".into(), p.return_sum / p.episodes as f64));
+            scalars.push((
+                "episode/length".into(),
+                p.length_sum as f64 / p.episodes as f64,
+            ));
+        }
+        scalars.push(("episode/count".into(), p.episodes as f64));
+        scalars.push(("progress/updates".into(), state.updates as f64));
+        scalars.push(("progress/episodes".into(), state.train_episodes as f64));
+        scalars.push(("replay/steps".into(), self.store.replay.len() as f64));
+        if p.skipped > 0 {
+            scalars.push(("progress/skipped_updates".into(), p.skipped as f64));
+        }
+        let (env_rate, update_rate) = self.meter.since_log(state.step, state.updates);
+        scalars.push(("perf/env_steps_per_s".into(), env_rate));
+        scalars.push(("perf/updates_per_s".into(), update_rate));
+        self.rec.metrics(state.step, &scalars)?;
+        let ret = if p.episodes > 0 {
+            format!("{:.3}", p.return_sum / p.episodes as f64)
+        } else {
+            "-".into()
+        };
+        self.rec.log(&format!(
+            "step {}: {} updates, {} episodes (mean return {ret}), {env_rate:.0} steps/s, {update_rate:.1} updates/s",
+            state.step, state.updates, state.train_episodes
+        ))
+    }
+
+    /// Writes a checkpoint: the replay's open chunk closed, the drivers' and files' state,
+    /// the agent, then evicted replay chunks pruned.
+    pub fn save(&mut self) -> Result<(), ExperimentError> {
+        let state = &mut self.state;
+        state.replay_added = self.store.log.commit()?;
+        state.drivers = self.drivers.iter().map(Driver::state).collect();
+        state.files = self.rec.sync()?;
+        checkpoint::write(self.run.root(), self.agent, state)?;
+        self.store
+            .log
+            .prune(state.replay_added, self.config.train.replay_size)?;
+        Ok(())
+    }
+
+    /// Sends a progress report to the hook when one is due (always with `force`).
+    pub fn report(&mut self, phase: Phase, force: bool) {
+        let Some(progress) = self.hooks.progress.as_mut() else {
+            return;
+        };
+        let s = &self.state;
+        if let Some((env_rate, update_rate)) = self.meter.tick(s.step, s.updates, force) {
+            progress(&Progress {
+                phase,
+                step: s.step,
+                updates: s.updates,
+                total: self.spec.total,
+                unit: self.spec.unit,
+                train_episodes: s.train_episodes,
+                last_return: s.last_return,
+                last_eval_return: s.last_eval.map(|e| e.mean),
+                env_steps_per_s: env_rate,
+                updates_per_s: update_rate,
+            });
+        }
+    }
+
+    /// The observation space the tasks share.
+    pub fn observation_space(&self) -> ObservationSpace {
+        self.store.replay.observation_space()
+    }
+
+    /// The replay (every task's steps).
+    pub fn replay(&self) -> &Replay {
+        &self.store.replay
+    }
+
+    /// The first training environment of task `k` (for what augmentations need to know).
+    pub fn pool(&self, k: usize) -> &dyn EnvPool {
+        self.drivers[k].pool()
+    }
+}
+
+/// The replay and its copy on disk: every step goes to both.
+#[derive(Debug)]
+struct Store {
+    replay: Replay,
+    log: ReplayLog,
+}
+
+impl Store {
+    fn add(&mut self, key: StreamKey, step: &StepRecord<'_>) -> Result<(), ExperimentError> {
+        self.replay.add(key, step)?;
+        self.log.append(key, step)
+    }
+}
+
+/// The length of the tasks' auxiliary records, read from the first environment after a
+/// reset (a grid world's record has a fixed length for its size).
+fn aux_len(pool: &mut Box<dyn EnvPool>, task: &str) -> Result<usize, ExperimentError> {
+    pool.reset(&[(0, 0)])
+        .map_err(|source| ExperimentError::Env {
+            task: task.to_string(),
+            source,
+        })?;
+    Ok(pool.aux(0).map_or(0, |a| a.len()))
+}
+
+fn unit_name(unit: Unit) -> &'static str {
+    match unit {
+        Unit::Steps => "steps",
+        Unit::Updates => "updates",
+    }
+}
+
+/// One action per environment, uniformly random, derived from (seed, step) so that a resumed
+/// prefill draws the same actions.
+fn random_actions(seed: u64, step: u64, envs: usize, num_actions: usize) -> Vec<Action> {
+    let mut rng = Rng::derive(seed, "prefill-action", step);
+    (0..envs).map(|_| rng.index(num_actions)).collect()
+}
