@@ -292,8 +292,9 @@ impl Dreamer {
             .per_sequence()
             .into_iter()
             .map(|(name, t)| {
-                let values: Vec<f64> = Vec::try_from(t.to_kind(Kind::Double).to_device(tch::Device::Cpu))
-                    .expect("a [B] tensor of losses");
+                let values: Vec<f64> =
+                    Vec::try_from(t.to_kind(Kind::Double).to_device(tch::Device::Cpu))
+                        .expect("a [B] tensor of losses");
                 (name.to_string(), values)
             })
             .collect();
@@ -578,11 +579,10 @@ impl Dreamer {
             return false;
         };
         tch::no_grad(|| {
-            for (theta, p) in pairs {
-                // p = θ + ε (p − θ) = θ·(1 − ε) + ε·p, written as an in-place lerp.
-                let target = p.shallow_clone();
-                let mut p = p;
-                let _ = p.copy_(&theta.lerp(&target, epsilon));
+            for (theta, mut p) in pairs {
+                // p = θ + ε (p − θ): a lerp from the snapshot towards the parameter.
+                let moved = theta.lerp(&p, epsilon);
+                p.copy_(&moved);
             }
         });
         true

@@ -53,7 +53,6 @@ pub enum Plan {
     Fixed { task: u16, aug: Option<usize> },
 }
 
-
 /// Builds MAPS training batches from a replay of one or more tasks.
 ///
 /// Sequence `b` of batch `k` draws everything (task, window, augmentation, its seed) from

@@ -243,10 +243,18 @@ fn per_augmentation_counts_follow_the_configured_mix() {
         total.add(&counts);
     }
     let n = 2_000.0f64;
-    for (name, prob) in [("hflip", 0.5f64), ("color-static", 1.0 / 6.0), (IDENTITY, 1.0 / 3.0)] {
+    for (name, prob) in [
+        ("hflip", 0.5f64),
+        ("color-static", 1.0 / 6.0),
+        (IDENTITY, 1.0 / 3.0),
+    ] {
         let got = total.counts[name] as f64;
         let sd = (n * prob * (1.0 - prob)).sqrt();
-        assert!((got - n * prob).abs() < 4.5 * sd, "{name}: {got} of {n}, expected {}", n * prob);
+        assert!(
+            (got - n * prob).abs() < 4.5 * sd,
+            "{name}: {got} of {n}, expected {}",
+            n * prob
+        );
         let labelled = total.labels.iter().filter(|l| **l == name).count();
         assert_eq!(labelled as f64, got, "labels and counts agree");
     }
@@ -268,9 +276,18 @@ fn fixed_plans_use_one_task_and_augmentation_and_builders_resume() {
     fill(&mut replay, 0, common::macrogrid(1).as_mut(), 200, 1);
     fill(&mut replay, 1, common::macrogrid(2).as_mut(), 200, 2);
     let set = AugmentationSet::parse("hflip,color-static", &info, &p).unwrap();
-    let make = || MapsBatchBuilder::new(vec![info.clone(), info.clone()], vec![set.clone(), set.clone()], 5);
+    let make = || {
+        MapsBatchBuilder::new(
+            vec![info.clone(), info.clone()],
+            vec![set.clone(), set.clone()],
+            5,
+        )
+    };
     let mut b = make();
-    let plan = maps_augment::Plan::Fixed { task: 1, aug: Some(1) };
+    let plan = maps_augment::Plan::Fixed {
+        task: 1,
+        aug: Some(1),
+    };
     let (batch, counts) = b.build_planned(&replay, 6, 10, plan).unwrap();
     assert!(batch.task.iter().all(|&t| t == 1));
     assert_eq!(counts.labels, vec!["color-static"; 6]);
@@ -278,7 +295,10 @@ fn fixed_plans_use_one_task_and_augmentation_and_builders_resume() {
     let (batch, counts) = b.build_planned(&replay, 3, 10, identity).unwrap();
     assert!(batch.task.iter().all(|&t| t == 0));
     assert_eq!(counts.labels, vec![IDENTITY; 3]);
-    let bad = maps_augment::Plan::Fixed { task: 0, aug: Some(2) };
+    let bad = maps_augment::Plan::Fixed {
+        task: 0,
+        aug: Some(2),
+    };
     assert!(b.build_planned(&replay, 3, 10, bad).is_err());
     // The third batch of an uninterrupted builder equals the first of one resumed at 2.
     let third = b.build(&replay, 4, 10).unwrap();

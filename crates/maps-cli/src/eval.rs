@@ -10,8 +10,8 @@ use maps_experiment::{evaluate, Agent, ExperimentError, ReturnStats, RunDir};
 use maps_replay::rng::derive_seed;
 use serde_json::json;
 
-use crate::tasks::make_pool;
 use crate::runner::{build_agent, experiment_error};
+use crate::tasks::make_pool;
 use crate::train::spaces;
 
 #[derive(Args)]

@@ -15,7 +15,9 @@ use maps_experiment::checkpoint::{agent_dir, locate, read_state};
 use maps_experiment::{ExperimentError, LoopState, RunDir};
 use serde_json::json;
 
-use crate::runner::{announce, build_agent, default_run_dir, experiment_error, run_phase, Job, RunArgs};
+use crate::runner::{
+    announce, build_agent, default_run_dir, experiment_error, run_phase, Job, RunArgs,
+};
 use crate::train::spaces;
 use crate::usage::UsageError;
 
@@ -75,13 +77,20 @@ pub fn run(args: FinetuneArgs) -> anyhow::Result<()> {
         describe(&components),
         config.train.steps
     );
-    run_phase(&config, &run_dir, agent.as_mut(), &device, Job::Train, &mut |run| {
-        announce(run, &what, &device);
-        if let Some(report) = &report {
-            write_transfer(run.root(), &source, &components, &frozen, report)?;
-        }
-        Ok(())
-    })
+    run_phase(
+        &config,
+        &run_dir,
+        agent.as_mut(),
+        &device,
+        Job::Train,
+        &mut |run| {
+            announce(run, &what, &device);
+            if let Some(report) = &report {
+                write_transfer(run.root(), &source, &components, &frozen, report)?;
+            }
+            Ok(())
+        },
+    )
 }
 
 /// The source run: its directory, configuration and last checkpoint's loop state.
@@ -120,7 +129,8 @@ impl Source {
     ) -> anyhow::Result<()> {
         let s = &self.state;
         for &c in components {
-            if c.reads_observations() && (obs.kind.name() != s.obs_kind || obs.shape != s.obs_shape) {
+            if c.reads_observations() && (obs.kind.name() != s.obs_kind || obs.shape != s.obs_shape)
+            {
                 return Err(UsageError::new(
                     format!(
                         "component {} cannot transfer from {} to `{task}`: the source saw {} observations of shape {:?}, `{task}` gives {} {:?}, so its {} layers have other shapes",
@@ -147,14 +157,25 @@ impl Source {
     }
 
     /// Loads the components' tensors from the source checkpoint into the fresh agent.
-    fn load_into(&self, agent: &mut Dreamer, components: &[Component]) -> anyhow::Result<LoadReport> {
-        let prefixes: Vec<&str> = components.iter().flat_map(|c| c.prefixes()).copied().collect();
+    fn load_into(
+        &self,
+        agent: &mut Dreamer,
+        components: &[Component],
+    ) -> anyhow::Result<LoadReport> {
+        let prefixes: Vec<&str> = components
+            .iter()
+            .flat_map(|c| c.prefixes())
+            .copied()
+            .collect();
         let dir = agent_dir(&self.checkpoint);
         if prefixes.is_empty() {
             // `none`: every tensor stays fresh (the scratch arm of an ablation).
             let mut fresh: Vec<String> = agent.vs.variables().into_keys().collect();
             fresh.sort();
-            return Ok(LoadReport { loaded: vec![], fresh });
+            return Ok(LoadReport {
+                loaded: vec![],
+                fresh,
+            });
         }
         agent.load_components(&dir, &prefixes).map_err(|e| {
             let mut usage = UsageError::from_error(&e);
@@ -183,20 +204,39 @@ fn config(
     base.pretrain = defaults.pretrain;
     base.finetune = defaults.finetune;
     let strings = |items: Vec<&str>| {
-        toml::Value::Array(items.into_iter().map(|s| toml::Value::String(s.into())).collect())
+        toml::Value::Array(
+            items
+                .into_iter()
+                .map(|s| toml::Value::String(s.into()))
+                .collect(),
+        )
     };
     let mut sets = args.run.sets();
-    sets.push(format!("env.task={}", toml::Value::String(args.task.clone())));
+    sets.push(format!(
+        "env.task={}",
+        toml::Value::String(args.task.clone())
+    ));
     if let Some(steps) = args.steps {
         sets.push(format!("train.steps={steps}"));
     }
     let from = std::fs::canonicalize(&source.dir).unwrap_or_else(|_| source.dir.clone());
-    sets.push(format!("finetune.from={}", toml::Value::String(from.display().to_string())));
-    sets.push(format!("finetune.components={}", strings(labels(components))));
+    sets.push(format!(
+        "finetune.from={}",
+        toml::Value::String(from.display().to_string())
+    ));
+    sets.push(format!(
+        "finetune.components={}",
+        strings(labels(components))
+    ));
     sets.push(format!("finetune.freeze={}", strings(labels(frozen))));
     let presets: Vec<&str> = args.run.preset.iter().map(String::as_str).collect();
-    let (config, _) = resolve_over(&to_toml_string(&base), "the source run's config.toml", &presets, &sets)
-        .map_err(|e| UsageError::from_error(&e))?;
+    let (config, _) = resolve_over(
+        &to_toml_string(&base),
+        "the source run's config.toml",
+        &presets,
+        &sets,
+    )
+    .map_err(|e| UsageError::from_error(&e))?;
     let (a, s) = (&config.agent, &source.config.agent);
     let changed: Vec<&str> = [
         ("agent.rssm", a.rssm != s.rssm),
@@ -264,5 +304,213 @@ fn describe(components: &[Component]) -> String {
         "none".into()
     } else {
         labels(components).join("+")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::collections::BTreeMap;
+    use std::path::Path;
+
+    use clap::{Args, FromArgMatches};
+    use maps_agent::agent::CHECKPOINT_FILE;
+    use tch::Tensor;
+
+    fn parse<T: Args + FromArgMatches>(args: &[&str]) -> T {
+        let cmd = T::augment_args(clap::Command::new("maps"));
+        let matches = cmd
+            .try_get_matches_from(std::iter::once("maps").chain(args.iter().copied()))
+            .unwrap();
+        T::from_arg_matches(&matches).unwrap()
+    }
+
+    fn params(run: &Path) -> BTreeMap<String, Tensor> {
+        let file = run.join("checkpoint/agent").join(CHECKPOINT_FILE);
+        maps_agent::checkpoint::read(&file)
+            .unwrap()
+            .into_iter()
+            .filter_map(|(k, v)| Some((k.strip_prefix("param.")?.to_string(), v)))
+            .collect()
+    }
+
+    fn same(a: &Tensor, b: &Tensor) -> bool {
+        a.size() == b.size() && a.equal(b)
+    }
+
+    /// Records in the run's replay chunks (header 36 bytes, trailer 16, records of 15 bytes +
+    /// observation + aux).
+    fn replay_records(run: &Path, record: usize) -> usize {
+        std::fs::read_dir(run.join("replay"))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|x| x == "bin"))
+            .map(|p| (std::fs::metadata(&p).unwrap().len() as usize - 36 - 16) / record)
+            .sum()
+    }
+
+    /// `maps pretrain` → `maps finetune` → `maps eval` at smoke-test scale: run files,
+    /// transfer.json, loaded tensors equal to the source's bit for bit and fresh ones not,
+    /// frozen ones unmoved by fine-tuning, and a replay holding only fine-tuning steps.
+    #[test]
+    fn pretrain_finetune_and_eval_transfer_exactly_the_requested_tensors() {
+        let root = std::env::temp_dir().join(format!("maps-cli-transfer-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let (pre, fine) = (root.join("pre"), root.join("fine"));
+        crate::pretrain::run(parse(&[
+            "--preset",
+            "microgrid,tiny",
+            "--task",
+            "microgrid,microgrid+hflip",
+            "--method",
+            "maps",
+            "--augment",
+            "P+D",
+            "--holdout",
+            "hflip",
+            "--updates",
+            "12",
+            "--set",
+            "pretrain.prefill=60",
+            "--set",
+            "pretrain.save_every=5",
+            "--run-dir",
+            pre.to_str().unwrap(),
+        ]))
+        .unwrap();
+        for f in [
+            "config.toml",
+            "run.json",
+            "metrics.jsonl",
+            "log.txt",
+            "checkpoint/state.json",
+        ] {
+            assert!(pre.join(f).exists(), "{f} missing in the pre-training run");
+        }
+        let config = std::fs::read_to_string(pre.join("config.toml")).unwrap();
+        assert!(config.contains("holdout = [\"hflip\"]"), "{config}");
+        let metrics = std::fs::read_to_string(pre.join("metrics.jsonl")).unwrap();
+        assert!(metrics.contains("\"aug/identity/image_loss\""), "{metrics}");
+        assert!(
+            !metrics.contains("aug/hflip/"),
+            "hflip is held out: {metrics}"
+        );
+        let source = params(&pre);
+
+        // Fine-tune with S+P+R, S frozen, for 60 steps: inside tiny's 100-step prefill, so no
+        // update has run and the checkpoint holds the agent as the transfer left it.
+        let mut args = vec![
+            "--from",
+            pre.to_str().unwrap(),
+            "--components",
+            "S+P,R",
+            "--freeze",
+            "S",
+            "--task",
+            "microgrid+exterior-noisy-color-swap",
+            "--steps",
+            "60",
+            // Another seed than the source's: with the same one, components the source never
+            // trained (its actor) would start from the very same initialisation.
+            "--seed",
+            "1",
+            "--set",
+            "train.eval_every=0",
+            "--run-dir",
+            fine.to_str().unwrap(),
+        ];
+        super::run(parse(&args)).unwrap();
+        let transfer: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(fine.join(super::TRANSFER_JSON)).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(transfer["components"], serde_json::json!(["S", "P", "R"]));
+        assert_eq!(transfer["frozen"], serde_json::json!(["S"]));
+        assert_eq!(transfer["source_updates"], 12);
+        assert_eq!(transfer["source_phase"], "pretrain");
+        let loaded: Vec<String> = serde_json::from_value(transfer["loaded"].clone()).unwrap();
+        let fresh: Vec<String> = serde_json::from_value(transfer["fresh"].clone()).unwrap();
+        let prefixes = [
+            "world_model.encoder.",
+            "world_model.rssm.posterior.",
+            "world_model.rssm.img_in.",
+            "world_model.rssm.gru.",
+            "world_model.rssm.prior.",
+            "world_model.reward.",
+        ];
+        let at_start = params(&fine);
+        assert_eq!(loaded.len() + fresh.len(), at_start.len());
+        for (name, t) in &at_start {
+            let selected = prefixes.iter().any(|p| name.starts_with(p));
+            assert_eq!(loaded.contains(name), selected, "{name}");
+            assert_eq!(fresh.contains(name), !selected, "{name}");
+            if selected {
+                assert!(same(t, &source[name]), "{name} was not loaded bit for bit");
+            } else if t.numel() > 1 && !name.ends_with(".bias") {
+                // Fresh weights are a new initialisation (biases start at zero in both).
+                assert!(!same(t, &source[name]), "{name} should be fresh");
+            }
+        }
+        let stored = std::fs::read_to_string(fine.join("config.toml")).unwrap();
+        assert!(
+            stored.contains("components = [\"S\", \"P\", \"R\"]"),
+            "{stored}"
+        );
+        assert!(
+            stored.contains("label = \"\""),
+            "the source's label is not inherited"
+        );
+
+        // Extended to 300 steps the agent trains: S stays frozen, P moves.
+        let steps = args.len() - 7;
+        args[steps] = "300";
+        super::run(parse(&args)).unwrap();
+        let trained = params(&fine);
+        for (name, t) in &trained {
+            let frozen = name.starts_with("world_model.encoder.")
+                || name.starts_with("world_model.rssm.posterior.");
+            if frozen {
+                assert!(same(t, &source[name]), "frozen {name} moved");
+            }
+        }
+        assert!(!same(
+            &trained["world_model.rssm.gru.linear.weight"],
+            &source["world_model.rssm.gru.linear.weight"]
+        ));
+        // The fine-tuning replay holds only the fine-tuning run's own steps: 300 steps and
+        // the first observation of each episode (one per 250-step episode, plus the start).
+        let state: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(fine.join("checkpoint/state.json")).unwrap(),
+        )
+        .unwrap();
+        let episodes = state["train_episodes"].as_u64().unwrap() as usize;
+        assert_eq!(replay_records(&fine, 15 + 147), 300 + 1 + episodes);
+        assert_eq!(
+            state["replay_added"].as_u64().unwrap() as usize,
+            301 + episodes
+        );
+
+        crate::eval::run(parse(&[
+            "--run-dir",
+            fine.to_str().unwrap(),
+            "--episodes",
+            "1",
+        ]))
+        .unwrap();
+
+        // A source without a checkpoint, and a component that does not fit, are usage errors.
+        let e = super::run(parse(&[
+            "--from",
+            root.to_str().unwrap(),
+            "--components",
+            "S",
+            "--task",
+            "microgrid",
+        ]))
+        .unwrap_err();
+        assert!(
+            e.downcast_ref::<crate::usage::UsageError>().is_some(),
+            "{e}"
+        );
+        std::fs::remove_dir_all(&root).unwrap();
     }
 }

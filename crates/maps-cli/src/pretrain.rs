@@ -48,10 +48,16 @@ pub fn run(args: PretrainArgs) -> anyhow::Result<()> {
         sets.push(format!("pretrain.tasks={list}"));
     }
     if let Some(method) = &args.method {
-        sets.push(format!("pretrain.method={}", toml::Value::String(method.clone())));
+        sets.push(format!(
+            "pretrain.method={}",
+            toml::Value::String(method.clone())
+        ));
     }
     if let Some(augment) = &args.augment {
-        sets.push(format!("pretrain.augment={}", toml::Value::String(augment.clone())));
+        sets.push(format!(
+            "pretrain.augment={}",
+            toml::Value::String(augment.clone())
+        ));
     }
     if !args.holdout.is_empty() {
         let list = toml::Value::Array(
@@ -80,10 +86,17 @@ pub fn run(args: PretrainArgs) -> anyhow::Result<()> {
         p.tasks.join(", "),
         p.updates
     );
-    run_phase(&config, &run_dir, agent.as_mut(), &device, Job::Pretrain, &mut |run| {
-        announce(run, &what, &device);
-        Ok(())
-    })
+    run_phase(
+        &config,
+        &run_dir,
+        agent.as_mut(),
+        &device,
+        Job::Pretrain,
+        &mut |run| {
+            announce(run, &what, &device);
+            Ok(())
+        },
+    )
 }
 
 /// The configuration with the task groups of `pretrain.tasks` expanded, and `env.task` set to
@@ -99,9 +112,17 @@ fn resolve(presets: &[String], mut sets: Vec<String>) -> anyhow::Result<Config> 
         )
         .into());
     }
-    let list = toml::Value::Array(tasks.iter().map(|t| toml::Value::String(t.clone())).collect());
+    let list = toml::Value::Array(
+        tasks
+            .iter()
+            .map(|t| toml::Value::String(t.clone()))
+            .collect(),
+    );
     sets.push(format!("pretrain.tasks={list}"));
-    sets.push(format!("env.task={}", toml::Value::String(tasks[0].clone())));
+    sets.push(format!(
+        "env.task={}",
+        toml::Value::String(tasks[0].clone())
+    ));
     resolve_or_usage(presets, &sets)
 }
 

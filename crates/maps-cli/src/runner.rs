@@ -12,7 +12,9 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use maps_agent::checkpoint::Component;
 use maps_config::Config;
 use maps_env::{ActionSpace, ObservationSpace};
-use maps_experiment::{Agent, ExperimentError, Hooks, Phase, Progress, Provenance, RunDir, RunStart};
+use maps_experiment::{
+    Agent, ExperimentError, Hooks, Phase, Progress, Provenance, RunDir, RunStart,
+};
 use serde_json::json;
 
 use crate::usage::UsageError;

@@ -34,17 +34,25 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         sets.push(format!("train.steps={steps}"));
     }
     let config = resolve_or_usage(&args.run.preset, &sets)?;
-    let run_dir = args.run.run_dir.clone().unwrap_or_else(|| {
-        default_run_dir("", &args.run.preset, &config.env.task, config.seed)
-    });
+    let run_dir =
+        args.run.run_dir.clone().unwrap_or_else(|| {
+            default_run_dir("", &args.run.preset, &config.env.task, config.seed)
+        });
 
     let (obs_space, action_space) = spaces(&config)?;
     let (mut agent, device) = build_agent(&config, obs_space, action_space)?;
     let what = format!("{}, {} steps", config.env.task, config.train.steps);
-    run_phase(&config, &run_dir, agent.as_mut(), &device, Job::Train, &mut |run| {
-        announce(run, &what, &device);
-        Ok(())
-    })
+    run_phase(
+        &config,
+        &run_dir,
+        agent.as_mut(),
+        &device,
+        Job::Train,
+        &mut |run| {
+            announce(run, &what, &device);
+            Ok(())
+        },
+    )
 }
 
 /// The spaces of `task`, from one environment made for the purpose.

@@ -18,9 +18,9 @@ mod suggest;
 
 pub use config::{
     ActorAlignment, ActorGrad, AgentConfig, AtariConfig, BehaviorConfig, Config, DecoderConfig,
-    Device, EncoderConfig, EncoderKind, EnvConfig, FinetuneConfig, HeadsConfig, LossConfig, OptimConfig,
-    Precision, PretrainCollect, PretrainConfig, PretrainMethod, ReptileConfig, RewardTransform,
-    RssmConfig, TrainConfig, WeightDecayKind,
+    Device, EncoderConfig, EncoderKind, EnvConfig, FinetuneConfig, HeadsConfig, LossConfig,
+    OptimConfig, Precision, PretrainCollect, PretrainConfig, PretrainMethod, ReptileConfig,
+    RewardTransform, RssmConfig, TrainConfig, WeightDecayKind,
 };
 pub use diff::{diff, Difference};
 pub use error::ConfigError;

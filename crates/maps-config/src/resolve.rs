@@ -31,7 +31,14 @@ pub fn resolve_over(
 ) -> Result<(Config, Value), ConfigError> {
     let schema = defaults();
     let mut merged = schema.clone();
-    merge_checked(&mut merged, &schema, &schema, parse_table(base, origin)?, "", origin)?;
+    merge_checked(
+        &mut merged,
+        &schema,
+        &schema,
+        parse_table(base, origin)?,
+        "",
+        origin,
+    )?;
     resolve_from(merged, presets, sets)
 }
 
@@ -740,7 +747,6 @@ mod tests {
         assert_eq!(back, c);
     }
 
-
     #[test]
     fn a_stored_config_with_the_old_prefill_updates_name_still_loads() {
         let (c, _) = resolve(&["microgrid-cpu"], &[]).unwrap();
@@ -755,8 +761,8 @@ mod tests {
         // A fine-tuning run starts from its source run's configuration.
         let (source, _) = resolve(&["microgrid-cpu"], &["seed=4".into()]).unwrap();
         let text = to_toml_string(&source);
-        let (c, _) = resolve_over(&text, "source", &["tiny"], &["env.task=macrogrid".into()])
-            .unwrap();
+        let (c, _) =
+            resolve_over(&text, "source", &["tiny"], &["env.task=macrogrid".into()]).unwrap();
         assert_eq!(c.seed, 4, "kept from the source");
         assert_eq!(c.agent.optim.model_lr, 1e-3, "kept from the source");
         assert_eq!(c.train.batch, 4, "the preset applies on top");

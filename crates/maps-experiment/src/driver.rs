@@ -135,7 +135,10 @@ impl Driver {
         let obs = reset(pool.as_mut(), &resets, task)?;
         for (w, o) in obs.iter().enumerate() {
             let a = aux.then(|| pool.aux(w)).flatten();
-            sink(key(task_index, w), &StepRecord::first(&o.data, a.as_deref()))?;
+            sink(
+                key(task_index, w),
+                &StepRecord::first(&o.data, a.as_deref()),
+            )?;
         }
         Ok(Driver {
             pool,
@@ -239,7 +242,10 @@ impl Driver {
         let fresh = reset(pool.as_mut(), &restarts, task)?;
         for (&(w, _), o) in restarts.iter().zip(fresh) {
             let a = aux.then(|| pool.aux(w)).flatten();
-            sink(key(task_index, w), &StepRecord::first(&o.data, a.as_deref()))?;
+            sink(
+                key(task_index, w),
+                &StepRecord::first(&o.data, a.as_deref()),
+            )?;
             obs[w] = o;
         }
         let driver = Driver {

@@ -14,7 +14,7 @@
 //! update. Re-running the command resumes exactly, like `maps train`.
 
 use maps_augment::{
-    AugId, AugmentParams, AugmentationSet, MapsBatchBuilder, Plan, TaskInfo, Target,
+    AugId, AugmentParams, AugmentationSet, MapsBatchBuilder, Plan, Target, TaskInfo,
 };
 use maps_config::{Config, PretrainCollect, PretrainMethod};
 use maps_env::grid_aux::GridAux;
@@ -197,9 +197,7 @@ fn builder(config: &Config, s: &Session<'_>) -> Result<MapsBatchBuilder, Experim
 /// What the augmentations need to know about a task, from its environments.
 fn task_info(pool: &dyn EnvPool) -> TaskInfo {
     let space = pool.observation_space();
-    let grid_aux = pool
-        .aux(0)
-        .is_some_and(|a| GridAux::decode(&a).is_ok());
+    let grid_aux = pool.aux(0).is_some_and(|a| GridAux::decode(&a).is_ok());
     TaskInfo {
         id: pool.id().to_string(),
         n_actions: pool.action_space().n,

@@ -258,8 +258,16 @@ impl<'a> Session<'a> {
         let mut train_pools = Vec::new();
         let mut eval_pools = Vec::new();
         for (k, task) in spec.tasks.iter().enumerate() {
-            let suffix = if k == 0 { String::new() } else { format!("-{k}") };
-            train_pools.push(make(task, &format!("make-train-env{suffix}"), t.envs as u64)?);
+            let suffix = if k == 0 {
+                String::new()
+            } else {
+                format!("-{k}")
+            };
+            train_pools.push(make(
+                task,
+                &format!("make-train-env{suffix}"),
+                t.envs as u64,
+            )?);
             eval_pools.push(make(task, &format!("make-eval-env{suffix}"), 1)?);
         }
         let space = train_pools[0].observation_space();
@@ -297,7 +305,8 @@ impl<'a> Session<'a> {
             aux: aux_len > 0,
         };
 
-        let (state, drivers, mut rec, resumed_from, warnings) = match checkpoint::find(run.root())? {
+        let (state, drivers, mut rec, resumed_from, warnings) = match checkpoint::find(run.root())?
+        {
             Some(ckpt) => {
                 let state: LoopState = checkpoint::read_state(&ckpt)?;
                 if state.phase != spec.phase || state.tasks != spec.tasks {

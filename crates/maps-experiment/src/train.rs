@@ -52,7 +52,11 @@ pub fn train<'a>(
 
         // Act: uniformly random during the prefill, then the agent's sampled policy.
         let prefill = s.state.step < t.prefill;
-        s.collect(if prefill { Policy::Random } else { Policy::Agent })?;
+        s.collect(if prefill {
+            Policy::Random
+        } else {
+            Policy::Agent
+        })?;
 
         // Train: `prefill_updates` updates when the prefill is done, then `train_steps`
         // updates every `train_every` steps.
@@ -70,7 +74,11 @@ pub fn train<'a>(
             }
         }
 
-        let phase = if prefill { Phase::Prefill } else { Phase::Train };
+        let phase = if prefill {
+            Phase::Prefill
+        } else {
+            Phase::Train
+        };
         if s.tick(s.state.step, phase)? {
             return Ok(s.stopped());
         }

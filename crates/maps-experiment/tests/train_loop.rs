@@ -12,7 +12,6 @@ use maps_config::Config;
 use maps_env::{Action, ActionSpace, Observation, ObservationSpace, Step};
 use maps_experiment::{train, EnvFactory, EnvPool, ExperimentError, Hooks, RunDir};
 
-
 #[test]
 fn counts_steps_updates_and_evaluations() {
     let dir = temp_dir("counts");
@@ -113,16 +112,7 @@ fn several_environments_keep_the_update_ratio() {
 /// Runs the loop until the agent has acted `kill_at` times, then unwinds out of it as a killed
 /// process would stop: files written after the last checkpoint stay behind.
 fn run_killed(config: &Config, dir: &Path, kill_at: u64) {
-    // Keep the simulated kills out of the test output; other panics print as usual.
-    static QUIET: std::sync::Once = std::sync::Once::new();
-    QUIET.call_once(|| {
-        let default = std::panic::take_hook();
-        std::panic::set_hook(Box::new(move |info| {
-            if info.payload().downcast_ref::<&str>() != Some(&"killed") {
-                default(info);
-            }
-        }));
-    });
+    quiet_kills();
     let run = RunDir::open(dir, config, &provenance()).unwrap();
     let mut agent = CountingAgent::new();
     agent.kill_at = Some(kill_at);
@@ -316,7 +306,11 @@ impl EnvPool for Watched {
     }
     fn reset(&mut self, which: &[(usize, u64)]) -> anyhow::Result<Vec<Observation>> {
         for &(i, _) in which {
-            assert_ne!(self.phases[i], EnvPhase::Running, "reset of running env {i}");
+            assert_ne!(
+                self.phases[i],
+                EnvPhase::Running,
+                "reset of running env {i}"
+            );
             self.phases[i] = EnvPhase::Running;
         }
         self.calls.borrow_mut().push(('r', which.len()));

@@ -99,6 +99,9 @@ pub struct CountingAgent {
     /// Panics (a simulated kill) when `act_train` reaches this count.
     #[serde(skip)]
     pub kill_at: Option<u64>,
+    /// Panics (a simulated kill) when `train_calls` reaches this count.
+    #[serde(skip)]
+    pub kill_at_update: Option<u64>,
 }
 
 impl CountingAgent {
@@ -113,6 +116,7 @@ impl CountingAgent {
             snapshots: 0,
             epsilons: Vec::new(),
             kill_at: None,
+            kill_at_update: None,
         }
     }
 }
@@ -143,6 +147,9 @@ impl Agent for CountingAgent {
     }
     fn update(&mut self, batch: &SequenceBatch, kind: UpdateKind) -> UpdateReport {
         self.train_calls += 1;
+        if self.kill_at_update.is_some_and(|k| self.train_calls >= k) {
+            panic!("killed");
+        }
         match kind {
             UpdateKind::Full => self.kinds.0 += 1,
             UpdateKind::WorldModel => self.kinds.1 += 1,
@@ -245,4 +252,17 @@ pub fn metrics_without_timing(dir: &Path) -> Vec<serde_json::Value> {
             v
         })
         .collect()
+}
+
+/// Keeps the simulated kills (panics with the message "killed") out of the test output.
+pub fn quiet_kills() {
+    static QUIET: std::sync::Once = std::sync::Once::new();
+    QUIET.call_once(|| {
+        let default = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if info.payload().downcast_ref::<&str>() != Some(&"killed") {
+                default(info);
+            }
+        }));
+    });
 }
