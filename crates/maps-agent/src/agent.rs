@@ -45,6 +45,7 @@ pub enum AgentError {
 const PURPOSE_INIT: u64 = 1;
 const PURPOSE_TRAIN: u64 = 2;
 const PURPOSE_ACT: u64 = 3;
+pub(crate) const PURPOSE_RECONSTRUCT: u64 = 4;
 
 /// Factor applied to symbolic observations before `x / 255 − 0.5` (spec §3.1 decision, as the
 /// thesis code): MiniGrid's codes (objects ≤ 10, colours ≤ 5, states ≤ 3) become 0…250, so
@@ -53,14 +54,14 @@ const PURPOSE_ACT: u64 = 3;
 pub const SYMBOLIC_SCALE: u8 = 25;
 
 /// The bytes of symbolic observations multiplied by [`SYMBOLIC_SCALE`] (saturating).
-fn scale_symbolic(bytes: &mut [u8]) {
+pub(crate) fn scale_symbolic(bytes: &mut [u8]) {
     for b in bytes {
         *b = b.saturating_mul(SYMBOLIC_SCALE);
     }
 }
 
 /// SplitMix64-style mixing of (seed, purpose, index) into a libtorch seed.
-fn derive_seed(seed: u64, purpose: u64, index: u64) -> i64 {
+pub(crate) fn derive_seed(seed: u64, purpose: u64, index: u64) -> i64 {
     let mut z = seed
         .wrapping_add(purpose.wrapping_mul(0x9E37_79B9_7F4A_7C15))
         .wrapping_add(index.wrapping_mul(0xD1B5_4A32_D192_ED03));
@@ -95,14 +96,14 @@ pub struct Dreamer {
     pub critic_opt: Adam,
     loss_config: WorldModelLossConfig,
     actions: i64,
-    seed: u64,
+    pub(crate) seed: u64,
     /// Training updates so far.
     pub updates: u64,
     /// Calls of `act` so far.
     pub act_calls: u64,
     act_state: HashMap<ActMode, ActState>,
     /// Whether observations are symbolic codes, scaled by [`SYMBOLIC_SCALE`] on the way in.
-    symbolic: bool,
+    pub(crate) symbolic: bool,
     /// Reptile's θ: copies of the parameters [`Agent::snapshot`] remembered.
     snapshot: Option<Vec<(Tensor, Tensor)>>,
 }

@@ -10,5 +10,6 @@ pub mod device;
 pub mod dist;
 pub mod nets;
 pub mod optim;
+pub mod reconstruct;
 pub mod rssm;
 pub mod world_model;
