@@ -116,13 +116,21 @@ fn parse_seed(text: &str) -> Result<u64, UsageError> {
 }
 
 fn parse_actions(text: &str, n: usize) -> Result<Vec<usize>, UsageError> {
-    let hint = || format!("actions are integers 0..={} separated by commas, e.g. `--actions 2,2,1,5`", n - 1);
+    let hint = || {
+        format!(
+            "actions are integers 0..={} separated by commas, e.g. `--actions 2,2,1,5`",
+            n - 1
+        )
+    };
     text.split(',')
         .map(str::trim)
         .filter(|t| !t.is_empty())
         .map(|t| match t.parse::<usize>() {
             Ok(a) if a < n => Ok(a),
-            Ok(a) => Err(UsageError::new(format!("action {a} is out of range for this environment's {n} actions"), hint())),
+            Ok(a) => Err(UsageError::new(
+                format!("action {a} is out of range for this environment's {n} actions"),
+                hint(),
+            )),
             Err(_) => Err(UsageError::new(format!("invalid action `{t}`"), hint())),
         })
         .collect()
@@ -134,19 +142,40 @@ fn make(id: &str, seed: u64, options: EnvOptions) -> Result<Box<dyn Env>, UsageE
 
 fn list() -> anyhow::Result<()> {
     let mut out = std::io::stdout().lock();
-    writeln!(out, "{:<28} {:<22} {:>7}  description", "id", "observation", "actions")?;
+    writeln!(
+        out,
+        "{:<28} {:<22} {:>7}  description",
+        "id", "observation", "actions"
+    )?;
     for spec in registry::SPECS {
         let env = registry::make(spec.id, 0)?;
         let space = env.observation_space();
-        let obs = format!("{} {}x{}x{}", space.kind.name(), space.shape[0], space.shape[1], space.shape[2]);
-        writeln!(out, "{:<28} {:<22} {:>7}  {}", spec.id, obs, env.action_space().n, spec.description)?;
+        let obs = format!(
+            "{} {}x{}x{}",
+            space.kind.name(),
+            space.shape[0],
+            space.shape[1],
+            space.shape[2]
+        );
+        writeln!(
+            out,
+            "{:<28} {:<22} {:>7}  {}",
+            spec.id,
+            obs,
+            env.action_space().n,
+            spec.description
+        )?;
     }
     Ok(())
 }
 
 fn show(args: ShowArgs) -> anyhow::Result<()> {
     let seed = parse_seed(&args.seed)?;
-    let options = EnvOptions { tile_size: Some(args.tile_size), highlight: Some(!args.no_highlight), ..Default::default() };
+    let options = EnvOptions {
+        tile_size: Some(args.tile_size),
+        highlight: Some(!args.no_highlight),
+        ..Default::default()
+    };
     let mut env = make(&args.id, seed, options)?;
     env.reset(Some(seed));
     let text = env.render_text().unwrap_or_default();
@@ -155,9 +184,16 @@ fn show(args: ShowArgs) -> anyhow::Result<()> {
         println!();
     }
     if let Some(path) = &args.png {
-        let frame = env.render().context("this environment cannot render an image")?;
+        let frame = env
+            .render()
+            .context("this environment cannot render an image")?;
         write_png(path, &frame)?;
-        eprintln!("wrote {} ({}x{} pixels)", path.display(), frame.shape[1], frame.shape[0]);
+        eprintln!(
+            "wrote {} ({}x{} pixels)",
+            path.display(),
+            frame.shape[1],
+            frame.shape[0]
+        );
     }
     Ok(())
 }

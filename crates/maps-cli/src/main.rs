@@ -9,6 +9,8 @@ mod finetune;
 mod png_out;
 mod pretrain;
 mod runner;
+mod slurm;
+mod sweep;
 mod tasks;
 mod train;
 mod usage;
@@ -41,6 +43,9 @@ enum Command {
     /// Fine-tune a fresh agent on a task with components transferred from a run
     /// (`maps finetune --from RUN --components S+P+R --task microgrid+hflip`).
     Finetune(finetune::FinetuneArgs),
+    /// Print, run (`--jobs N`) or submit to Slurm (`--backend slurm`) an experiment file's
+    /// runs (`maps sweep configs/experiments/ablation-same-task.toml --jobs 2`).
+    Sweep(sweep::SweepArgs),
     /// Greedy evaluation episodes of a run's last checkpoint (`maps eval --run-dir DIR`).
     Eval(eval::EvalArgs),
     /// Show resolved configurations and list presets (`maps config show --preset atari`).
@@ -49,17 +54,34 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let result = match cli.command {
+    match run(cli.command) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(err) => usage::report(&err),
+    }
+}
+
+fn run(command: Command) -> anyhow::Result<()> {
+    match command {
         Command::Envs(args) => envs::run(args),
         Command::Augment(args) => augment::run(args),
         Command::Train(args) => train::run(args),
         Command::Pretrain(args) => pretrain::run(args),
         Command::Finetune(args) => finetune::run(args),
+        Command::Sweep(args) => sweep::run(args),
         Command::Eval(args) => eval::run(args),
         Command::Config(args) => config::run(args),
-    };
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(err) => usage::report(&err),
     }
+}
+
+/// Runs the command that `args` (subcommand first, as typed after `maps`) name, in this
+/// process: how `maps sweep --index I` runs one run of an experiment.
+pub fn dispatch(args: &[String]) -> anyhow::Result<()> {
+    let argv = std::iter::once("maps".to_string()).chain(args.iter().cloned());
+    let cli = Cli::try_parse_from(argv).map_err(|e| {
+        usage::UsageError::new(
+            format!("the run's arguments do not parse: {}", e.to_string().trim()),
+            "check the experiment file's fields",
+        )
+    })?;
+    run(cli.command)
 }

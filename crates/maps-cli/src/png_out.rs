@@ -12,15 +12,23 @@ pub fn write_png(path: &Path, obs: &Observation) -> anyhow::Result<()> {
     let color = match obs.kind {
         ObsKind::Rgb => png::ColorType::Rgb,
         ObsKind::Gray => png::ColorType::Grayscale,
-        ObsKind::Symbolic => bail!("a symbolic observation is not an image; render the environment instead"),
+        ObsKind::Symbolic => {
+            bail!("a symbolic observation is not an image; render the environment instead")
+        }
     };
     let [height, width, _] = obs.shape;
     let file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
     let mut encoder = png::Encoder::new(BufWriter::new(file), width as u32, height as u32);
     encoder.set_color(color);
     encoder.set_depth(png::BitDepth::Eight);
-    let mut writer = encoder.write_header().with_context(|| format!("cannot write {}", path.display()))?;
-    writer.write_image_data(&obs.data).with_context(|| format!("cannot write {}", path.display()))?;
-    writer.finish().with_context(|| format!("cannot finish {}", path.display()))?;
+    let mut writer = encoder
+        .write_header()
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    writer
+        .write_image_data(&obs.data)
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    writer
+        .finish()
+        .with_context(|| format!("cannot finish {}", path.display()))?;
     Ok(())
 }

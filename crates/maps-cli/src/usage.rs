@@ -13,7 +13,10 @@ pub struct UsageError {
 
 impl UsageError {
     pub fn new(message: impl Into<String>, hint: impl Into<String>) -> Self {
-        UsageError { message: message.into(), hint: hint.into() }
+        UsageError {
+            message: message.into(),
+            hint: hint.into(),
+        }
     }
 
     /// Builds a usage error from a library error whose text is `message\nhint: hint`.

@@ -21,6 +21,7 @@ pub mod pretrain;
 pub mod replay_log;
 pub mod run_dir;
 pub mod session;
+pub mod sweep;
 pub mod tensorboard;
 pub mod time;
 pub mod train;

@@ -181,6 +181,10 @@ pub struct LoopState {
     pub prefilled: bool,
     /// Reptile: outer steps done.
     pub outer_steps: u64,
+    /// The phase ended at its budget and wrote its final checkpoint (raising the budget
+    /// continues it).
+    #[serde(default)]
+    pub finished: bool,
     /// Where (in the session's unit) the last evaluation ran.
     pub last_eval_at: Option<u64>,
     pub last_return: Option<f64>,
@@ -308,7 +312,9 @@ impl<'a> Session<'a> {
         let (state, drivers, mut rec, resumed_from, warnings) = match checkpoint::find(run.root())?
         {
             Some(ckpt) => {
-                let state: LoopState = checkpoint::read_state(&ckpt)?;
+                let mut state: LoopState = checkpoint::read_state(&ckpt)?;
+                // Going on again: only `finish` marks the run finished.
+                state.finished = false;
                 if state.phase != spec.phase || state.tasks != spec.tasks {
                     return Err(ExperimentError::BadCheckpoint {
                         path: ckpt,
@@ -376,6 +382,7 @@ impl<'a> Session<'a> {
                     eval_episodes: vec![0; spec.tasks.len()],
                     prefilled: false,
                     outer_steps: 0,
+                    finished: false,
                     last_eval_at: None,
                     last_return: None,
                     last_eval: None,
@@ -700,6 +707,7 @@ impl<'a> Session<'a> {
         if self.state.pending != Pending::default() {
             self.write_log()?;
         }
+        self.state.finished = true;
         self.save()?;
         self.rec.log(&format!(
             "finished: {} steps, {} updates, {} episodes",

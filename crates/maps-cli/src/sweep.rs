@@ -1,0 +1,379 @@
+//! `maps sweep FILE`: an experiment file's runs — printed (the default), run on this machine
+//! in parallel processes (`--jobs N`), one of them run in this process (`--index I`, what a
+//! Slurm array task does), or submitted to Slurm (`--backend slurm`).
+
+use std::collections::BTreeSet;
+use std::fs::OpenOptions;
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+use clap::{Args, ValueEnum};
+use maps_experiment::sweep::{RunStatus, Sweep, SweepRun};
+
+use crate::usage::UsageError;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Backend {
+    /// Processes on this machine (with `--jobs N`).
+    Local,
+    /// A Slurm job array per stage, with `afterok` dependencies.
+    Slurm,
+}
+
+#[derive(Args)]
+pub struct SweepArgs {
+    /// The experiment file, e.g. `configs/experiments/ablation-same-task.toml`.
+    file: PathBuf,
+    /// The scale to expand (a `[scales.<name>]` of the file), e.g. `--scale paper`.
+    #[arg(long, default_value = "cpu")]
+    scale: String,
+    /// Where run directories go: `<root>/<experiment name>/<run>-seed<seed>`, e.g.
+    /// `--root /shared/runs`.
+    #[arg(long, default_value = "runs")]
+    root: PathBuf,
+    /// Run the sweep on this machine with up to N runs at once, e.g. `--jobs 2`. Finished
+    /// runs are skipped, interrupted ones resumed, fine-tuning runs wait for their source.
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Run only run number I of the expanded list, in this process (Slurm array tasks run
+    /// `maps sweep FILE --index $SLURM_ARRAY_TASK_ID`).
+    #[arg(long)]
+    index: Option<usize>,
+    /// Where the runs go: `local` (with --jobs) or `slurm` (job arrays submitted with
+    /// sbatch), e.g. `--backend slurm`.
+    #[arg(long, value_enum, default_value = "local")]
+    backend: Backend,
+    #[command(flatten)]
+    slurm: crate::slurm::SlurmArgs,
+}
+
+/// Runs `maps sweep …`.
+pub fn run(args: SweepArgs) -> anyhow::Result<()> {
+    let sweep =
+        Sweep::load(&args.file, &args.scale, &args.root).map_err(|e| UsageError::from_error(&e))?;
+    if let Some(i) = args.index {
+        let run = sweep.runs.get(i).ok_or_else(|| {
+            UsageError::new(
+                format!(
+                    "run index {i} is out of range: {} has {} runs at scale {}",
+                    sweep.name,
+                    sweep.runs.len(),
+                    sweep.scale
+                ),
+                "print the runs with `maps sweep FILE` (no flags)",
+            )
+        })?;
+        eprintln!("sweep {} run {}: {}", sweep.name, run.index, run.id);
+        return crate::dispatch(&run.args);
+    }
+    match (args.backend, args.jobs) {
+        (Backend::Slurm, _) => crate::slurm::submit(&sweep, &args.file, &args.slurm),
+        (Backend::Local, Some(jobs)) => run_local(&sweep, jobs.max(1)),
+        (Backend::Local, None) => {
+            print_plan(&sweep);
+            Ok(())
+        }
+    }
+}
+
+/// The dry run: every run with its status and command (stops quietly when stdout closes, as
+/// under `| head`).
+fn print_plan(sweep: &Sweep) {
+    let mut text = format!(
+        "# {} at scale {}: {} runs under {}\n",
+        sweep.name,
+        sweep.scale,
+        sweep.runs.len(),
+        sweep.dir.display()
+    );
+    if !sweep.description.is_empty() {
+        text.push_str(&format!("# {}\n", sweep.description));
+    }
+    for run in &sweep.runs {
+        let after = run
+            .depends_on
+            .map(|d| format!(" (after {})", sweep.runs[d].id))
+            .unwrap_or_default();
+        text.push_str(&format!(
+            "[{}] {} {}{after}\n    maps {}\n",
+            run.index,
+            run.id,
+            status_name(run.status()),
+            shell_words(&run.args)
+        ));
+    }
+    let _ = std::io::stdout().write_all(text.as_bytes());
+}
+
+fn status_name(s: RunStatus) -> &'static str {
+    match s {
+        RunStatus::New => "new",
+        RunStatus::Partial => "partial (resumes)",
+        RunStatus::Finished => "finished (skipped)",
+    }
+}
+
+/// The arguments quoted for a shell where needed.
+pub fn shell_words(args: &[String]) -> String {
+    args.iter()
+        .map(|a| {
+            if a.chars()
+                .all(|c| c.is_ascii_alphanumeric() || "-_./=:,+".contains(c))
+            {
+                a.clone()
+            } else {
+                format!("'{}'", a.replace('\'', "'\\''"))
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// Runs every unfinished run as a child process of this program, `jobs` at a time, each after
+/// the run it depends on; a failed run's dependents are not started. Output of run R goes to
+/// `<sweep dir>/logs/R.log`.
+fn run_local(sweep: &Sweep, jobs: usize) -> anyhow::Result<()> {
+    let exe = std::env::current_exe()?;
+    let logs = sweep.dir.join("logs");
+    std::fs::create_dir_all(&logs)?;
+    let mut done: BTreeSet<usize> = BTreeSet::new();
+    let mut failed: BTreeSet<usize> = BTreeSet::new();
+    let mut skipped = 0;
+    for run in &sweep.runs {
+        if run.status() == RunStatus::Finished {
+            done.insert(run.index);
+            skipped += 1;
+        }
+    }
+    let total = sweep.runs.len();
+    let tty = std::io::stderr().is_terminal();
+    eprintln!(
+        "sweep {}: {total} runs, {skipped} finished already, {jobs} at a time; logs in {}",
+        sweep.name,
+        logs.display()
+    );
+    let mut running: Vec<(usize, Child)> = Vec::new();
+    let mut last_line = String::new();
+    loop {
+        // Start what can start.
+        for run in &sweep.runs {
+            if running.len() >= jobs {
+                break;
+            }
+            let i = run.index;
+            if done.contains(&i) || failed.contains(&i) || running.iter().any(|(r, _)| *r == i) {
+                continue;
+            }
+            match run.depends_on {
+                Some(d) if failed.contains(&d) || blocked(sweep, d, &failed) => {
+                    failed.insert(i);
+                    eprintln!(
+                        "  {}: not started, its source {} failed",
+                        run.id, sweep.runs[d].id
+                    );
+                    continue;
+                }
+                Some(d) if !done.contains(&d) => continue,
+                _ => {}
+            }
+            running.push((i, spawn(&exe, run, &logs)?));
+            eprintln!("  started {} ({})", run.id, status_name(run.status()));
+        }
+        if running.is_empty() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(200));
+        let mut still = Vec::new();
+        for (i, mut child) in running {
+            match child.try_wait()? {
+                None => still.push((i, child)),
+                Some(code) if code.success() => {
+                    done.insert(i);
+                    eprintln!("  finished {}", sweep.runs[i].id);
+                }
+                Some(code) => {
+                    failed.insert(i);
+                    let log = logs.join(format!("{}.log", sweep.runs[i].id));
+                    eprintln!(
+                        "  FAILED {} ({code}); the end of {}:\n{}",
+                        sweep.runs[i].id,
+                        log.display(),
+                        tail(&log, 8)
+                    );
+                }
+            }
+        }
+        running = still;
+        let line = format!(
+            "progress: {} done, {} running, {} failed, {} waiting (of {total})",
+            done.len(),
+            running.len(),
+            failed.len(),
+            total - done.len() - running.len() - failed.len()
+        );
+        if line != last_line && (tty || running.is_empty() || line.len() != last_line.len()) {
+            eprintln!("{line}");
+            last_line = line;
+        }
+    }
+    if failed.is_empty() {
+        eprintln!(
+            "sweep {}: all {total} runs finished; `maps report {}` summarises them",
+            sweep.name,
+            sweep.dir.display()
+        );
+        Ok(())
+    } else {
+        anyhow::bail!(
+            "{} of {total} runs failed or could not start: {}; re-run the same command to retry them (finished runs are skipped)",
+            failed.len(),
+            failed.iter().map(|&i| sweep.runs[i].id.as_str()).collect::<Vec<_>>().join(", ")
+        )
+    }
+}
+
+/// Whether run `i` cannot finish because a run it depends on failed.
+fn blocked(sweep: &Sweep, i: usize, failed: &BTreeSet<usize>) -> bool {
+    let mut at = sweep.runs[i].depends_on;
+    while let Some(d) = at {
+        if failed.contains(&d) {
+            return true;
+        }
+        at = sweep.runs[d].depends_on;
+    }
+    false
+}
+
+fn spawn(exe: &Path, run: &SweepRun, logs: &Path) -> anyhow::Result<Child> {
+    let log_path = logs.join(format!("{}.log", run.id));
+    let log = OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&log_path)?;
+    Ok(Command::new(exe)
+        .args(&run.args)
+        .stdin(Stdio::null())
+        .stdout(log.try_clone()?)
+        .stderr(log)
+        .spawn()?)
+}
+
+/// The last `n` lines of a file, indented.
+fn tail(path: &Path, n: usize) -> String {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let lines: Vec<&str> = text.lines().collect();
+    lines[lines.len().saturating_sub(n)..]
+        .iter()
+        .map(|l| format!("    {l}"))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::{Args, FromArgMatches};
+
+    fn parse<T: Args + FromArgMatches>(args: &[&str]) -> T {
+        let cmd = T::augment_args(clap::Command::new("maps"));
+        let matches = cmd
+            .try_get_matches_from(std::iter::once("maps").chain(args.iter().copied()))
+            .unwrap();
+        T::from_arg_matches(&matches).unwrap()
+    }
+
+    /// A source and two fine-tuning runs through `--jobs 2`: the source is resumed from where
+    /// an earlier, shorter command left it, the fine-tuning runs wait for it, and a second
+    /// sweep finds everything finished. `--index` runs one run in-process.
+    #[test]
+    fn local_sweeps_resume_partial_runs_wait_for_sources_and_skip_finished_ones() {
+        let root = std::env::temp_dir().join(format!("maps-cli-sweep-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        std::fs::create_dir_all(&root).unwrap();
+        let file = root.join("demo.toml");
+        std::fs::write(
+            &file,
+            r#"
+name = "demo"
+[scales.smoke]
+presets = ["microgrid", "tiny"]
+seeds = [0, 1]
+sets = ["train.eval_every=0"]
+[scales.cpu]
+presets = ["microgrid-cpu"]
+seeds = [0]
+[scales.paper]
+presets = ["microgrid"]
+seeds = [0]
+[[runs]]
+name = "source"
+command = "train"
+task = "microgrid"
+steps = 200
+seeds = "first"
+[[runs]]
+name = "R"
+command = "finetune"
+from = "source"
+components = "R"
+task = "microgrid+hflip"
+steps = 120
+"#,
+        )
+        .unwrap();
+        let runs = root.join("runs");
+        let sweep = maps_experiment::sweep::Sweep::load(&file, "smoke", &runs).unwrap();
+        // The source's command with a smaller budget: a partial run the sweep resumes.
+        let mut short = sweep.runs[0].args.clone();
+        let at = short.iter().position(|a| a == "--steps").unwrap();
+        short[at + 1] = "100".into();
+        crate::dispatch(&short).unwrap();
+        let dirs: Vec<_> = sweep.runs.iter().map(|r| r.run_dir.clone()).collect();
+        use maps_experiment::sweep::RunStatus;
+        assert_eq!(sweep.runs[0].status(), RunStatus::Partial);
+        assert_eq!(sweep.runs[1].status(), RunStatus::New);
+
+        let (f, r) = (file.to_str().unwrap(), runs.to_str().unwrap());
+        // `--index` runs in this process; the sweep's own child processes are this test
+        // binary, so the whole sweep goes through `dispatch` run by run here.
+        for i in 0..sweep.runs.len() {
+            super::run(parse(&[
+                f,
+                "--scale",
+                "smoke",
+                "--root",
+                r,
+                "--index",
+                &i.to_string(),
+            ]))
+            .unwrap();
+        }
+        for run in &sweep.runs {
+            assert_eq!(run.status(), RunStatus::Finished, "{}", run.id);
+        }
+        let log = std::fs::read_to_string(dirs[0].join("log.txt")).unwrap();
+        assert!(log.contains("resumed at step 100 of 200"), "{log}");
+        let transfer = std::fs::read_to_string(dirs[2].join("transfer.json")).unwrap();
+        assert!(transfer.contains("source-seed0"), "{transfer}");
+        let e =
+            super::run(parse(&[f, "--scale", "smoke", "--root", r, "--index", "9"])).unwrap_err();
+        assert!(e.to_string().contains("out of range"), "{e}");
+
+        // Slurm scripts: the source finished, so one array of both fine-tuning runs; with the
+        // source unfinished, the fine-tuning array waits for its task.
+        let arrays = crate::slurm::arrays(&sweep, &|i| i == 0);
+        assert_eq!(arrays.len(), 1);
+        assert_eq!(
+            (arrays[0].indices.clone(), arrays[0].after),
+            (vec![1, 2], None)
+        );
+        let arrays = crate::slurm::arrays(&sweep, &|_| false);
+        assert_eq!(arrays.len(), 2);
+        assert_eq!(
+            (arrays[1].indices.clone(), arrays[1].after),
+            (vec![1, 2], Some(0))
+        );
+        std::fs::remove_dir_all(&root).unwrap();
+    }
+}

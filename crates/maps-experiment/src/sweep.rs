@@ -1,0 +1,645 @@
+//! Experiment files (`configs/experiments/*.toml`) and their expansion into runs: one file
+//! per thesis experiment declares runs (sources, pre-training, fine-tuning arms) × seeds at a
+//! named scale (`cpu`, `paper`), with the pre-train → fine-tune chains between them. `maps
+//! sweep` prints, runs or submits the expanded list; every run is an ordinary `maps train |
+//! pretrain | finetune` command line with its own run directory, so skipping finished runs
+//! and resuming interrupted ones is what re-running a command already does.
+//!
+//! # File format
+//! ```toml
+//! name = "ablation-same-task"
+//! description = "…"
+//! [scales.cpu]
+//! presets = ["microgrid-cpu"]
+//! seeds = [0, 1]
+//! sets = []                       # --set values of every run at this scale
+//! [[runs]]
+//! name = "source"                 # run directory <root>/<name>/<run name>-seed<seed>
+//! command = "train"               # train | pretrain | finetune
+//! task = "microgrid"
+//! steps = { cpu = 100000, paper = 225000 }   # any field may be a table keyed by scale
+//! seeds = "first"                 # "all" (default), "first", or a list
+//! [[runs]]
+//! name = "S+P"
+//! command = "finetune"
+//! from = "source"                 # the run it transfers from
+//! components = "S+P"
+//! task = "microgrid"
+//! steps = { cpu = 40000, paper = 225000 }
+//! ```
+//! A fine-tuning run takes its source's seed when the source has one seed, else its own.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+use toml::Value;
+
+use crate::checkpoint::{locate, read_state};
+use crate::error::ExperimentError;
+use crate::run_dir::RunDir;
+use crate::session::LoopState;
+
+/// Errors in an experiment file.
+#[derive(Debug, thiserror::Error)]
+pub enum SweepError {
+    #[error("cannot read experiment file {}: {source}", .path.display())]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("experiment file {} is not valid: {reason}\nhint: {hint}", .path.display())]
+    Invalid {
+        path: PathBuf,
+        reason: String,
+        hint: String,
+    },
+}
+
+/// The file as written.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileSpec {
+    name: String,
+    #[serde(default)]
+    description: String,
+    scales: BTreeMap<String, ScaleSpec>,
+    #[serde(default)]
+    slurm: BTreeMap<String, Value>,
+    runs: Vec<BTreeMap<String, Value>>,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ScaleSpec {
+    presets: Vec<String>,
+    seeds: Vec<u64>,
+    #[serde(default)]
+    sets: Vec<String>,
+}
+
+/// The command of a run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Command {
+    Train,
+    Pretrain,
+    Finetune,
+}
+
+impl Command {
+    pub fn name(self) -> &'static str {
+        match self {
+            Command::Train => "train",
+            Command::Pretrain => "pretrain",
+            Command::Finetune => "finetune",
+        }
+    }
+}
+
+/// One run of an expanded experiment.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SweepRun {
+    /// Position in the expanded list (the `--index` of `maps sweep`, a Slurm array index).
+    pub index: usize,
+    /// `<run name>-seed<seed>`, also the run directory's name.
+    pub id: String,
+    /// The run entry's name (the method label of reports).
+    pub name: String,
+    pub seed: u64,
+    pub command: Command,
+    pub run_dir: PathBuf,
+    /// Index of the run it transfers from.
+    pub depends_on: Option<usize>,
+    /// The budget the file sets (agent steps, or updates for `pretrain`), if it sets one.
+    pub budget: Option<u64>,
+    /// The `maps` arguments, subcommand first.
+    pub args: Vec<String>,
+}
+
+/// An experiment file expanded at one scale.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Sweep {
+    pub name: String,
+    pub description: String,
+    pub scale: String,
+    /// `<root>/<name>`: where every run directory goes.
+    pub dir: PathBuf,
+    pub runs: Vec<SweepRun>,
+    /// The file's `[slurm]` resources (`cpus_per_task`, `mem`, `time`, `partition`, …).
+    pub slurm: BTreeMap<String, String>,
+}
+
+/// Fields a run entry may have, per command.
+const FIELDS: &[(&str, &[Command])] = &[
+    (
+        "name",
+        &[Command::Train, Command::Pretrain, Command::Finetune],
+    ),
+    (
+        "command",
+        &[Command::Train, Command::Pretrain, Command::Finetune],
+    ),
+    (
+        "seeds",
+        &[Command::Train, Command::Pretrain, Command::Finetune],
+    ),
+    (
+        "sets",
+        &[Command::Train, Command::Pretrain, Command::Finetune],
+    ),
+    ("task", &[Command::Train, Command::Finetune]),
+    ("steps", &[Command::Train, Command::Finetune]),
+    ("tasks", &[Command::Pretrain]),
+    ("method", &[Command::Pretrain]),
+    ("augment", &[Command::Pretrain]),
+    ("holdout", &[Command::Pretrain]),
+    ("updates", &[Command::Pretrain]),
+    ("from", &[Command::Finetune]),
+    ("components", &[Command::Finetune]),
+    ("freeze", &[Command::Finetune]),
+];
+
+impl Sweep {
+    /// Reads `path` and expands it at `scale` with run directories under `root`.
+    pub fn load(path: &Path, scale: &str, root: &Path) -> Result<Self, SweepError> {
+        let text = std::fs::read_to_string(path).map_err(|source| SweepError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::parse(&text, path, scale, root)
+    }
+
+    /// Expands the experiment file `text` (read from `path`, for messages).
+    pub fn parse(text: &str, path: &Path, scale: &str, root: &Path) -> Result<Self, SweepError> {
+        let invalid = |reason: String, hint: &str| SweepError::Invalid {
+            path: path.to_path_buf(),
+            reason,
+            hint: hint.to_string(),
+        };
+        let spec: FileSpec = toml::from_str(text).map_err(|e| {
+            invalid(
+                e.to_string().lines().next().unwrap_or("").to_string(),
+                "see configs/experiments/README.md for the format",
+            )
+        })?;
+        let Some(sc) = spec.scales.get(scale) else {
+            let known: Vec<&str> = spec.scales.keys().map(String::as_str).collect();
+            return Err(invalid(
+                format!("it has no scale `{scale}`"),
+                &format!("pick one of: {}", known.join(", ")),
+            ));
+        };
+        let dir = root.join(&spec.name);
+        let mut runs: Vec<SweepRun> = Vec::new();
+        // Entry name → indices of its runs, in seed order, with their seeds.
+        let mut by_name: BTreeMap<String, Vec<(u64, usize)>> = BTreeMap::new();
+        for entry in &spec.runs {
+            let field = |key: &str| -> Result<Option<Value>, SweepError> {
+                match entry.get(key) {
+                    None => Ok(None),
+                    // A table keyed by scale names picks this scale's value.
+                    Some(Value::Table(t)) if key != "sets" || t.contains_key(scale) => {
+                        match t.get(scale) {
+                            Some(v) => Ok(Some(v.clone())),
+                            None => Err(invalid(
+                                format!("field `{key}` has no value for scale `{scale}`"),
+                                "give every scale a value, e.g. steps = { cpu = 40000, paper = 225000 }",
+                            )),
+                        }
+                    }
+                    Some(v) => Ok(Some(v.clone())),
+                }
+            };
+            let text_of = |key: &str| -> Result<Option<String>, SweepError> {
+                Ok(match field(key)? {
+                    None => None,
+                    Some(Value::String(s)) => Some(s),
+                    Some(Value::Integer(i)) => Some(i.to_string()),
+                    Some(Value::Array(items)) => Some(
+                        items
+                            .iter()
+                            .map(|v| {
+                                v.as_str()
+                                    .map(str::to_string)
+                                    .unwrap_or_else(|| v.to_string())
+                            })
+                            .collect::<Vec<_>>()
+                            .join(","),
+                    ),
+                    Some(other) => Some(other.to_string()),
+                })
+            };
+            let name = text_of("name")?.ok_or_else(|| {
+                invalid("a run has no `name`".into(), "name every [[runs]] entry")
+            })?;
+            let command = match text_of("command")?.as_deref() {
+                Some("train") => Command::Train,
+                Some("pretrain") => Command::Pretrain,
+                Some("finetune") => Command::Finetune,
+                other => {
+                    return Err(invalid(
+                        format!("run `{name}` has command {other:?}"),
+                        "command is one of train, pretrain, finetune",
+                    ))
+                }
+            };
+            for key in entry.keys() {
+                let allowed = FIELDS
+                    .iter()
+                    .find(|(k, _)| k == key)
+                    .is_some_and(|(_, cmds)| cmds.contains(&command));
+                if !allowed {
+                    return Err(invalid(
+                        format!("run `{name}` ({}) has field `{key}`", command.name()),
+                        "fields: name, command, seeds, sets; train: task, steps; pretrain: tasks, method, augment, holdout, updates; finetune: from, components, freeze, task, steps",
+                    ));
+                }
+            }
+            if by_name.contains_key(&name) {
+                return Err(invalid(
+                    format!("two runs are named `{name}`"),
+                    "give every run its own name",
+                ));
+            }
+            let seeds: Vec<u64> = match field("seeds")? {
+                None => sc.seeds.clone(),
+                Some(Value::String(s)) if s == "all" => sc.seeds.clone(),
+                Some(Value::String(s)) if s == "first" => {
+                    sc.seeds.iter().take(1).copied().collect()
+                }
+                Some(Value::Array(items)) => items
+                    .iter()
+                    .map(|v| v.as_integer().filter(|i| *i >= 0).map(|i| i as u64))
+                    .collect::<Option<Vec<_>>>()
+                    .ok_or_else(|| {
+                        invalid(
+                            format!("run `{name}` has seeds that are not non-negative integers"),
+                            "seeds = [0, 1, 2]",
+                        )
+                    })?,
+                Some(other) => {
+                    return Err(invalid(
+                        format!("run `{name}` has seeds = {other}"),
+                        "seeds is \"all\", \"first\" or a list of integers",
+                    ))
+                }
+            };
+            let source = match command {
+                Command::Finetune => {
+                    let from = text_of("from")?.ok_or_else(|| {
+                        invalid(
+                            format!("fine-tuning run `{name}` has no `from`"),
+                            "name the run it transfers from, declared above it",
+                        )
+                    })?;
+                    let Some(list) = by_name.get(&from) else {
+                        return Err(invalid(
+                            format!("run `{name}` transfers from `{from}`, which is not declared above it"),
+                            "declare source runs before the runs that fine-tune from them",
+                        ));
+                    };
+                    Some(list.clone())
+                }
+                _ => None,
+            };
+            let mut sets: Vec<String> = sc.sets.clone();
+            if let Some(v) = field("sets")? {
+                let Value::Array(items) = v else {
+                    return Err(invalid(
+                        format!("run `{name}` has sets that are not a list"),
+                        "sets = [\"train.prefill=5000\"]",
+                    ));
+                };
+                sets.extend(items.iter().map(|i| {
+                    i.as_str()
+                        .map(str::to_string)
+                        .unwrap_or_else(|| i.to_string())
+                }));
+            }
+            let mut indices = Vec::new();
+            for &seed in &seeds {
+                let index = runs.len();
+                let id = format!("{name}-seed{seed}");
+                let run_dir = dir.join(&id);
+                let mut args = vec![command.name().to_string()];
+                let mut flag = |k: &str, v: String| {
+                    args.push(format!("--{k}"));
+                    args.push(v);
+                };
+                let mut depends_on = None;
+                let budget_key = if command == Command::Pretrain {
+                    "updates"
+                } else {
+                    "steps"
+                };
+                let budget = match text_of(budget_key)? {
+                    Some(b) => Some(b.parse::<u64>().map_err(|_| {
+                        invalid(
+                            format!("run `{name}` has {budget_key} = {b}"),
+                            "a budget is a whole number",
+                        )
+                    })?),
+                    None => None,
+                };
+                match command {
+                    Command::Train => {
+                        flag(
+                            "task",
+                            text_of("task")?.ok_or_else(|| {
+                                invalid(format!("run `{name}` has no task"), "task = \"microgrid\"")
+                            })?,
+                        );
+                        if let Some(s) = text_of("steps")? {
+                            flag("steps", s);
+                        }
+                    }
+                    Command::Pretrain => {
+                        flag(
+                            "task",
+                            text_of("tasks")?.ok_or_else(|| {
+                                invalid(
+                                    format!("run `{name}` has no tasks"),
+                                    "tasks = [\"microgrid\"]",
+                                )
+                            })?,
+                        );
+                        for key in ["method", "augment", "holdout", "updates"] {
+                            if let Some(v) = text_of(key)? {
+                                flag(key, v);
+                            }
+                        }
+                    }
+                    Command::Finetune => {
+                        let list = source.as_ref().expect("checked above");
+                        let &(_, source_index) = if list.len() == 1 {
+                            &list[0]
+                        } else {
+                            list.iter().find(|(s, _)| *s == seed).ok_or_else(|| {
+                                invalid(
+                                    format!("run `{name}` seed {seed} has no source run of that seed"),
+                                    "give the source one seed (seeds = \"first\") or the same seeds",
+                                )
+                            })?
+                        };
+                        depends_on = Some(source_index);
+                        flag("from", runs[source_index].run_dir.display().to_string());
+                        flag(
+                            "components",
+                            text_of("components")?.unwrap_or_else(|| "none".into()),
+                        );
+                        if let Some(v) = text_of("freeze")? {
+                            flag("freeze", v);
+                        }
+                        flag(
+                            "task",
+                            text_of("task")?.ok_or_else(|| {
+                                invalid(format!("run `{name}` has no task"), "task = \"microgrid\"")
+                            })?,
+                        );
+                        if let Some(s) = text_of("steps")? {
+                            flag("steps", s);
+                        }
+                    }
+                }
+                if !sc.presets.is_empty() {
+                    flag("preset", sc.presets.join(","));
+                }
+                flag("seed", seed.to_string());
+                flag("label", name.clone());
+                for s in &sets {
+                    flag("set", s.clone());
+                }
+                flag("run-dir", run_dir.display().to_string());
+                runs.push(SweepRun {
+                    index,
+                    id,
+                    name: name.clone(),
+                    seed,
+                    command,
+                    run_dir,
+                    depends_on,
+                    budget,
+                    args,
+                });
+                indices.push((seed, index));
+            }
+            by_name.insert(name, indices);
+        }
+        let slurm = spec
+            .slurm
+            .iter()
+            .map(|(k, v)| {
+                (
+                    k.clone(),
+                    v.as_str()
+                        .map(str::to_string)
+                        .unwrap_or_else(|| v.to_string()),
+                )
+            })
+            .collect();
+        Ok(Sweep {
+            name: spec.name,
+            description: spec.description,
+            scale: scale.to_string(),
+            dir,
+            runs,
+            slurm,
+        })
+    }
+}
+
+/// Where a run stands, read from its directory (never changed by reading).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RunStatus {
+    /// No run directory yet.
+    New,
+    /// Started (a directory, perhaps a checkpoint), not finished: re-running resumes it.
+    Partial,
+    /// Its last checkpoint was written at the end of its budget.
+    Finished,
+}
+
+/// The status of the run in `dir` that must reach `budget` (agent steps, or updates for a
+/// pre-training run; `None`: the budget its configuration has).
+pub fn status(dir: &Path, budget: Option<u64>) -> RunStatus {
+    if !dir.join("config.toml").exists() {
+        return RunStatus::New;
+    }
+    let finished = (|| -> Result<bool, ExperimentError> {
+        let Some(ckpt) = locate(dir) else {
+            return Ok(false);
+        };
+        let state: LoopState = read_state(&ckpt)?;
+        let (config, _) = RunDir::read_config(dir)?;
+        let (reached, configured) = match state.phase.as_str() {
+            "pretrain" => (state.updates, config.pretrain.updates),
+            _ => (state.step, config.train.steps),
+        };
+        Ok(state.finished && reached >= budget.unwrap_or(configured))
+    })();
+    match finished {
+        Ok(true) => RunStatus::Finished,
+        _ => RunStatus::Partial,
+    }
+}
+
+impl SweepRun {
+    /// Where this run stands (see [`status`]).
+    pub fn status(&self) -> RunStatus {
+        status(&self.run_dir, self.budget)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const FILE: &str = r#"
+name = "demo"
+[scales.cpu]
+presets = ["microgrid-cpu"]
+seeds = [0, 1]
+sets = ["train.eval_every=1000"]
+[scales.paper]
+presets = ["microgrid"]
+seeds = [0, 1, 2]
+[slurm]
+cpus_per_task = 2
+time = "1:00:00"
+[[runs]]
+name = "source"
+command = "train"
+task = "microgrid"
+steps = { cpu = 100, paper = 225000 }
+seeds = "first"
+[[runs]]
+name = "pre"
+command = "pretrain"
+tasks = ["microgrid", "microgrid+hflip"]
+method = "maps"
+augment = "P+D"
+holdout = ["hflip"]
+updates = 10
+[[runs]]
+name = "S+P"
+command = "finetune"
+from = "source"
+components = "S+P"
+freeze = "S"
+task = "microgrid+hflip"
+steps = { cpu = 50, paper = 1000 }
+sets = { cpu = ["train.prefill=10"], paper = [] }
+[[runs]]
+name = "wm"
+command = "finetune"
+from = "pre"
+components = "world-model"
+task = "microgrid"
+"#;
+
+    fn parse(text: &str, scale: &str) -> Result<Sweep, SweepError> {
+        Sweep::parse(text, Path::new("demo.toml"), scale, Path::new("/r"))
+    }
+
+    #[test]
+    fn runs_expand_per_seed_with_their_sources_and_scale_values() {
+        let s = parse(FILE, "cpu").unwrap();
+        let ids: Vec<&str> = s.runs.iter().map(|r| r.id.as_str()).collect();
+        assert_eq!(
+            ids,
+            [
+                "source-seed0",
+                "pre-seed0",
+                "pre-seed1",
+                "S+P-seed0",
+                "S+P-seed1",
+                "wm-seed0",
+                "wm-seed1"
+            ]
+        );
+        assert_eq!(s.dir, Path::new("/r/demo"));
+        assert_eq!(s.slurm["time"], "1:00:00");
+        assert_eq!(s.slurm["cpus_per_task"], "2");
+        // One source seed: every fine-tuning seed transfers from it; several: the same seed.
+        let deps: Vec<Option<usize>> = s.runs.iter().map(|r| r.depends_on).collect();
+        assert_eq!(deps, [None, None, None, Some(0), Some(0), Some(1), Some(2)]);
+        assert_eq!(
+            s.runs[4].args.join(" "),
+            "finetune --from /r/demo/source-seed0 --components S+P --freeze S --task microgrid+hflip \
+             --steps 50 --preset microgrid-cpu --seed 1 --label S+P --set train.eval_every=1000 \
+             --set train.prefill=10 --run-dir /r/demo/S+P-seed1"
+        );
+        assert_eq!(
+            s.runs[1].args.join(" "),
+            "pretrain --task microgrid,microgrid+hflip --method maps --augment P+D --holdout hflip \
+             --updates 10 --preset microgrid-cpu --seed 0 --label pre --set train.eval_every=1000 \
+             --run-dir /r/demo/pre-seed0"
+        );
+        let paper = parse(FILE, "paper").unwrap();
+        assert_eq!(paper.runs.len(), 1 + 3 + 3 + 3);
+        assert!(paper.runs[0].args.contains(&"225000".to_string()));
+    }
+
+    #[test]
+    fn mistakes_in_experiment_files_name_the_run_and_the_fix() {
+        let e = parse(FILE, "laptop").unwrap_err().to_string();
+        assert!(
+            e.contains("no scale `laptop`") && e.contains("cpu, paper"),
+            "{e}"
+        );
+        let bad = FILE.replace("from = \"pre\"", "from = \"later\"");
+        let e = parse(&bad, "cpu").unwrap_err().to_string();
+        assert!(e.contains("`later`, which is not declared above it"), "{e}");
+        let bad = FILE.replace("method = \"maps\"", "method = \"maps\"\ncomponents = \"S\"");
+        let e = parse(&bad, "cpu").unwrap_err().to_string();
+        assert!(
+            e.contains("run `pre` (pretrain) has field `components`"),
+            "{e}"
+        );
+        let bad = FILE.replace(
+            "steps = { cpu = 50, paper = 1000 }",
+            "steps = { paper = 1000 }",
+        );
+        let e = parse(&bad, "cpu").unwrap_err().to_string();
+        assert!(e.contains("no value for scale `cpu`"), "{e}");
+        let bad = FILE.replace(
+            "components = \"world-model\"",
+            "components = \"wm\"\nseeds = [2]",
+        );
+        let e = parse(&bad, "cpu").unwrap_err().to_string();
+        assert!(e.contains("run `wm` seed 2 has no source run"), "{e}");
+    }
+
+    #[test]
+    fn the_shipped_experiment_files_expand_at_every_scale() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/experiments");
+        let mut n = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_none_or(|x| x != "toml") {
+                continue;
+            }
+            let text = std::fs::read_to_string(&path).unwrap();
+            let spec: FileSpec = toml::from_str(&text).unwrap();
+            assert_eq!(
+                path.file_stem().unwrap().to_str().unwrap(),
+                spec.name,
+                "the file is named after its experiment"
+            );
+            for scale in spec.scales.keys() {
+                let s = Sweep::load(&path, scale, Path::new("runs"))
+                    .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+                assert!(!s.runs.is_empty());
+            }
+            for scale in ["cpu", "paper"] {
+                assert!(
+                    spec.scales.contains_key(scale),
+                    "{} lacks scale {scale}",
+                    path.display()
+                );
+            }
+            n += 1;
+        }
+        assert!(n >= 2);
+    }
+}
