@@ -1,0 +1,68 @@
+//! Errors of reading run directories and building reports.
+
+use std::path::PathBuf;
+
+/// What a run directory looks like, for hints.
+pub const RUN_DIR_SHAPE: &str = "a run directory is a folder with config.toml and metrics.jsonl, as `maps train --run-dir DIR` writes it";
+
+/// Everything that can stop an evaluation, with what the caller needs to explain it. The text
+/// of every variant ends in a `hint:` line.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    /// A file or folder could not be read.
+    #[error("cannot read {}: {source}\nhint: check that the path exists and is readable", .path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+
+    /// A path given to the report is not a folder.
+    #[error("{} is not a folder\nhint: pass folders that contain run directories ({RUN_DIR_SHAPE})", .path.display())]
+    NotAFolder { path: PathBuf },
+
+    /// No run directory anywhere under the folders given.
+    #[error("no run directories under {}\nhint: {RUN_DIR_SHAPE}; pass that folder or one above it", join_paths(.dirs))]
+    NoRuns { dirs: Vec<PathBuf> },
+
+    /// `config.toml` of a run does not parse or lacks a key the evaluation needs.
+    #[error("{}: {reason}\nhint: a run's config.toml is written by `maps train`; restore it, or move the run out of the folders given", .path.display())]
+    BadConfig { path: PathBuf, reason: String },
+
+    /// A JSON file of a run (run.json, transfer.json) does not parse.
+    #[error("{} is not valid JSON: {reason}\nhint: the file is written whole by the training loop; restore it or move the run out of the folders given", .path.display())]
+    BadJson { path: PathBuf, reason: String },
+
+    /// `episodes.csv` does not start with the header the training loop writes.
+    #[error("{} starts with `{found}`, not the header `{expected}`\nhint: episodes.csv is written by `maps train`; restore it or delete it (it is optional)", .path.display())]
+    BadEpisodesHeader {
+        path: PathBuf,
+        found: String,
+        expected: &'static str,
+    },
+
+    /// `--baseline` names a method that no run has.
+    #[error("no runs of method `{method}` (the baseline); methods found: {}\nhint: pass one of them to --baseline, or set `label` in the baseline runs' config", .known.join(", "))]
+    UnknownBaseline { method: String, known: Vec<String> },
+
+    /// A statistic was asked of no data.
+    #[error("{what} needs at least {needed} values, got {got}\nhint: add runs (seeds) or evaluation points")]
+    TooFewValues {
+        what: &'static str,
+        needed: usize,
+        got: usize,
+    },
+}
+
+fn join_paths(paths: &[PathBuf]) -> String {
+    paths
+        .iter()
+        .map(|p| p.display().to_string())
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+pub(crate) fn io_err(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> EvalError {
+    let path = path.into();
+    move |source| EvalError::Io { path, source }
+}

@@ -1,0 +1,470 @@
+//! Reading one run directory back: `config.toml`, `run.json`, `metrics.jsonl`,
+//! `episodes.csv` and, for fine-tuning runs, `transfer.json` (docs/metrics.md).
+//!
+//! The readers accept what a real run leaves behind:
+//! - **a run killed mid-line** or **still being written**: a last line without its newline is
+//!   ignored in `episodes.csv` (a number may be cut short) and kept in `metrics.jsonl` only if
+//!   it is a whole JSON object; a malformed line elsewhere is skipped and counted in
+//!   [`Run::warnings`];
+//! - **resumed runs that repeat rows**: (1) a line whose step is lower than the line before it
+//!   starts a replay, so the rows kept so far at or after that step are dropped (the later
+//!   copy wins); (2) in `metrics.jsonl`, of the lines with the same step and the same set of
+//!   keys (`time` and `perf/*` aside), only the last is kept;
+//! - **missing optional files**: only `config.toml` and `metrics.jsonl` are required.
+
+use std::collections::{BTreeMap, HashMap};
+use std::fs;
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use crate::error::{io_err, EvalError};
+
+/// The header `episodes.csv` starts with.
+pub const EPISODES_HEADER: &str = "step,mode,return,length,task";
+
+/// What a run is, from `run.json`'s `kind`.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum RunKind {
+    Train,
+    Pretrain,
+    Finetune,
+    /// A kind this reader does not know, kept verbatim.
+    Other(String),
+}
+
+impl RunKind {
+    fn parse(s: &str) -> Self {
+        match s {
+            "train" => RunKind::Train,
+            "pretrain" => RunKind::Pretrain,
+            "finetune" => RunKind::Finetune,
+            other => RunKind::Other(other.to_string()),
+        }
+    }
+}
+
+/// `transfer.json` of a fine-tuning run: what was loaded from which pre-trained run.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Deserialize)]
+#[serde(default)]
+pub struct Transfer {
+    pub source_run: String,
+    pub source_step: Option<u64>,
+    /// Components loaded, e.g. `["S", "P", "R"]`.
+    pub components: Vec<String>,
+    pub frozen: Vec<String>,
+    /// Tensor names loaded and left fresh.
+    pub loaded: Vec<String>,
+    pub fresh: Vec<String>,
+}
+
+/// One kept line of `metrics.jsonl`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MetricRow {
+    pub step: u64,
+    pub time: Option<f64>,
+    /// Every numeric key but `step` and `time` (a `null`, written for NaN, is left out).
+    pub values: BTreeMap<String, f64>,
+}
+
+/// One evaluation of a run: the `eval/*` keys of a metrics line.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EvalPoint {
+    pub step: u64,
+    /// `eval/return_mean`: mean greedy return over the evaluation's episodes.
+    pub return_mean: f64,
+    pub return_std: Option<f64>,
+    pub episodes: Option<u64>,
+}
+
+/// `mode` of an episode row.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum EpisodeMode {
+    Train,
+    Eval,
+    Other(String),
+}
+
+/// One row of `episodes.csv`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EpisodeRow {
+    pub step: u64,
+    pub mode: EpisodeMode,
+    pub ret: f64,
+    pub length: u64,
+    pub task: String,
+}
+
+/// Everything the evaluation reads from one run directory.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Run {
+    pub dir: PathBuf,
+    /// `seed` (top level of config.toml).
+    pub seed: u64,
+    /// `[env] task`.
+    pub task: String,
+    /// `label` (top level; absent in older runs, then empty).
+    pub label: String,
+    /// `train.steps`, the budget, when the config has it.
+    pub budget: Option<u64>,
+    /// `kind` of run.json (absent: `None`).
+    pub kind: Option<RunKind>,
+    pub transfer: Option<Transfer>,
+    pub metrics: Vec<MetricRow>,
+    pub episodes: Vec<EpisodeRow>,
+    /// What the readers skipped, one line each (file, line number, why).
+    pub warnings: Vec<String>,
+}
+
+impl Run {
+    /// Reads the run directory `dir` (config.toml and metrics.jsonl required).
+    pub fn read(dir: &Path) -> Result<Self, EvalError> {
+        let config_path = dir.join("config.toml");
+        let text = fs::read_to_string(&config_path).map_err(io_err(&config_path))?;
+        let config: toml::Value = toml::from_str(&text).map_err(|e| EvalError::BadConfig {
+            path: config_path.clone(),
+            reason: format!("not valid TOML: {}", e.message()),
+        })?;
+        let bad = |reason: &str| EvalError::BadConfig {
+            path: config_path.clone(),
+            reason: reason.to_string(),
+        };
+        let seed = match config.get("seed") {
+            Some(toml::Value::Integer(s)) if *s >= 0 => *s as u64,
+            Some(_) => return Err(bad("`seed` is not a non-negative integer")),
+            None => return Err(bad("it has no `seed`")),
+        };
+        let task = config
+            .get("env")
+            .and_then(|e| e.get("task"))
+            .and_then(toml::Value::as_str)
+            .ok_or_else(|| bad("it has no `[env] task` string"))?
+            .to_string();
+        let label = config
+            .get("label")
+            .and_then(toml::Value::as_str)
+            .unwrap_or("")
+            .to_string();
+        let budget = config
+            .get("train")
+            .and_then(|t| t.get("steps"))
+            .and_then(toml::Value::as_integer)
+            .and_then(|s| u64::try_from(s).ok());
+
+        let kind = read_json::<serde_json::Value>(&dir.join("run.json"))?.and_then(|v| {
+            v.get("kind")
+                .and_then(serde_json::Value::as_str)
+                .map(RunKind::parse)
+        });
+        let transfer = read_json::<Transfer>(&dir.join("transfer.json"))?;
+
+        let mut warnings = Vec::new();
+        let metrics_path = dir.join("metrics.jsonl");
+        let text = fs::read_to_string(&metrics_path).map_err(io_err(&metrics_path))?;
+        let metrics = parse_metrics(&text, &mut |w| {
+            warnings.push(format!("{}: {w}", metrics_path.display()))
+        });
+        let episodes_path = dir.join("episodes.csv");
+        let episodes = match fs::read_to_string(&episodes_path) {
+            Ok(text) => parse_episodes(&text, &episodes_path, &mut |w| {
+                warnings.push(format!("{}: {w}", episodes_path.display()))
+            })?,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
+            Err(e) => return Err(io_err(&episodes_path)(e)),
+        };
+        Ok(Run {
+            dir: dir.to_path_buf(),
+            seed,
+            task,
+            label,
+            budget,
+            kind,
+            transfer,
+            metrics,
+            episodes,
+            warnings,
+        })
+    }
+
+    /// The method this run belongs to: `label` when set; else `transfer:` and the loaded
+    /// components joined by `+` when transfer.json exists; else `pretrain` for a
+    /// pre-training run; else `scratch`.
+    pub fn method(&self) -> String {
+        if !self.label.is_empty() {
+            return self.label.clone();
+        }
+        if let Some(t) = &self.transfer {
+            return format!("transfer:{}", t.components.join("+"));
+        }
+        if self.kind == Some(RunKind::Pretrain) {
+            return "pretrain".into();
+        }
+        "scratch".into()
+    }
+
+    /// The evaluations of the run, in step order (lines with `eval/return_mean`).
+    pub fn evals(&self) -> Vec<EvalPoint> {
+        self.metrics
+            .iter()
+            .filter_map(|row| {
+                Some(EvalPoint {
+                    step: row.step,
+                    return_mean: *row.values.get("eval/return_mean")?,
+                    return_std: row.values.get("eval/return_std").copied(),
+                    episodes: row.values.get("eval/episodes").map(|&e| e as u64),
+                })
+            })
+            .collect()
+    }
+}
+
+/// Reads an optional JSON file: `None` when it does not exist.
+fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Option<T>, EvalError> {
+    match fs::read(path) {
+        Ok(bytes) => serde_json::from_slice(&bytes)
+            .map(Some)
+            .map_err(|e| EvalError::BadJson {
+                path: path.to_path_buf(),
+                reason: e.to_string(),
+            }),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(io_err(path)(e)),
+    }
+}
+
+/// The lines of `text` with their 1-based numbers, and whether the last one is complete
+/// (ends in a newline).
+fn lines(text: &str) -> impl Iterator<Item = (usize, &str, bool)> {
+    let complete = text.ends_with('\n');
+    let n = text.lines().count();
+    text.lines()
+        .enumerate()
+        .map(move |(i, l)| (i + 1, l, complete || i + 1 < n))
+}
+
+/// Parses `metrics.jsonl` text with the rules of the module docs.
+pub fn parse_metrics(text: &str, warn: &mut dyn FnMut(String)) -> Vec<MetricRow> {
+    let mut rows: Vec<MetricRow> = Vec::new();
+    for (no, line, complete) in lines(text) {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let value: serde_json::Value = match serde_json::from_str(line) {
+            Ok(v) => v,
+            Err(_) if !complete => continue,
+            Err(e) => {
+                warn(format!("line {no} skipped: not JSON ({e})"));
+                continue;
+            }
+        };
+        let Some(obj) = value.as_object() else {
+            warn(format!("line {no} skipped: not a JSON object"));
+            continue;
+        };
+        let Some(step) = obj.get("step").and_then(serde_json::Value::as_u64) else {
+            warn(format!("line {no} skipped: no integer `step`"));
+            continue;
+        };
+        let time = obj.get("time").and_then(serde_json::Value::as_f64);
+        let values = obj
+            .iter()
+            .filter(|(k, _)| k.as_str() != "step" && k.as_str() != "time")
+            .filter_map(|(k, v)| Some((k.clone(), v.as_f64()?)))
+            .collect();
+        if rows.last().is_some_and(|r| step < r.step) {
+            rows.retain(|r| r.step < step);
+        }
+        rows.push(MetricRow { step, time, values });
+    }
+    // Of the rows with the same step and key set, keep the last.
+    let signature = |r: &MetricRow| {
+        let keys: Vec<&str> = r
+            .values
+            .keys()
+            .map(String::as_str)
+            .filter(|k| !k.starts_with("perf/"))
+            .collect();
+        (r.step, keys.join("\u{1f}"))
+    };
+    let mut last: HashMap<(u64, String), usize> = HashMap::new();
+    for (i, r) in rows.iter().enumerate() {
+        last.insert(signature(r), i);
+    }
+    let dropped = rows.len() - last.len();
+    if dropped > 0 {
+        warn(format!(
+            "{dropped} repeated line(s) dropped (same step and keys; the last is kept)"
+        ));
+    }
+    rows.iter()
+        .enumerate()
+        .filter(|(i, r)| last[&signature(r)] == *i)
+        .map(|(_, r)| r.clone())
+        .collect()
+}
+
+/// Parses `episodes.csv` text (header `step,mode,return,length,task`, the task CSV-quoted when
+/// it holds a comma or a quote) with the rules of the module docs.
+pub fn parse_episodes(
+    text: &str,
+    path: &Path,
+    warn: &mut dyn FnMut(String),
+) -> Result<Vec<EpisodeRow>, EvalError> {
+    let mut it = lines(text);
+    match it.next() {
+        None => return Ok(Vec::new()),
+        Some((_, header, _)) if header.trim_end() == EPISODES_HEADER => {}
+        Some((_, _, false)) => return Ok(Vec::new()),
+        Some((_, header, true)) => {
+            return Err(EvalError::BadEpisodesHeader {
+                path: path.to_path_buf(),
+                found: header.chars().take(80).collect(),
+                expected: EPISODES_HEADER,
+            })
+        }
+    }
+    let mut rows: Vec<EpisodeRow> = Vec::new();
+    for (no, line, complete) in it {
+        if !complete || line.trim().is_empty() {
+            continue;
+        }
+        let Some(row) = parse_episode(line) else {
+            warn(format!("line {no} skipped: not `{EPISODES_HEADER}`"));
+            continue;
+        };
+        if rows.last().is_some_and(|r| row.step < r.step) {
+            rows.retain(|r| r.step < row.step);
+        }
+        rows.push(row);
+    }
+    Ok(rows)
+}
+
+fn parse_episode(line: &str) -> Option<EpisodeRow> {
+    let mut fields = line.splitn(5, ',');
+    let step = fields.next()?.parse().ok()?;
+    let mode = match fields.next()? {
+        "train" => EpisodeMode::Train,
+        "eval" => EpisodeMode::Eval,
+        other => EpisodeMode::Other(other.to_string()),
+    };
+    let ret = fields.next()?.parse().ok()?;
+    let length = fields.next()?.parse().ok()?;
+    let task = unquote(fields.next()?)?;
+    Some(EpisodeRow {
+        step,
+        mode,
+        ret,
+        length,
+        task,
+    })
+}
+
+/// A CSV field: verbatim, or quoted with `""` for a quote inside.
+fn unquote(field: &str) -> Option<String> {
+    match field.strip_prefix('"') {
+        None if field.contains('"') => None,
+        None => Some(field.to_string()),
+        Some(rest) => {
+            let inner = rest.strip_suffix('"')?;
+            let mut out = String::with_capacity(inner.len());
+            let mut chars = inner.chars().peekable();
+            while let Some(c) = chars.next() {
+                if c == '"' {
+                    // Inside a quoted field a quote is only valid doubled.
+                    if chars.next() != Some('"') {
+                        return None;
+                    }
+                }
+                out.push(c);
+            }
+            Some(out)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn metrics(text: &str) -> (Vec<MetricRow>, Vec<String>) {
+        let mut w = Vec::new();
+        let rows = parse_metrics(text, &mut |s| w.push(s));
+        (rows, w)
+    }
+
+    #[test]
+    fn a_line_cut_short_is_ignored() {
+        let text = "{\"step\":0,\"time\":1.0,\"eval/return_mean\":0.5}\n{\"step\":10,\"ti";
+        let (rows, w) = metrics(text);
+        assert_eq!(rows.len(), 1);
+        assert!(w.is_empty(), "{w:?}");
+        // A whole object that only lacks its newline is kept.
+        let (rows, _) = metrics("{\"step\":0,\"a\":1}\n{\"step\":5,\"a\":2}");
+        assert_eq!(rows.iter().map(|r| r.step).collect::<Vec<_>>(), vec![0, 5]);
+    }
+
+    #[test]
+    fn resumed_rows_keep_the_last_copy() {
+        let text = concat!(
+            "{\"step\":0,\"eval/return_mean\":0.0}\n",
+            "{\"step\":10,\"train/a\":1.0,\"perf/x\":3}\n",
+            "{\"step\":20,\"train/a\":2.0,\"episode/return\":0.1}\n",
+            "{\"step\":20,\"eval/return_mean\":0.2}\n",
+            // resumed from the checkpoint at step 10: the rows from 10 on are written again
+            "{\"step\":10,\"train/a\":1.5}\n",
+            "{\"step\":20,\"train/a\":2.5}\n",
+            "{\"step\":20,\"eval/return_mean\":0.3}\n",
+            "{\"step\":20,\"eval/return_mean\":0.4}\n",
+            "not json\n",
+        );
+        let (rows, w) = metrics(text);
+        let got: Vec<(u64, Option<f64>, Option<f64>)> = rows
+            .iter()
+            .map(|r| (r.step, r.values.get("train/a").copied(), r.values.get("eval/return_mean").copied()))
+            .collect();
+        assert_eq!(
+            got,
+            vec![
+                (0, None, Some(0.0)),
+                (10, Some(1.5), None),
+                (20, Some(2.5), None),
+                (20, None, Some(0.4)),
+            ]
+        );
+        assert_eq!(w.len(), 2, "{w:?}");
+        assert!(w[0].contains("line 9"), "{w:?}");
+    }
+
+    #[test]
+    fn nulls_are_left_out() {
+        let (rows, _) = metrics("{\"step\":3,\"time\":2.5,\"a\":null,\"b\":1}\n");
+        assert_eq!(rows[0].time, Some(2.5));
+        assert_eq!(rows[0].values.keys().collect::<Vec<_>>(), vec!["b"]);
+    }
+
+    #[test]
+    fn episodes_quoted_and_truncated() {
+        let text = "step,mode,return,length,task\n10,train,0.25,7,microgrid\n20,eval,1,3,\"gym:a,\"\"b\"\"\"\n30,eval,0.9";
+        let mut w = Vec::new();
+        let rows = parse_episodes(text, Path::new("e.csv"), &mut |s| w.push(s)).unwrap();
+        assert_eq!(rows.len(), 2);
+        assert_eq!(rows[1].task, "gym:a,\"b\"");
+        assert_eq!(rows[1].mode, EpisodeMode::Eval);
+        assert!(w.is_empty());
+        // A header cut short: no rows yet, not an error.
+        assert!(parse_episodes("step,mo", Path::new("e.csv"), &mut |_| {}).unwrap().is_empty());
+        assert!(matches!(
+            parse_episodes("a,b\n", Path::new("e.csv"), &mut |_| {}),
+            Err(EvalError::BadEpisodesHeader { .. })
+        ));
+    }
+
+    #[test]
+    fn episodes_replayed_after_a_resume() {
+        let text = "step,mode,return,length,task\n10,train,1,7,m\n20,train,2,7,m\n20,eval,0.5,3,m\n15,train,3,7,m\n20,eval,0.7,3,m\n";
+        let rows = parse_episodes(text, Path::new("e.csv"), &mut |_| {}).unwrap();
+        let got: Vec<(u64, f64)> = rows.iter().map(|r| (r.step, r.ret)).collect();
+        assert_eq!(got, vec![(10, 1.0), (15, 3.0), (20, 0.7)]);
+    }
+}

@@ -1,0 +1,287 @@
+//! Summary statistics over seeds: mean, sample standard deviation, and the Student-t interval
+//! `mean ± t(0.975, n−1)·s/√n` the thesis plots. The t quantile is computed here (no
+//! dependency): the CDF through the regularised incomplete beta function, inverted by a
+//! bracketed Newton iteration to ~1e-13 relative; tests compare it with SciPy.
+
+use std::f64::consts::PI;
+
+/// Mean of the values (NaN for none).
+pub fn mean(xs: &[f64]) -> f64 {
+    if xs.is_empty() {
+        return f64::NAN;
+    }
+    xs.iter().sum::<f64>() / xs.len() as f64
+}
+
+/// Sample standard deviation (n − 1 in the denominator; NaN for fewer than two values).
+pub fn std(xs: &[f64]) -> f64 {
+    if xs.len() < 2 {
+        return f64::NAN;
+    }
+    let m = mean(xs);
+    (xs.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (xs.len() - 1) as f64).sqrt()
+}
+
+/// Median (the mean of the two middle values for an even count; NaN for none).
+pub fn median(xs: &[f64]) -> f64 {
+    if xs.is_empty() {
+        return f64::NAN;
+    }
+    let mut v = xs.to_vec();
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        (v[n / 2 - 1] + v[n / 2]) / 2.0
+    }
+}
+
+/// A point estimate with a two-sided interval.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Interval {
+    pub point: f64,
+    pub lo: f64,
+    pub hi: f64,
+}
+
+impl Interval {
+    /// An interval with unknown bounds (NaN), e.g. from a single seed.
+    pub fn point_only(point: f64) -> Self {
+        Interval {
+            point,
+            lo: f64::NAN,
+            hi: f64::NAN,
+        }
+    }
+}
+
+/// `mean ± t(1 − (1−level)/2, n−1) · s/√n` over the values (the bounds are NaN for n < 2).
+pub fn t_interval(xs: &[f64], level: f64) -> Interval {
+    let m = mean(xs);
+    if xs.len() < 2 {
+        return Interval::point_only(m);
+    }
+    let half = t_quantile(1.0 - (1.0 - level) / 2.0, (xs.len() - 1) as f64) * std(xs)
+        / (xs.len() as f64).sqrt();
+    Interval {
+        point: m,
+        lo: m - half,
+        hi: m + half,
+    }
+}
+
+/// Welch's interval for the difference of means `mean(a) − mean(b)`, with the
+/// Welch–Satterthwaite degrees of freedom (bounds NaN when either side has fewer than two
+/// values). When both variances are zero the interval is the point itself.
+pub fn welch_interval(a: &[f64], b: &[f64], level: f64) -> Interval {
+    let d = mean(a) - mean(b);
+    if a.len() < 2 || b.len() < 2 {
+        return Interval::point_only(d);
+    }
+    let (va, vb) = (
+        std(a).powi(2) / a.len() as f64,
+        std(b).powi(2) / b.len() as f64,
+    );
+    let se2 = va + vb;
+    if se2 == 0.0 {
+        return Interval {
+            point: d,
+            lo: d,
+            hi: d,
+        };
+    }
+    let df = se2 * se2
+        / (va * va / (a.len() - 1) as f64 + vb * vb / (b.len() - 1) as f64);
+    let half = t_quantile(1.0 - (1.0 - level) / 2.0, df) * se2.sqrt();
+    Interval {
+        point: d,
+        lo: d - half,
+        hi: d + half,
+    }
+}
+
+/// Natural logarithm of the gamma function for x > 0 (Lanczos, g = 7, 9 terms; ~1e-15).
+pub fn ln_gamma(x: f64) -> f64 {
+    const G: f64 = 7.0;
+    const C: [f64; 9] = [
+        0.999_999_999_999_809_9,
+        676.520_368_121_885_1,
+        -1_259.139_216_722_402_8,
+        771.323_428_777_653_1,
+        -176.615_029_162_140_6,
+        12.507_343_278_686_905,
+        -0.138_571_095_265_720_12,
+        9.984_369_578_019_572e-6,
+        1.505_632_735_149_311_6e-7,
+    ];
+    if x < 0.5 {
+        // Reflection: Γ(x)Γ(1−x) = π / sin(πx).
+        return (PI / (PI * x).sin()).ln() - ln_gamma(1.0 - x);
+    }
+    let x = x - 1.0;
+    let mut a = C[0];
+    let t = x + G + 0.5;
+    for (i, c) in C.iter().enumerate().skip(1) {
+        a += c / (x + i as f64);
+    }
+    0.5 * (2.0 * PI).ln() + (x + 0.5) * t.ln() - t + a.ln()
+}
+
+/// The regularised incomplete beta function I_x(a, b), by its continued fraction (modified
+/// Lentz), using the symmetry I_x(a, b) = 1 − I_{1−x}(b, a) where the fraction converges
+/// slowly.
+pub fn inc_beta(x: f64, a: f64, b: f64) -> f64 {
+    if x <= 0.0 {
+        return 0.0;
+    }
+    if x >= 1.0 {
+        return 1.0;
+    }
+    let ln_front =
+        ln_gamma(a + b) - ln_gamma(a) - ln_gamma(b) + a * x.ln() + b * (1.0 - x).ln();
+    if x > (a + 1.0) / (a + b + 2.0) {
+        return 1.0 - inc_beta(1.0 - x, b, a);
+    }
+    const TINY: f64 = 1e-300;
+    let mut f = 1.0;
+    let mut c = 1.0;
+    let mut d = 0.0;
+    for i in 0..=400 {
+        let m = (i / 2) as f64;
+        let num = if i == 0 {
+            1.0
+        } else if i % 2 == 0 {
+            m * (b - m) * x / ((a + 2.0 * m - 1.0) * (a + 2.0 * m))
+        } else {
+            -((a + m) * (a + b + m) * x) / ((a + 2.0 * m) * (a + 2.0 * m + 1.0))
+        };
+        d = 1.0 + num * d;
+        if d.abs() < TINY {
+            d = TINY;
+        }
+        d = 1.0 / d;
+        c = 1.0 + num / c;
+        if c.abs() < TINY {
+            c = TINY;
+        }
+        let cd = c * d;
+        f *= cd;
+        if (1.0 - cd).abs() < 1e-16 {
+            break;
+        }
+    }
+    ln_front.exp() * (f - 1.0) / a
+}
+
+/// CDF of Student's t distribution with `df` degrees of freedom (any df > 0).
+pub fn t_cdf(t: f64, df: f64) -> f64 {
+    let tail = 0.5 * inc_beta(df / (df + t * t), df / 2.0, 0.5);
+    if t > 0.0 {
+        1.0 - tail
+    } else {
+        tail
+    }
+}
+
+/// Density of Student's t distribution.
+fn t_pdf(t: f64, df: f64) -> f64 {
+    (ln_gamma((df + 1.0) / 2.0)
+        - ln_gamma(df / 2.0)
+        - 0.5 * (df * PI).ln()
+        - (df + 1.0) / 2.0 * (1.0 + t * t / df).ln())
+    .exp()
+}
+
+/// The p-quantile of Student's t distribution with `df` degrees of freedom (df > 0, not
+/// necessarily whole), e.g. `t_quantile(0.975, 4.0) ≈ 2.7764451051977934`.
+pub fn t_quantile(p: f64, df: f64) -> f64 {
+    assert!(p > 0.0 && p < 1.0, "t_quantile: p = {p} is outside (0, 1)");
+    assert!(df > 0.0, "t_quantile: df = {df} must be positive");
+    if p < 0.5 {
+        return -t_quantile(1.0 - p, df);
+    }
+    if p == 0.5 {
+        return 0.0;
+    }
+    // Closed forms for one and two degrees of freedom.
+    if df == 1.0 {
+        return (PI * (p - 0.5)).tan();
+    }
+    if df == 2.0 {
+        return (2.0 * p - 1.0) / (2.0 * p * (1.0 - p)).sqrt();
+    }
+    // Bracket, then Newton steps kept inside the bracket (bisection when one leaves it).
+    let (mut lo, mut hi) = (0.0f64, 1.0f64);
+    while t_cdf(hi, df) < p {
+        lo = hi;
+        hi *= 2.0;
+    }
+    let mut t = 0.5 * (lo + hi);
+    for _ in 0..200 {
+        let f = t_cdf(t, df) - p;
+        if f < 0.0 {
+            lo = t;
+        } else {
+            hi = t;
+        }
+        let mut next = t - f / t_pdf(t, df);
+        if !(next > lo && next < hi) {
+            next = 0.5 * (lo + hi);
+        }
+        if (next - t).abs() <= 1e-15 * t.abs().max(1e-300) {
+            return next;
+        }
+        t = next;
+    }
+    t
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `scipy.stats.t.ppf(p, df)` (SciPy 1.17.1), printed with repr.
+    const SCIPY: &[(f64, f64, f64)] = &[
+        (0.975, 1.0, 12.706204736174694),
+        (0.975, 2.0, 4.302652729749462),
+        (0.975, 3.0, 3.1824463052837078),
+        (0.975, 4.0, 2.7764451051977934),
+        (0.975, 9.0, 2.262157162798205),
+        (0.975, 29.0, 2.045229642132703),
+        (0.975, 1000.0, 1.9623390808264083),
+        (0.995, 5.0, 4.032142983555228),
+        (0.9, 7.5, 1.4052118464159533),
+        (0.6, 3.0, 0.2766706623326898),
+        (0.025, 4.0, -2.7764451051977943),
+    ];
+
+    #[test]
+    fn t_quantiles_equal_scipy() {
+        for &(p, df, want) in SCIPY {
+            let got = t_quantile(p, df);
+            assert!(
+                (got - want).abs() <= 1e-12 * want.abs(),
+                "t({p}, {df}) = {got}, scipy {want}"
+            );
+        }
+    }
+
+    #[test]
+    fn t_interval_by_hand() {
+        // mean 2, s = 1, n = 4: half width t(0.975, 3) / 2.
+        let iv = t_interval(&[1.0, 2.0, 2.0, 3.0], 0.95);
+        let s = (2.0f64 / 3.0).sqrt();
+        let half = 3.1824463052837078 * s / 2.0;
+        assert!((iv.point - 2.0).abs() < 1e-15);
+        assert!((iv.hi - (2.0 + half)).abs() < 1e-12, "{iv:?}");
+        assert!(t_interval(&[1.0], 0.95).lo.is_nan());
+    }
+
+    #[test]
+    fn ln_gamma_known_values() {
+        assert!((ln_gamma(5.0) - 24f64.ln()).abs() < 1e-13);
+        assert!((ln_gamma(0.5) - PI.sqrt().ln()).abs() < 1e-13);
+        assert!((ln_gamma(0.1) - 2.252712651734206).abs() < 1e-12);
+    }
+}
