@@ -296,6 +296,9 @@ impl Analysis {
                 band,
             });
         }
+        // Tasks in order, methods in colour order within each.
+        let position = |m: &str| groups.methods.iter().position(|x| x == m);
+        cells.sort_by_key(|c| (c.task.clone(), position(&c.method)));
         // Jump-start against the baseline of the same task.
         let baseline_starts: BTreeMap<String, Vec<f64>> = cells
             .iter()

@@ -17,6 +17,14 @@ pub enum EvalError {
         source: std::io::Error,
     },
 
+    /// A report file could not be written.
+    #[error("cannot write {}: {source}\nhint: check that the output folder (--out) is writable", .path.display())]
+    Write {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+
     /// A path given to the report is not a folder.
     #[error("{} is not a folder\nhint: pass folders that contain run directories ({RUN_DIR_SHAPE})", .path.display())]
     NotAFolder { path: PathBuf },
@@ -65,4 +73,9 @@ fn join_paths(paths: &[PathBuf]) -> String {
 pub(crate) fn io_err(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> EvalError {
     let path = path.into();
     move |source| EvalError::Io { path, source }
+}
+
+pub(crate) fn write_err(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> EvalError {
+    let path = path.into();
+    move |source| EvalError::Write { path, source }
 }

@@ -14,6 +14,7 @@ pub mod error;
 pub mod rng;
 pub mod run;
 pub mod plot;
+pub mod report;
 pub mod scores;
 pub mod stats;
 pub mod transfer;

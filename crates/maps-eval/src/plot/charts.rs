@@ -379,11 +379,13 @@ impl IntervalChart {
         let n_rows = labels.len().max(1);
         let row_h = 26.0;
         let pw = if self.panels.len() > 2 { 190.0 } else { 260.0 };
-        let gap = 26.0;
+        let gap = 44.0;
         let top = if self.subtitle.is_empty() { 40.0 } else { 54.0 } + TICK + 8.0;
         let left = 16.0 + label_w;
         let ph = row_h * n_rows as f64;
-        let width = left + self.panels.len() as f64 * (pw + gap) + 10.0;
+        let width = (left + self.panels.len() as f64 * (pw + gap) + 10.0)
+            .max(text_width(&self.subtitle, TICK) + 40.0)
+            .max(text_width(&self.title, TITLE) + 40.0);
         let height = top + ph + 54.0;
         let mut f = Figure::new(width, height);
         for (k, panel) in self.panels.iter().enumerate() {
@@ -460,8 +462,7 @@ impl IntervalChart {
                 }
             }
         }
-        let x1 = left + self.panels.len() as f64 * (pw + gap) - gap;
-        draw_title(&mut f, 0.0, x1 + left.min(40.0), &self.title, &self.subtitle);
+        draw_title(&mut f, 0.0, width, &self.title, &self.subtitle);
         f
     }
 }
