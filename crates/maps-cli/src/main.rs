@@ -8,6 +8,7 @@ mod eval;
 mod finetune;
 mod png_out;
 mod pretrain;
+mod report;
 mod runner;
 mod slurm;
 mod sweep;
@@ -50,6 +51,9 @@ enum Command {
     Eval(eval::EvalArgs),
     /// Show resolved configurations and list presets (`maps config show --preset atari`).
     Config(config::ConfigArgs),
+    /// Tables and figures of every run under some folders: learning curves, transfer metrics,
+    /// bootstrap intervals (`maps report runs/ --out report/`).
+    Report(report::ReportArgs),
 }
 
 fn main() -> ExitCode {
@@ -70,6 +74,7 @@ fn run(command: Command) -> anyhow::Result<()> {
         Command::Sweep(args) => sweep::run(args),
         Command::Eval(args) => eval::run(args),
         Command::Config(args) => config::run(args),
+        Command::Report(args) => report::run(args),
     }
 }
 

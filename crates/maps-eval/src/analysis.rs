@@ -454,9 +454,22 @@ impl Analysis {
             })
             .collect();
 
+        // Only tasks and methods with an evaluated run appear.
+        let tasks = groups
+            .tasks
+            .iter()
+            .filter(|t| cells.iter().any(|c| &c.task == *t))
+            .cloned()
+            .collect();
+        let methods = groups
+            .methods
+            .iter()
+            .filter(|m| cells.iter().any(|c| &c.method == *m))
+            .cloned()
+            .collect();
         Ok(Analysis {
-            tasks: groups.tasks.clone(),
-            methods: groups.methods.clone(),
+            tasks,
+            methods,
             baseline: options.baseline.clone(),
             normalizers,
             cells,

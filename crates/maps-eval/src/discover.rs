@@ -30,10 +30,7 @@ pub fn discover(roots: &[PathBuf]) -> Result<Discovery, EvalError> {
     for root in roots {
         if !root.is_dir() {
             if !root.exists() {
-                return Err(io_err(root)(std::io::Error::new(
-                    std::io::ErrorKind::NotFound,
-                    "no such folder",
-                )));
+                return Err(EvalError::NoSuchFolder { path: root.clone() });
             }
             return Err(EvalError::NotAFolder { path: root.clone() });
         }

@@ -25,6 +25,10 @@ pub enum EvalError {
         source: std::io::Error,
     },
 
+    /// A path given to the report does not exist.
+    #[error("{} does not exist\nhint: pass folders that contain run directories ({RUN_DIR_SHAPE})", .path.display())]
+    NoSuchFolder { path: PathBuf },
+
     /// A path given to the report is not a folder.
     #[error("{} is not a folder\nhint: pass folders that contain run directories ({RUN_DIR_SHAPE})", .path.display())]
     NotAFolder { path: PathBuf },

@@ -8,8 +8,9 @@
 //!   [`Run::warnings`];
 //! - **resumed runs that repeat rows**: (1) a line whose step is lower than the line before it
 //!   starts a replay, so the rows kept so far at or after that step are dropped (the later
-//!   copy wins); (2) in `metrics.jsonl`, of the lines with the same step and the same set of
-//!   keys (`time` and `perf/*` aside), only the last is kept;
+//!   copy wins); (2) in `metrics.jsonl`, of the lines with the same step, the same set of
+//!   keys (`time` and `perf/*` aside) and the same `progress/updates` (pre-training lines share
+//!   one step and differ in updates), only the last is kept;
 //! - **missing optional files**: only `config.toml` and `metrics.jsonl` are required.
 
 use std::collections::{BTreeMap, HashMap};
@@ -276,7 +277,7 @@ pub fn parse_metrics(text: &str, warn: &mut dyn FnMut(String)) -> Vec<MetricRow>
         }
         rows.push(MetricRow { step, time, values });
     }
-    // Of the rows with the same step and key set, keep the last.
+    // Of the rows with the same step, key set and update count, keep the last.
     let signature = |r: &MetricRow| {
         let keys: Vec<&str> = r
             .values
@@ -284,9 +285,10 @@ pub fn parse_metrics(text: &str, warn: &mut dyn FnMut(String)) -> Vec<MetricRow>
             .map(String::as_str)
             .filter(|k| !k.starts_with("perf/"))
             .collect();
-        (r.step, keys.join("\u{1f}"))
+        let updates = r.values.get("progress/updates").map(|u| u.to_bits());
+        (r.step, updates, keys.join("\u{1f}"))
     };
-    let mut last: HashMap<(u64, String), usize> = HashMap::new();
+    let mut last: HashMap<(u64, Option<u64>, String), usize> = HashMap::new();
     for (i, r) in rows.iter().enumerate() {
         last.insert(signature(r), i);
     }
@@ -434,6 +436,18 @@ mod tests {
         );
         assert_eq!(w.len(), 2, "{w:?}");
         assert!(w[0].contains("line 9"), "{w:?}");
+    }
+
+    #[test]
+    fn pretraining_lines_share_a_step() {
+        let text = concat!(
+            "{\"step\":200,\"progress/updates\":10,\"train/a\":1}\n",
+            "{\"step\":200,\"progress/updates\":20,\"train/a\":2}\n",
+            "{\"step\":200,\"progress/updates\":20,\"train/a\":3}\n",
+        );
+        let (rows, _) = metrics(text);
+        let a: Vec<f64> = rows.iter().map(|r| r.values["train/a"]).collect();
+        assert_eq!(a, vec![1.0, 3.0]);
     }
 
     #[test]
