@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs what maps needs beside the Rust toolchain, all pinned: the Python reference
 # packages the differential tests compare against (minigrid), PyTorch 2.13.0 (whose libtorch
-# the agent links, and the reference of the parity tests), and gymnasium + ale-py (Atari).
+# the agent links, and the reference of the parity tests), gymnasium + ale-py (Atari), and
+# rliable (the reference of maps-eval's statistics).
 # Idempotent: re-running it installs nothing that is already there.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -24,7 +25,7 @@ for line in open(sys.argv[1]):
 PY
 }
 
-for req in python/requirements-minigrid.txt python/requirements-atari.txt; do
+for req in python/requirements-minigrid.txt python/requirements-atari.txt python/requirements-report.txt; do
   if need_install "$req"; then
     echo "setup: pip install -r $req" >&2
     "$PYTHON" -m pip install --quiet --disable-pip-version-check -r "$req"

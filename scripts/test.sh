@@ -31,3 +31,8 @@ python3 python/compare_rollout.py --maps target/debug/maps --cases 60 --seed-bas
 # The agent's maths against the PyTorch reference, on fixtures made now from a fresh seed.
 python3 python/dreamer_reference.py --out "$live/agent" --seed "$(( seed_base % 100000 ))"
 MAPS_AGENT_FIXTURES="$live/agent" cargo test -q --workspace --test parity
+
+# maps-eval's statistics against rliable on fresh random score matrices (about 25 s, most of it
+# scipy's Mann-Whitney test inside rliable's probability-of-improvement bootstrap).
+python3 python/rliable_reference.py --out "$live/rliable.json" --seed "$(( seed_base % 100000 ))" --reps 1000 --poi-reps 1000
+MAPS_RLIABLE_FIXTURE="$live/rliable.json" cargo test -q --workspace --test rliable

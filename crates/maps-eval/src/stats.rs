@@ -1,7 +1,8 @@
 //! Summary statistics over seeds: mean, sample standard deviation, and the Student-t interval
 //! `mean ± t(0.975, n−1)·s/√n` the thesis plots. The t quantile is computed here (no
 //! dependency): the CDF through the regularised incomplete beta function, inverted by a
-//! bracketed Newton iteration to ~1e-13 relative; tests compare it with SciPy.
+//! bracketed Newton iteration; it agrees with SciPy within 1e-11 relative for 1 to 1000 degrees
+//! of freedom (tests/rliable.rs).
 
 use std::f64::consts::PI;
 
