@@ -107,3 +107,28 @@ mod tests {
         assert!(ink > 20.0, "{ink}");
     }
 }
+
+/// Draws `text` into an RGB image (`width × height`, row-major) with its baseline starting at
+/// (x, baseline), at font size `size` pixels: the text of figures, for pictures made
+/// elsewhere (the rows of `maps augment gallery`).
+#[allow(clippy::too_many_arguments)]
+pub fn draw_text_rgb(
+    rgb: &mut [u8],
+    width: usize,
+    height: usize,
+    x: f64,
+    baseline: f64,
+    text: &str,
+    size: f64,
+    color: [u8; 3],
+) {
+    let cov = coverage(text, size, x, baseline, width, height);
+    for (i, &a) in cov.iter().enumerate() {
+        if a > 0.0 {
+            for k in 0..3 {
+                let p = &mut rgb[i * 3 + k];
+                *p = (f32::from(*p) * (1.0 - a) + f32::from(color[k]) * a).round() as u8;
+            }
+        }
+    }
+}
