@@ -33,6 +33,14 @@ impl Curve {
         c
     }
 
+    /// A curve from (step, value) points in increasing step order.
+    pub fn from_points(points: &[(u64, f64)]) -> Self {
+        Curve {
+            steps: points.iter().map(|p| p.0).collect(),
+            values: points.iter().map(|p| p.1).collect(),
+        }
+    }
+
     /// The value at `step`: exact, interpolated inside the curve's range, `None` outside.
     pub fn at(&self, step: u64) -> Option<f64> {
         let i = self.steps.partition_point(|&s| s < step);
@@ -96,10 +104,7 @@ mod tests {
     use super::*;
 
     fn curve(points: &[(u64, f64)]) -> Curve {
-        Curve {
-            steps: points.iter().map(|p| p.0).collect(),
-            values: points.iter().map(|p| p.1).collect(),
-        }
+        Curve::from_points(points)
     }
 
     #[test]

@@ -82,10 +82,7 @@ mod tests {
     use crate::scores::normalizer;
 
     fn curve(points: &[(u64, f64)]) -> Curve {
-        Curve {
-            steps: points.iter().map(|p| p.0).collect(),
-            values: points.iter().map(|p| p.1).collect(),
-        }
+        Curve::from_points(points)
     }
 
     #[test]
