@@ -63,7 +63,11 @@ pub fn run(args: ReportArgs) -> anyhow::Result<()> {
     if runs == 0 {
         return Err(UsageError::new(
             format!("no readable run under {}", display_dirs(&args.dirs)),
-            format!("{}; the reasons:\n{}", maps_eval::error::RUN_DIR_SHAPE, notes.join("\n")),
+            format!(
+                "{}; the reasons:\n{}",
+                maps_eval::error::RUN_DIR_SHAPE,
+                notes.join("\n")
+            ),
         )
         .into());
     }

@@ -4,7 +4,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 fn maps(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_maps")).args(args).output().expect("run maps")
+    Command::new(env!("CARGO_BIN_EXE_maps"))
+        .args(args)
+        .output()
+        .expect("run maps")
 }
 
 fn temp(name: &str) -> PathBuf {
@@ -39,8 +42,18 @@ fn writes_tables_and_figures() {
     let root = temp("ok");
     for seed in 0..3 {
         let s = seed as f64 * 0.01;
-        run(&root.join(format!("a/{seed}")), seed, "", &[0.0, 0.2 + s, 0.5, 0.8, 0.92 + s]);
-        run(&root.join(format!("b/{seed}")), seed, "maps", &[0.4 + s, 0.7, 0.9, 0.95, 0.96 - s]);
+        run(
+            &root.join(format!("a/{seed}")),
+            seed,
+            "",
+            &[0.0, 0.2 + s, 0.5, 0.8, 0.92 + s],
+        );
+        run(
+            &root.join(format!("b/{seed}")),
+            seed,
+            "maps",
+            &[0.4 + s, 0.7, 0.9, 0.95, 0.96 - s],
+        );
     }
     let out_dir = root.join("out");
     let out = maps(&[
@@ -53,28 +66,63 @@ fn writes_tables_and_figures() {
         "--reps",
         "200",
     ]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert_eq!(
         String::from_utf8_lossy(&out.stdout).trim(),
         out_dir.join("report.md").display().to_string()
     );
     let md = std::fs::read_to_string(out_dir.join("report.md")).unwrap();
-    assert!(md.contains("| maps | 3 | 400 | 0.410 [0.385, 0.435] | 0.410 [0.385, 0.435] |"), "{md}");
+    assert!(
+        md.contains("| maps | 3 | 400 | 0.410 [0.385, 0.435] | 0.410 [0.385, 0.435] |"),
+        "{md}"
+    );
     assert!(md.contains("| scratch | 3 | 400 |"), "{md}");
     let threshold = std::fs::read_to_string(out_dir.join("threshold.csv")).unwrap();
-    assert!(threshold.contains("microgrid,maps,0.85,200,3,3"), "{threshold}");
-    assert!(threshold.contains("microgrid,scratch,0.85,400,3,3"), "{threshold}");
-    for f in ["curves-microgrid", "intervals-microgrid", "profile", "improvement"] {
+    assert!(
+        threshold.contains("microgrid,maps,0.85,200,3,3"),
+        "{threshold}"
+    );
+    assert!(
+        threshold.contains("microgrid,scratch,0.85,400,3,3"),
+        "{threshold}"
+    );
+    for f in [
+        "curves-microgrid",
+        "intervals-microgrid",
+        "profile",
+        "improvement",
+    ] {
         for ext in ["png", "svg"] {
-            assert!(out_dir.join(format!("figures/{f}.{ext}")).is_file(), "{f}.{ext}");
+            assert!(
+                out_dir.join(format!("figures/{f}.{ext}")).is_file(),
+                "{f}.{ext}"
+            );
         }
     }
     // Against another baseline.
-    let out = maps(&["report", root.to_str().unwrap(), "--out", out_dir.to_str().unwrap(), "--baseline", "maps", "--no-figures"]);
+    let out = maps(&[
+        "report",
+        root.to_str().unwrap(),
+        "--out",
+        out_dir.to_str().unwrap(),
+        "--baseline",
+        "maps",
+        "--no-figures",
+    ]);
     assert!(out.status.success());
     let md = std::fs::read_to_string(out_dir.join("report.md")).unwrap();
-    assert!(md.contains("| scratch | 3 | 400 | 0.000 [0.000, 0.000] | -0.410 [-0.435, -0.385] |"), "{md}");
-    assert!(md.contains("| maps | 3 | 400 | 0.410 [0.385, 0.435] | baseline |"), "{md}");
+    assert!(
+        md.contains("| scratch | 3 | 400 | 0.000 [0.000, 0.000] | -0.410 [-0.435, -0.385] |"),
+        "{md}"
+    );
+    assert!(
+        md.contains("| maps | 3 | 400 | 0.410 [0.385, 0.435] | baseline |"),
+        "{md}"
+    );
     let _ = std::fs::remove_dir_all(&root);
 }
 
@@ -84,14 +132,20 @@ fn usage_errors_exit_2_with_a_hint() {
     let out = maps(&["report", root.to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains(&format!("no run directories under {}", root.display())), "{err}");
+    assert!(
+        err.contains(&format!("no run directories under {}", root.display())),
+        "{err}"
+    );
     assert!(err.contains("config.toml and metrics.jsonl"), "{err}");
 
     run(&root.join("r"), 0, "", &[0.1, 0.2]);
     let out = maps(&["report", root.to_str().unwrap(), "--baseline", "naive"]);
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("no runs of method `naive`") && err.contains("methods found: scratch"), "{err}");
+    assert!(
+        err.contains("no runs of method `naive`") && err.contains("methods found: scratch"),
+        "{err}"
+    );
 
     let out = maps(&["report", root.to_str().unwrap(), "--threshold", "high"]);
     assert_eq!(out.status.code(), Some(2));

@@ -17,7 +17,9 @@ impl ScoreMatrix {
     pub fn from_rows(rows: &[Vec<f64>]) -> Self {
         let m = rows.first().map_or(0, Vec::len);
         ScoreMatrix {
-            tasks: (0..m).map(|t| rows.iter().map(|r| r[t]).collect()).collect(),
+            tasks: (0..m)
+                .map(|t| rows.iter().map(|r| r[t]).collect())
+                .collect(),
         }
     }
 
@@ -149,7 +151,10 @@ mod tests {
         let s = m(&[&[0.0, 1.0, 2.0], &[1.0, 1.0, 0.5]]);
         assert_eq!(mean(&s), (0.5 + 1.0 + 1.25) / 3.0);
         assert_eq!(median(&s), 1.0);
-        assert_eq!(optimality_gap(&s, 1.0), 1.0 - (0.0 + 1.0 + 1.0 + 1.0 + 1.0 + 0.5) / 6.0);
+        assert_eq!(
+            optimality_gap(&s, 1.0),
+            1.0 - (0.0 + 1.0 + 1.0 + 1.0 + 1.0 + 0.5) / 6.0
+        );
     }
 
     #[test]
@@ -164,6 +169,9 @@ mod tests {
     #[test]
     fn profile_is_strictly_above() {
         let s = m(&[&[0.0, 0.5], &[1.0, 1.0]]);
-        assert_eq!(score_distribution(&s, &[0.0, 0.5, 1.0]), vec![0.75, 0.5, 0.0]);
+        assert_eq!(
+            score_distribution(&s, &[0.0, 0.5, 1.0]),
+            vec![0.75, 0.5, 0.0]
+        );
     }
 }

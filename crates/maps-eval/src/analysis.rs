@@ -132,10 +132,7 @@ impl Cell {
     /// complete and alike).
     pub fn final_steps(&self) -> (u64, u64) {
         let steps = self.runs.iter().map(|r| r.final_step);
-        (
-            steps.clone().min().unwrap_or(0),
-            steps.max().unwrap_or(0),
-        )
+        (steps.clone().min().unwrap_or(0), steps.max().unwrap_or(0))
     }
 }
 
@@ -382,9 +379,7 @@ impl Analysis {
                     .iter()
                     .copied()
                     .filter(|t| {
-                        let has = |meth: &str| {
-                            matrix(meth, kind, &[*t]).tasks.len() == 1
-                        };
+                        let has = |meth: &str| matrix(meth, kind, &[*t]).tasks.len() == 1;
                         has(method) && has(&opts.baseline)
                     })
                     .collect();

@@ -80,7 +80,11 @@ pub fn percentile(sorted: &[f64], q: f64) -> f64 {
 
 /// Percentile intervals from the statistic's values on each resample: `replicates[r][k]` is
 /// output k on resample r; `point[k]` the statistic on the original data.
-pub fn percentile_intervals(point: &[f64], replicates: &[Vec<f64>], confidence: f64) -> Vec<Interval> {
+pub fn percentile_intervals(
+    point: &[f64],
+    replicates: &[Vec<f64>],
+    confidence: f64,
+) -> Vec<Interval> {
     let alpha = (1.0 - confidence) / 2.0;
     (0..point.len())
         .map(|k| {

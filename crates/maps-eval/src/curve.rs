@@ -83,7 +83,10 @@ pub struct Band {
 
 /// Aligns curves as the module docs say, with a `level` (0.95) Student-t band.
 pub fn align(curves: &[Curve], level: f64) -> Band {
-    let mut steps: Vec<u64> = curves.iter().flat_map(|c| c.steps.iter().copied()).collect();
+    let mut steps: Vec<u64> = curves
+        .iter()
+        .flat_map(|c| c.steps.iter().copied())
+        .collect();
     steps.sort_unstable();
     steps.dedup();
     let mut band = Band::default();

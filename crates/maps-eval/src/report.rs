@@ -76,7 +76,13 @@ fn text_file(name: &str, text: String) -> ReportFile {
 pub fn slug(task: &str) -> String {
     let s: String = task
         .chars()
-        .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '.' { c } else { '-' })
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '.' {
+                c
+            } else {
+                '-'
+            }
+        })
         .collect();
     s.split('-')
         .filter(|p| !p.is_empty())
@@ -153,7 +159,11 @@ fn threshold_text(c: &Cell) -> String {
 fn markdown(a: &Analysis, ctx: &Context, figures: bool) -> String {
     let o = &a.options;
     let mut s = String::new();
-    let roots: Vec<String> = ctx.roots.iter().map(|r| format!("`{}`", r.display())).collect();
+    let roots: Vec<String> = ctx
+        .roots
+        .iter()
+        .map(|r| format!("`{}`", r.display()))
+        .collect();
     let _ = writeln!(s, "# maps report\n");
     let _ = writeln!(
         s,
@@ -294,7 +304,10 @@ fn markdown(a: &Analysis, ctx: &Context, figures: bool) -> String {
         }
         let _ = writeln!(s);
         if figures {
-            let _ = writeln!(s, "![probability of improvement](figures/improvement.png)\n");
+            let _ = writeln!(
+                s,
+                "![probability of improvement](figures/improvement.png)\n"
+            );
         }
     }
     if figures && !a.profiles.is_empty() {
@@ -311,10 +324,16 @@ fn markdown(a: &Analysis, ctx: &Context, figures: bool) -> String {
             s,
             "Final score: return of the last evaluation, mean ± standard deviation over seeds (the published rows as printed in thesis Table 5.1).\n"
         );
-        let _ = writeln!(s, "| method | score | seeds | at step | 95% interval (t) | source |");
+        let _ = writeln!(
+            s,
+            "| method | score | seeds | at step | 95% interval (t) | source |"
+        );
         let _ = writeln!(s, "|---|---|---|---|---|---|");
         for (name, mean, pm) in PUBLISHED_SPACE_INVADERS_5M {
-            let _ = writeln!(s, "| {name} | {mean:.0} ± {pm:.0} | — | 5000000 | — | published |");
+            let _ = writeln!(
+                s,
+                "| {name} | {mean:.0} ± {pm:.0} | — | 5000000 | — | published |"
+            );
         }
         for (method, sum, (lo, hi)) in &table.rows {
             let at = if lo == hi {
@@ -326,7 +345,11 @@ fn markdown(a: &Analysis, ctx: &Context, figures: bool) -> String {
                 s,
                 "| {method} | {:.0} ± {} | {} | {at} | [{}, {}] | this report |",
                 sum.mean,
-                if sum.std.is_finite() { format!("{:.0}", sum.std) } else { "—".into() },
+                if sum.std.is_finite() {
+                    format!("{:.0}", sum.std)
+                } else {
+                    "—".into()
+                },
                 sum.n(),
                 num(sum.t.lo),
                 num(sum.t.hi)
@@ -334,7 +357,11 @@ fn markdown(a: &Analysis, ctx: &Context, figures: bool) -> String {
         }
         let _ = writeln!(s);
         if figures {
-            let _ = writeln!(s, "![final score](figures/final-{}.png)\n", slug(&table.task));
+            let _ = writeln!(
+                s,
+                "![final score](figures/final-{}.png)\n",
+                slug(&table.task)
+            );
         }
     }
     if !ctx.notes.is_empty() {
@@ -544,8 +571,12 @@ pub fn all_figures(a: &Analysis) -> Vec<(String, Figure)> {
             .enumerate()
             .map(|(k, name)| IntervalPanel {
                 title: name.to_string(),
-                xlabel: if k == 3 { "gap to 1 (lower is better)" } else { "normalised score" }
-                    .into(),
+                xlabel: if k == 3 {
+                    "gap to 1 (lower is better)"
+                } else {
+                    "normalised score"
+                }
+                .into(),
                 rows: rows
                     .iter()
                     .map(|g| interval_row(&g.method, color_of(a, &g.method), &g.values[k], vec![]))
@@ -597,8 +628,9 @@ pub fn all_figures(a: &Analysis) -> Vec<(String, Figure)> {
             "improvement".into(),
             IntervalChart {
                 title: format!("Probability of improvement over {}", a.baseline),
-                subtitle: "Mann–Whitney form averaged over tasks; 95% stratified-bootstrap intervals"
-                    .into(),
+                subtitle:
+                    "Mann–Whitney form averaged over tasks; 95% stratified-bootstrap intervals"
+                        .into(),
                 panels,
             }
             .figure(),
@@ -646,7 +678,12 @@ pub fn all_figures(a: &Analysis) -> Vec<(String, Figure)> {
             })
             .collect();
         for (method, sum, _) in &t.rows {
-            rows.push(interval_row(method, color_of(a, method), &sum.t, sum.values.clone()));
+            rows.push(interval_row(
+                method,
+                color_of(a, method),
+                &sum.t,
+                sum.values.clone(),
+            ));
         }
         out.push((
             format!("final-{}", slug(&t.task)),
@@ -706,8 +743,18 @@ pub fn curves_figure(a: &Analysis, task: &str) -> Figure {
                 color: color_of(a, &c.method),
                 x: c.band.steps.iter().map(|&s| s as f64).collect(),
                 y: c.band.mean.clone(),
-                lo: c.band.lo.iter().map(|&v| if grid && v.is_finite() { v.max(0.0) } else { v }).collect(),
-                hi: c.band.hi.iter().map(|&v| if grid && v.is_finite() { v.min(1.0) } else { v }).collect(),
+                lo: c
+                    .band
+                    .lo
+                    .iter()
+                    .map(|&v| if grid && v.is_finite() { v.max(0.0) } else { v })
+                    .collect(),
+                hi: c
+                    .band
+                    .hi
+                    .iter()
+                    .map(|&v| if grid && v.is_finite() { v.min(1.0) } else { v })
+                    .collect(),
             })
             .collect(),
         hline: a
@@ -727,31 +774,40 @@ pub fn curves_figure(a: &Analysis, task: &str) -> Figure {
 /// seeds (grey ticks).
 pub fn intervals_figure(a: &Analysis, task: &str) -> Figure {
     let cells: Vec<&Cell> = a.methods.iter().filter_map(|m| a.cell(task, m)).collect();
-    let panel = |title: &str, xlabel: &str, get: &dyn Fn(&Cell) -> Option<&Summary>| IntervalPanel {
-        title: title.to_string(),
-        xlabel: xlabel.to_string(),
-        rows: cells
-            .iter()
-            .map(|c| match get(c) {
-                Some(s) => interval_row(&c.method, color_of(a, &c.method), &s.t, s.values.clone()),
-                None => interval_row(
-                    &c.method,
-                    color_of(a, &c.method),
-                    &Interval::point_only(f64::NAN),
-                    vec![],
-                ),
-            })
-            .collect(),
-        reference: None,
-        x_range: None,
-    };
+    let panel =
+        |title: &str, xlabel: &str, get: &dyn Fn(&Cell) -> Option<&Summary>| IntervalPanel {
+            title: title.to_string(),
+            xlabel: xlabel.to_string(),
+            rows: cells
+                .iter()
+                .map(|c| match get(c) {
+                    Some(s) => {
+                        interval_row(&c.method, color_of(a, &c.method), &s.t, s.values.clone())
+                    }
+                    None => interval_row(
+                        &c.method,
+                        color_of(a, &c.method),
+                        &Interval::point_only(f64::NAN),
+                        vec![],
+                    ),
+                })
+                .collect(),
+            reference: None,
+            x_range: None,
+        };
     let mut panels = Vec::new();
     if cells.iter().any(|c| c.start.is_some()) {
-        panels.push(panel("return at step 0", "evaluation return", &|c| c.start.as_ref()));
+        panels.push(panel("return at step 0", "evaluation return", &|c| {
+            c.start.as_ref()
+        }));
     }
-    panels.push(panel("asymptotic performance", "evaluation return", &|c| Some(&c.asymptote)));
+    panels.push(panel("asymptotic performance", "evaluation return", &|c| {
+        Some(&c.asymptote)
+    }));
     if cells.iter().any(|c| c.auc.is_some()) {
-        let mut p = panel("area under the curve", "normalised AUC", &|c| c.auc.as_ref());
+        let mut p = panel("area under the curve", "normalised AUC", &|c| {
+            c.auc.as_ref()
+        });
         if scores::is_grid(task) {
             p.x_range = Some((0.0, 1.0));
         }

@@ -71,7 +71,13 @@ mod tests {
             // 10_000 expected, sd ~ 89.
             assert!((9_500..10_500).contains(&c), "{counts:?}");
         }
-        assert_ne!(Rng::derive(7, "x").next_u64(), Rng::derive(7, "y").next_u64());
-        assert_ne!(Rng::derive(7, "x").next_u64(), Rng::derive(8, "x").next_u64());
+        assert_ne!(
+            Rng::derive(7, "x").next_u64(),
+            Rng::derive(7, "y").next_u64()
+        );
+        assert_ne!(
+            Rng::derive(7, "x").next_u64(),
+            Rng::derive(8, "x").next_u64()
+        );
     }
 }

@@ -423,7 +423,13 @@ mod tests {
         let (rows, w) = metrics(text);
         let got: Vec<(u64, Option<f64>, Option<f64>)> = rows
             .iter()
-            .map(|r| (r.step, r.values.get("train/a").copied(), r.values.get("eval/return_mean").copied()))
+            .map(|r| {
+                (
+                    r.step,
+                    r.values.get("train/a").copied(),
+                    r.values.get("eval/return_mean").copied(),
+                )
+            })
             .collect();
         assert_eq!(
             got,
@@ -467,7 +473,9 @@ mod tests {
         assert_eq!(rows[1].mode, EpisodeMode::Eval);
         assert!(w.is_empty());
         // A header cut short: no rows yet, not an error.
-        assert!(parse_episodes("step,mo", Path::new("e.csv"), &mut |_| {}).unwrap().is_empty());
+        assert!(parse_episodes("step,mo", Path::new("e.csv"), &mut |_| {})
+            .unwrap()
+            .is_empty());
         assert!(matches!(
             parse_episodes("a,b\n", Path::new("e.csv"), &mut |_| {}),
             Err(EvalError::BadEpisodesHeader { .. })

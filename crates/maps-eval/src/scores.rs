@@ -173,8 +173,14 @@ mod tests {
         assert!(is_grid("microgrid+hflip"));
         assert!(is_grid("MiniGrid-DoorKey-8x8-v0"));
         assert!(!is_grid("gym:ALE/SpaceInvaders-v5"));
-        assert_eq!(atari_game("gym:ALE/SpaceInvaders-v5+invert").as_deref(), Some("SpaceInvaders"));
-        assert_eq!(atari_game("gym:DemonAttackNoFrameskip-v4").as_deref(), Some("DemonAttack"));
+        assert_eq!(
+            atari_game("gym:ALE/SpaceInvaders-v5+invert").as_deref(),
+            Some("SpaceInvaders")
+        );
+        assert_eq!(
+            atari_game("gym:DemonAttackNoFrameskip-v4").as_deref(),
+            Some("DemonAttack")
+        );
         let n = normalizer("gym:ALE/SpaceInvaders-v5");
         assert_eq!((n.low, n.high), (148.0, 1668.7));
         assert!((n.score(1668.7) - 1.0).abs() < 1e-12);

@@ -118,6 +118,11 @@ mod tests {
         assert_eq!(time_to_threshold(&band, 0.97, 2), None);
         // No step-0 evaluation: no start.
         let late = curve(&[(5, 0.1), (10, 0.2)]);
-        assert_eq!(run_metrics(0, &late, &normalizer("microgrid")).unwrap().start, None);
+        assert_eq!(
+            run_metrics(0, &late, &normalizer("microgrid"))
+                .unwrap()
+                .start,
+            None
+        );
     }
 }

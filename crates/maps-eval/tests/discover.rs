@@ -14,8 +14,22 @@ fn temp_dir(name: &str) -> PathBuf {
     dir
 }
 
-fn run<'a>(task: &'a str, seed: u64, label: Option<&'a str>, kind: Option<&'a str>, components: Option<&'a [&'a str]>, n: u64) -> FakeRun<'a> {
-    FakeRun { task, seed, label, kind, components, evals: (0..n).map(|i| (i * 10, i as f64 / 10.0)).collect() }
+fn run<'a>(
+    task: &'a str,
+    seed: u64,
+    label: Option<&'a str>,
+    kind: Option<&'a str>,
+    components: Option<&'a [&'a str]>,
+    n: u64,
+) -> FakeRun<'a> {
+    FakeRun {
+        task,
+        seed,
+        label,
+        kind,
+        components,
+        evals: (0..n).map(|i| (i * 10, i as f64 / 10.0)).collect(),
+    }
 }
 
 #[test]
@@ -24,7 +38,15 @@ fn finds_labels_and_groups_runs() {
     run("microgrid", 0, None, Some("train"), None, 3).write(&root.join("a/deep/er/s0"));
     run("microgrid", 1, None, None, None, 3).write(&root.join("a/s1"));
     run("microgrid", 0, None, Some("finetune"), Some(&["S", "P"]), 3).write(&root.join("b/s0"));
-    run("microgrid", 0, Some("maps-P"), Some("finetune"), Some(&["S", "P", "R"]), 3).write(&root.join("c/s0"));
+    run(
+        "microgrid",
+        0,
+        Some("maps-P"),
+        Some("finetune"),
+        Some(&["S", "P", "R"]),
+        3,
+    )
+    .write(&root.join("c/s0"));
     run("microgrid", 0, None, Some("pretrain"), None, 2).write(&root.join("d/s0"));
     // The same (task, method, seed) twice: the run that got further is kept.
     run("microgrid", 1, None, Some("train"), None, 5).write(&root.join("e/s1-longer"));
@@ -36,14 +58,31 @@ fn finds_labels_and_groups_runs() {
     let bad = run("microgrid", 3, None, None, None, 2).write(&root.join("g/s3"));
     std::fs::write(bad.join("config.toml"), "seed = 3\n").unwrap();
 
-    let found = discover(&[root.clone()]).unwrap();
+    let found = discover(std::slice::from_ref(&root)).unwrap();
     assert_eq!(found.runs.len(), 6);
     assert_eq!(found.skipped.len(), 1);
-    assert!(found.skipped[0].1.contains("[env] task"), "{:?}", found.skipped);
+    assert!(
+        found.skipped[0].1.contains("[env] task"),
+        "{:?}",
+        found.skipped
+    );
     let methods: Vec<String> = found.runs.iter().map(|r| r.method()).collect();
-    assert_eq!(methods, ["scratch", "scratch", "transfer:S+P", "maps-P", "pretrain", "scratch"]);
+    assert_eq!(
+        methods,
+        [
+            "scratch",
+            "scratch",
+            "transfer:S+P",
+            "maps-P",
+            "pretrain",
+            "scratch"
+        ]
+    );
     let groups = Groups::new(found.runs);
-    assert_eq!(groups.methods, ["scratch", "maps-P", "pretrain", "transfer:S+P"]);
+    assert_eq!(
+        groups.methods,
+        ["scratch", "maps-P", "pretrain", "transfer:S+P"]
+    );
     let scratch = groups.get("microgrid", "scratch").unwrap();
     assert_eq!(scratch.iter().map(|r| r.seed).collect::<Vec<_>>(), [0, 1]);
     assert!(scratch[1].dir.ends_with("e/s1-longer"));
@@ -60,11 +99,14 @@ fn runs_still_being_written_and_without_optional_files() {
     let mut metrics = std::fs::read_to_string(dir.join("metrics.jsonl")).unwrap();
     metrics.push_str("{\"step\":40,\"time\":1.0,\"eval/return_me");
     std::fs::write(dir.join("metrics.jsonl"), metrics).unwrap();
-    let found = discover(&[root.clone()]).unwrap();
+    let found = discover(std::slice::from_ref(&root)).unwrap();
     let r = &found.runs[0];
     assert_eq!(r.kind, None);
     assert!(r.episodes.is_empty());
-    assert_eq!(r.evals().iter().map(|e| e.step).collect::<Vec<_>>(), [0, 10, 20, 30]);
+    assert_eq!(
+        r.evals().iter().map(|e| e.step).collect::<Vec<_>>(),
+        [0, 10, 20, 30]
+    );
     assert!(r.warnings.is_empty(), "{:?}", r.warnings);
     let _ = std::fs::remove_dir_all(&root);
 }
@@ -72,10 +114,16 @@ fn runs_still_being_written_and_without_optional_files() {
 #[test]
 fn errors_name_the_folder() {
     let root = temp_dir("none");
-    let e = discover(&[root.clone()]).unwrap_err();
+    let e = discover(std::slice::from_ref(&root)).unwrap_err();
     assert!(matches!(e, EvalError::NoRuns { .. }));
     let text = e.to_string();
-    assert!(text.contains(&root.display().to_string()) && text.contains("\nhint: "), "{text}");
-    assert!(matches!(discover(&[root.join("missing")]), Err(EvalError::NoSuchFolder { .. })));
+    assert!(
+        text.contains(&root.display().to_string()) && text.contains("\nhint: "),
+        "{text}"
+    );
+    assert!(matches!(
+        discover(&[root.join("missing")]),
+        Err(EvalError::NoSuchFolder { .. })
+    ));
     let _ = std::fs::remove_dir_all(&root);
 }

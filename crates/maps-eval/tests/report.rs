@@ -22,7 +22,11 @@ fn build(root: &Path, figures: bool) -> Vec<report::ReportFile> {
     let context = Context {
         roots: vec![PathBuf::from("runs")],
         runs: found.runs.len(),
-        notes: found.skipped.iter().map(|(p, e)| format!("{}: {e}", p.display())).collect(),
+        notes: found
+            .skipped
+            .iter()
+            .map(|(p, e)| format!("{}: {e}", p.display()))
+            .collect(),
     };
     let groups = Groups::new(found.runs);
     let analysis = Analysis::new(&groups, AnalysisOptions::default()).unwrap();
@@ -63,7 +67,10 @@ fn report_snapshot() {
             );
         }
     }
-    assert!(names.contains(&"table-5.1-gym-ALE-SpaceInvaders-v5.csv".to_string()), "{names:?}");
+    assert!(
+        names.contains(&"table-5.1-gym-ALE-SpaceInvaders-v5.csv".to_string()),
+        "{names:?}"
+    );
     let _ = std::fs::remove_dir_all(&root);
 }
 
@@ -79,17 +86,32 @@ fn figures_are_valid_png_and_svg() {
     let pngs: Vec<_> = files.iter().filter(|f| f.name.ends_with(".png")).collect();
     let svgs: Vec<_> = files.iter().filter(|f| f.name.ends_with(".svg")).collect();
     // Per task (3): curves and intervals; aggregates ×2, improvement, profile, Table 5.1.
-    assert_eq!(pngs.len(), 3 * 2 + 2 + 1 + 1 + 1, "{:?}", pngs.iter().map(|f| &f.name).collect::<Vec<_>>());
+    assert_eq!(
+        pngs.len(),
+        3 * 2 + 2 + 1 + 1 + 1,
+        "{:?}",
+        pngs.iter().map(|f| &f.name).collect::<Vec<_>>()
+    );
     assert_eq!(svgs.len(), pngs.len());
     for f in pngs {
         let decoder = png::Decoder::new(std::io::Cursor::new(&f.bytes));
         let reader = decoder.read_info().unwrap();
         let info = reader.info();
-        assert!(info.width > 600 && info.height > 300, "{}: {}×{}", f.name, info.width, info.height);
+        assert!(
+            info.width > 600 && info.height > 300,
+            "{}: {}×{}",
+            f.name,
+            info.width,
+            info.height
+        );
     }
     for f in svgs {
         let s = std::str::from_utf8(&f.bytes).unwrap();
-        assert!(s.starts_with("<svg") && s.trim_end().ends_with("</svg>"), "{}", f.name);
+        assert!(
+            s.starts_with("<svg") && s.trim_end().ends_with("</svg>"),
+            "{}",
+            f.name
+        );
     }
     let _ = std::fs::remove_dir_all(&root);
 }

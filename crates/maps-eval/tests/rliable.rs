@@ -90,7 +90,9 @@ fn close(a: f64, b: f64, tol: f64) -> bool {
 /// rliable's `(runs, tasks)` index draw as our per-task resample.
 fn resample(draw: &[Vec<usize>]) -> Resample {
     let tasks = draw.first().map_or(0, Vec::len);
-    (0..tasks).map(|m| draw.iter().map(|row| row[m]).collect()).collect()
+    (0..tasks)
+        .map(|m| draw.iter().map(|row| row[m]).collect())
+        .collect()
 }
 
 /// Checks one 95% interval of ours against rliable's percentiles at `levels`
@@ -103,7 +105,13 @@ fn within_band(what: &str, lo: f64, hi: f64, q: &[f64], failures: &mut Vec<Strin
         MAX_DEVIATION.with(|m| {
             let mut m = m.borrow_mut();
             if d > m.0 {
-                *m = (d, format!("{what}: ours [{lo:.4}, {hi:.4}], rliable [{:.4}, {:.4}]", q[1], q[4]));
+                *m = (
+                    d,
+                    format!(
+                        "{what}: ours [{lo:.4}, {hi:.4}], rliable [{:.4}, {:.4}]",
+                        q[1], q[4]
+                    ),
+                );
             }
         });
     }
@@ -124,7 +132,10 @@ thread_local! {
 fn equals_rliable() {
     let (f, path) = fixture();
     assert_eq!(f.levels, vec![0.5, 2.5, 4.5, 95.5, 97.5, 99.5]);
-    assert!(f.reps >= 1000 && f.poi_reps >= 1000, "{path}: too few resamples for the band");
+    assert!(
+        f.reps >= 1000 && f.poi_reps >= 1000,
+        "{path}: too few resamples for the band"
+    );
     let ours = BootstrapConfig {
         reps: 20_000,
         confidence: 0.95,
@@ -138,7 +149,11 @@ fn equals_rliable() {
             let what = format!("{case_name}/{name}");
             let s = ScoreMatrix::from_rows(&m.scores);
             // Point estimates.
-            for (k, (got, want)) in aggregate::aggregates(&s).iter().zip(&m.aggregates).enumerate() {
+            for (k, (got, want)) in aggregate::aggregates(&s)
+                .iter()
+                .zip(&m.aggregates)
+                .enumerate()
+            {
                 assert!(
                     close(*got, *want, 1e-9),
                     "{what} {}: {got} vs rliable {want}",
@@ -159,14 +174,22 @@ fn equals_rliable() {
             let ivs = bootstrap::percentile_intervals(&aggregate::aggregates(&s), &reps, 0.95);
             for (iv, want) in ivs.iter().zip(&m.replay.aggregates) {
                 assert!(
-                    close(iv.point, want[0], 1e-9) && close(iv.lo, want[1], 1e-9) && close(iv.hi, want[2], 1e-9),
+                    close(iv.point, want[0], 1e-9)
+                        && close(iv.lo, want[1], 1e-9)
+                        && close(iv.hi, want[2], 1e-9),
                     "{what} replay: {iv:?} vs rliable {want:?}"
                 );
             }
             // Own resamples.
             let ivs = bootstrap::stratified(&s, aggregate::aggregates, &ours, &what);
             for (k, (iv, q)) in ivs.iter().zip(&m.aggregates_bootstrap).enumerate() {
-                within_band(&format!("{what} {}", aggregate::AGGREGATE_NAMES[k]), iv.lo, iv.hi, q, &mut failures);
+                within_band(
+                    &format!("{what} {}", aggregate::AGGREGATE_NAMES[k]),
+                    iv.lo,
+                    iv.hi,
+                    q,
+                    &mut failures,
+                );
                 checked += 1;
             }
             let taus = f.taus.clone();
@@ -177,7 +200,13 @@ fn equals_rliable() {
                 &format!("{what}/profile"),
             );
             for (k, (iv, q)) in ivs.iter().zip(&m.profile_bootstrap).enumerate() {
-                within_band(&format!("{what} profile τ={}", f.taus[k]), iv.lo, iv.hi, q, &mut failures);
+                within_band(
+                    &format!("{what} profile τ={}", f.taus[k]),
+                    iv.lo,
+                    iv.hi,
+                    q,
+                    &mut failures,
+                );
                 checked += 1;
             }
             matrices.insert(name.clone(), s);
@@ -186,7 +215,11 @@ fn equals_rliable() {
             let what = format!("{case_name} P({} > {})", imp.x, imp.y);
             let (x, y) = (&matrices[&imp.x], &matrices[&imp.y]);
             let point = aggregate::probability_of_improvement(x, y);
-            assert!(close(point, imp.value, 1e-9), "{what}: {point} vs rliable {}", imp.value);
+            assert!(
+                close(point, imp.value, 1e-9),
+                "{what}: {point} vs rliable {}",
+                imp.value
+            );
             // Replay: rliable draws x's indices, then y's, for every resample.
             let reps: Vec<Vec<f64>> = imp
                 .replay

@@ -141,14 +141,28 @@ fn draw_axes(
             let y = p.py(t);
             f.line((r.x, y), (r.x + r.w, y), GRID, 0.8);
             f.line((r.x - 4.0, y), (r.x, y), INK, 0.9);
-            f.text(r.x - 7.0, y + cap_height(TICK) / 2.0, &p.y.label(t), TICK, INK, Anchor::End);
+            f.text(
+                r.x - 7.0,
+                y + cap_height(TICK) / 2.0,
+                &p.y.label(t),
+                TICK,
+                INK,
+                Anchor::End,
+            );
         }
     }
     for &t in &p.x.ticks {
         let x = p.px(t);
         f.line((x, r.y), (x, r.y + r.h), GRID, 0.8);
         f.line((x, r.y + r.h), (x, r.y + r.h + 4.0), INK, 0.9);
-        f.text(x, r.y + r.h + 7.0 + cap_height(TICK), &xfmt(t), TICK, INK, Anchor::Middle);
+        f.text(
+            x,
+            r.y + r.h + 7.0 + cap_height(TICK),
+            &xfmt(t),
+            TICK,
+            INK,
+            Anchor::Middle,
+        );
     }
     f.line((r.x, r.y + r.h), (r.x + r.w, r.y + r.h), INK, 1.0);
     f.line((r.x, r.y), (r.x, r.y + r.h), INK, 1.0);
@@ -161,21 +175,41 @@ fn draw_axes(
         Anchor::Middle,
     );
     if !ylabel.is_empty() {
-        let widest = p
-            .y
-            .ticks
-            .iter()
-            .map(|t| text_width(&p.y.label(*t), TICK))
-            .fold(0.0, f64::max);
-        f.vtext(r.x - 14.0 - widest, r.y + r.h / 2.0, ylabel, LABEL, INK, Anchor::Middle);
+        let widest =
+            p.y.ticks
+                .iter()
+                .map(|t| text_width(&p.y.label(*t), TICK))
+                .fold(0.0, f64::max);
+        f.vtext(
+            r.x - 14.0 - widest,
+            r.y + r.h / 2.0,
+            ylabel,
+            LABEL,
+            INK,
+            Anchor::Middle,
+        );
     }
 }
 
 /// Title and an optional smaller line under it, centred over `x0..x1`.
 fn draw_title(f: &mut Figure, x0: f64, x1: f64, title: &str, subtitle: &str) {
-    f.text((x0 + x1) / 2.0, 8.0 + TITLE, title, TITLE, INK, Anchor::Middle);
+    f.text(
+        (x0 + x1) / 2.0,
+        8.0 + TITLE,
+        title,
+        TITLE,
+        INK,
+        Anchor::Middle,
+    );
     if !subtitle.is_empty() {
-        f.text((x0 + x1) / 2.0, 12.0 + TITLE + TICK, subtitle, TICK, SOFT, Anchor::Middle);
+        f.text(
+            (x0 + x1) / 2.0,
+            12.0 + TITLE + TICK,
+            subtitle,
+            TICK,
+            SOFT,
+            Anchor::Middle,
+        );
     }
 }
 
@@ -184,7 +218,14 @@ fn draw_legend(f: &mut Figure, x: f64, y: f64, entries: &[(String, Rgb)]) {
     for (i, (label, color)) in entries.iter().enumerate() {
         let cy = y + 9.0 + i as f64 * 19.0;
         f.stroke(vec![(x, cy), (x + 22.0, cy)], *color, 3.0, None, None);
-        f.text(x + 29.0, cy + cap_height(TICK) / 2.0, label, TICK, INK, Anchor::Start);
+        f.text(
+            x + 29.0,
+            cy + cap_height(TICK) / 2.0,
+            label,
+            TICK,
+            INK,
+            Anchor::Start,
+        );
     }
 }
 
@@ -228,20 +269,33 @@ pub struct LineChart {
 impl LineChart {
     /// Draws the chart.
     pub fn figure(&self) -> Figure {
-        let entries: Vec<(String, Rgb)> =
-            self.series.iter().map(|s| (s.label.clone(), s.color)).collect();
+        let entries: Vec<(String, Rgb)> = self
+            .series
+            .iter()
+            .map(|s| (s.label.clone(), s.color))
+            .collect();
         let lw = legend_width(&entries);
         let (pw, ph) = (470.0, 290.0);
         let (left, top) = (72.0, if self.subtitle.is_empty() { 36.0 } else { 50.0 });
         let width = left + pw + 24.0 + lw;
         let height: f64 = top + ph + 52.0;
         let mut f = Figure::new(width, height.max(top + 30.0 + 19.0 * entries.len() as f64));
-        let finite = |v: &[f64]| v.iter().copied().filter(|x| x.is_finite()).collect::<Vec<_>>();
+        let finite = |v: &[f64]| {
+            v.iter()
+                .copied()
+                .filter(|x| x.is_finite())
+                .collect::<Vec<_>>()
+        };
         let xs: Vec<f64> = self.series.iter().flat_map(|s| finite(&s.x)).collect();
         let ys: Vec<f64> = self
             .series
             .iter()
-            .flat_map(|s| finite(&s.y).into_iter().chain(finite(&s.lo)).chain(finite(&s.hi)))
+            .flat_map(|s| {
+                finite(&s.y)
+                    .into_iter()
+                    .chain(finite(&s.lo))
+                    .chain(finite(&s.hi))
+            })
             .chain(self.hline.iter().map(|h| h.0))
             .collect();
         let min = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
@@ -291,8 +345,21 @@ impl LineChart {
         }
         if let Some((v, label)) = &self.hline {
             let yv = p.py(*v);
-            f.stroke(vec![(p.r.x, yv), (p.r.x + p.r.w, yv)], SOFT, 1.0, Some((5.0, 3.0)), None);
-            f.text(p.r.x + p.r.w - 4.0, yv - 4.0, label, TICK, SOFT, Anchor::End);
+            f.stroke(
+                vec![(p.r.x, yv), (p.r.x + p.r.w, yv)],
+                SOFT,
+                1.0,
+                Some((5.0, 3.0)),
+                None,
+            );
+            f.text(
+                p.r.x + p.r.w - 4.0,
+                yv - 4.0,
+                label,
+                TICK,
+                SOFT,
+                Anchor::End,
+            );
         }
         for s in &self.series {
             let pts: Vec<(f64, f64)> = (0..s.x.len())
@@ -402,7 +469,9 @@ impl IntervalChart {
                 .collect();
             let (a, b) = values
                 .iter()
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+                    (a.min(v), b.max(v))
+                });
             let x = match panel.x_range {
                 Some((a, b)) => Axis::fixed(a, b, 4),
                 None if values.is_empty() => Axis::nice(0.0, 1.0, 4),
@@ -422,10 +491,23 @@ impl IntervalChart {
                 y: Axis::fixed(0.0, n_rows as f64, 1),
             };
             draw_axes(&mut f, &p, &panel.xlabel, "", &|v| p.x.label(v), false);
-            f.text(p.r.x + pw / 2.0, top - 8.0, &panel.title, LABEL, INK, Anchor::Middle);
+            f.text(
+                p.r.x + pw / 2.0,
+                top - 8.0,
+                &panel.title,
+                LABEL,
+                INK,
+                Anchor::Middle,
+            );
             if let Some(v) = panel.reference {
                 let xv = p.px(v);
-                f.stroke(vec![(xv, p.r.y), (xv, p.r.y + ph)], SOFT, 1.0, Some((4.0, 3.0)), None);
+                f.stroke(
+                    vec![(xv, p.r.y), (xv, p.r.y + ph)],
+                    SOFT,
+                    1.0,
+                    Some((4.0, 3.0)),
+                    None,
+                );
             }
             for (i, row) in panel.rows.iter().enumerate() {
                 let cy = top + (i as f64 + 0.5) * row_h;
@@ -454,7 +536,12 @@ impl IntervalChart {
                 }
                 for &s in &row.seeds {
                     let xs = p.px(s);
-                    f.line((xs, cy - 0.22 * row_h), (xs, cy + 0.22 * row_h), Rgb(120, 120, 120), 0.9);
+                    f.line(
+                        (xs, cy - 0.22 * row_h),
+                        (xs, cy + 0.22 * row_h),
+                        Rgb(120, 120, 120),
+                        0.9,
+                    );
                 }
                 if row.point.is_finite() {
                     let xp = p.px(row.point);

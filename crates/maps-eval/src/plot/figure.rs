@@ -113,7 +113,12 @@ impl Figure {
     /// A filled rectangle.
     pub fn rect(&mut self, r: Rect, color: Rgb, alpha: f64) {
         self.fill(
-            vec![(r.x, r.y), (r.x + r.w, r.y), (r.x + r.w, r.y + r.h), (r.x, r.y + r.h)],
+            vec![
+                (r.x, r.y),
+                (r.x + r.w, r.y),
+                (r.x + r.w, r.y + r.h),
+                (r.x, r.y + r.h),
+            ],
             color,
             alpha,
             None,
@@ -418,7 +423,13 @@ fn opacity(attr: &str, alpha: f64) -> String {
 fn path_data(points: &[(f64, f64)]) -> String {
     let mut d = String::new();
     for (i, (x, y)) in points.iter().enumerate() {
-        let _ = write!(d, "{}{} {}", if i == 0 { "M" } else { "L" }, fmt(*x), fmt(*y));
+        let _ = write!(
+            d,
+            "{}{} {}",
+            if i == 0 { "M" } else { "L" },
+            fmt(*x),
+            fmt(*y)
+        );
     }
     d
 }
@@ -504,7 +515,10 @@ impl Canvas {
         let size = t.size * scale;
         let width = text::text_width(&t.text, size);
         let (ascent, descent) = text::extent(size);
-        let (bw, bh) = ((width.ceil() as usize) + 4, (ascent + descent).ceil() as usize + 4);
+        let (bw, bh) = (
+            (width.ceil() as usize) + 4,
+            (ascent + descent).ceil() as usize + 4,
+        );
         let shift = match t.anchor {
             Anchor::Start => 0.0,
             Anchor::Middle => width / 2.0,
@@ -692,7 +706,16 @@ mod tests {
         assert_eq!(px[(7 * w + 7) * 3], 255);
         // Half-covered edge pixels are grey.
         let mut g = Figure::new(10.0, 10.0);
-        g.rect(Rect { x: 2.5, y: 0.0, w: 4.0, h: 10.0 }, Rgb::BLACK, 1.0);
+        g.rect(
+            Rect {
+                x: 2.5,
+                y: 0.0,
+                w: 4.0,
+                h: 10.0,
+            },
+            Rgb::BLACK,
+            1.0,
+        );
         let (_, _, px) = g.to_rgb(1.0);
         assert!((120..=135).contains(&px[2 * 3]), "{}", px[2 * 3]);
     }
@@ -700,7 +723,15 @@ mod tests {
     #[test]
     fn clipping_keeps_the_inside() {
         let sq = vec![(-5.0, -5.0), (5.0, -5.0), (5.0, 5.0), (-5.0, 5.0)];
-        let c = clip_polygon(&sq, Rect { x: 0.0, y: 0.0, w: 10.0, h: 10.0 });
+        let c = clip_polygon(
+            &sq,
+            Rect {
+                x: 0.0,
+                y: 0.0,
+                w: 10.0,
+                h: 10.0,
+            },
+        );
         assert!((signed_area(&c).abs() - 25.0).abs() < 1e-9);
     }
 

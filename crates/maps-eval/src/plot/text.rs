@@ -22,7 +22,9 @@ fn font() -> &'static FontRef<'static> {
 /// ab_glyph's scale (the height from descent to ascent) for an em size (SVG's font-size).
 fn px_scale(size: f64) -> ab_glyph::PxScale {
     let f = font();
-    let em = f.units_per_em().expect("the embedded font has units per em");
+    let em = f
+        .units_per_em()
+        .expect("the embedded font has units per em");
     ab_glyph::PxScale::from(size as f32 * f.height_unscaled() / em)
 }
 
@@ -59,7 +61,14 @@ pub fn cap_height(size: f64) -> f64 {
 
 /// Coverage of `text` (values in [0, 1]) in a `width × height` buffer whose baseline origin is
 /// at (ox, oy), `size` being the font size in pixels.
-pub(crate) fn coverage(text: &str, size: f64, ox: f64, oy: f64, width: usize, height: usize) -> Vec<f32> {
+pub(crate) fn coverage(
+    text: &str,
+    size: f64,
+    ox: f64,
+    oy: f64,
+    width: usize,
+    height: usize,
+) -> Vec<f32> {
     let f = font();
     let (glyphs, _) = layout(text, size);
     let mut buf = vec![0f32; width * height];
@@ -88,26 +97,6 @@ pub(crate) fn extent(size: f64) -> (f64, f64) {
     (f64::from(scaled.ascent()), f64::from(-scaled.descent()))
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn widths_grow_with_text_and_size() {
-        let a = text_width("environment steps", 12.0);
-        assert!(a > 80.0 && a < 130.0, "{a}");
-        assert!((text_width("environment steps", 24.0) - 2.0 * a).abs() < 0.1);
-        assert!(text_width("±−≥τŜ", 12.0) > 20.0);
-    }
-
-    #[test]
-    fn coverage_draws_ink() {
-        let buf = coverage("Hi", 20.0, 1.0, 18.0, 40, 24);
-        let ink: f32 = buf.iter().sum();
-        assert!(ink > 20.0, "{ink}");
-    }
-}
-
 /// Draws `text` into an RGB image (`width × height`, row-major) with its baseline starting at
 /// (x, baseline), at font size `size` pixels: the text of figures, for pictures made
 /// elsewhere (the rows of `maps augment gallery`).
@@ -130,5 +119,25 @@ pub fn draw_text_rgb(
                 *p = (f32::from(*p) * (1.0 - a) + f32::from(color[k]) * a).round() as u8;
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn widths_grow_with_text_and_size() {
+        let a = text_width("environment steps", 12.0);
+        assert!(a > 80.0 && a < 130.0, "{a}");
+        assert!((text_width("environment steps", 24.0) - 2.0 * a).abs() < 0.1);
+        assert!(text_width("±−≥τŜ", 12.0) > 20.0);
+    }
+
+    #[test]
+    fn coverage_draws_ink() {
+        let buf = coverage("Hi", 20.0, 1.0, 18.0, 40, 24);
+        let ink: f32 = buf.iter().sum();
+        assert!(ink > 20.0, "{ink}");
     }
 }

@@ -43,7 +43,11 @@ impl FakeRun<'_> {
         )
         .unwrap();
         if let Some(c) = self.components {
-            let list = c.iter().map(|s| format!("\"{s}\"")).collect::<Vec<_>>().join(", ");
+            let list = c
+                .iter()
+                .map(|s| format!("\"{s}\""))
+                .collect::<Vec<_>>()
+                .join(", ");
             fs::write(
                 dir.join("transfer.json"),
                 format!("{{\"source_run\": \"runs/pre\", \"source_step\": 1000, \"components\": [{list}], \"frozen\": [], \"loaded\": [\"world_model.encoder.0.weight\"], \"fresh\": []}}"),
@@ -70,7 +74,9 @@ impl FakeRun<'_> {
                 "{{\"step\":{step},\"time\":{}.75,\"eval/episodes\":2,\"eval/length_mean\":20,\"eval/return_max\":{ret},\"eval/return_mean\":{ret},\"eval/return_min\":{ret},\"eval/return_std\":0,\"perf/eval_seconds\":0.1}}\n",
                 1000 + step
             ));
-            episodes.push_str(&format!("{step},eval,{ret},20,{task_field}\n{step},eval,{ret},20,{task_field}\n"));
+            episodes.push_str(&format!(
+                "{step},eval,{ret},20,{task_field}\n{step},eval,{ret},20,{task_field}\n"
+            ));
         }
         fs::write(dir.join("metrics.jsonl"), metrics).unwrap();
         fs::write(dir.join("episodes.csv"), episodes).unwrap();
@@ -92,7 +98,15 @@ pub fn noise(a: u64, b: u64, c: u64) -> f64 {
 
 /// A logistic learning curve from `start` to `top`, evaluated every `every` steps up to
 /// `steps`, with per-seed noise.
-pub fn learning_curve(start: f64, top: f64, half: f64, steps: u64, every: u64, seed: u64, salt: u64) -> Vec<(u64, f64)> {
+pub fn learning_curve(
+    start: f64,
+    top: f64,
+    half: f64,
+    steps: u64,
+    every: u64,
+    seed: u64,
+    salt: u64,
+) -> Vec<(u64, f64)> {
     (0..=steps / every)
         .map(|i| {
             let s = i * every;
@@ -113,27 +127,63 @@ pub fn experiment(root: &Path) {
     for &(task, salt) in grid {
         let slug = task.replace('+', "-");
         for seed in 0..4 {
-            FakeRun { task, seed, label: None, kind: Some("train"), components: None,
-                evals: learning_curve(0.0, 0.93, 30_000.0, 50_000, 5_000, seed, salt) }
-                .write(&root.join(format!("scratch/{slug}/seed{seed}")));
-            FakeRun { task, seed, label: None, kind: Some("finetune"), components: Some(&["S", "P", "R"]),
-                evals: learning_curve(0.35, 0.95, 15_000.0, 50_000, 5_000, seed, salt + 10) }
-                .write(&root.join(format!("wm/{slug}/seed{seed}")));
-            FakeRun { task, seed, label: Some("maps-P+D"), kind: Some("finetune"), components: Some(&["S", "P", "R"]),
-                evals: learning_curve(0.5, 0.96, 10_000.0, 50_000, 5_000, seed, salt + 20) }
-                .write(&root.join(format!("maps/{slug}/seed{seed}")));
+            FakeRun {
+                task,
+                seed,
+                label: None,
+                kind: Some("train"),
+                components: None,
+                evals: learning_curve(0.0, 0.93, 30_000.0, 50_000, 5_000, seed, salt),
+            }
+            .write(&root.join(format!("scratch/{slug}/seed{seed}")));
+            FakeRun {
+                task,
+                seed,
+                label: None,
+                kind: Some("finetune"),
+                components: Some(&["S", "P", "R"]),
+                evals: learning_curve(0.35, 0.95, 15_000.0, 50_000, 5_000, seed, salt + 10),
+            }
+            .write(&root.join(format!("wm/{slug}/seed{seed}")));
+            FakeRun {
+                task,
+                seed,
+                label: Some("maps-P+D"),
+                kind: Some("finetune"),
+                components: Some(&["S", "P", "R"]),
+                evals: learning_curve(0.5, 0.96, 10_000.0, 50_000, 5_000, seed, salt + 20),
+            }
+            .write(&root.join(format!("maps/{slug}/seed{seed}")));
         }
     }
-    FakeRun { task: "microgrid", seed: 0, label: None, kind: Some("pretrain"), components: None,
-        evals: learning_curve(0.0, 0.9, 20_000.0, 40_000, 10_000, 0, 5) }
-        .write(&root.join("pretrain/microgrid/seed0"));
+    FakeRun {
+        task: "microgrid",
+        seed: 0,
+        label: None,
+        kind: Some("pretrain"),
+        components: None,
+        evals: learning_curve(0.0, 0.9, 20_000.0, 40_000, 10_000, 0, 5),
+    }
+    .write(&root.join("pretrain/microgrid/seed0"));
     for seed in 0..3 {
         let task = "gym:ALE/SpaceInvaders-v5";
-        FakeRun { task, seed, label: None, kind: Some("train"), components: None,
-            evals: learning_curve(150.0, 1100.0, 2_000_000.0, 5_000_000, 500_000, seed, 30) }
-            .write(&root.join(format!("atari/scratch/seed{seed}")));
-        FakeRun { task, seed, label: Some("single-task"), kind: Some("finetune"), components: Some(&["S", "P", "R", "decoder"]),
-            evals: learning_curve(300.0, 1400.0, 1_500_000.0, 5_000_000, 500_000, seed, 40) }
-            .write(&root.join(format!("atari/single/seed{seed}")));
+        FakeRun {
+            task,
+            seed,
+            label: None,
+            kind: Some("train"),
+            components: None,
+            evals: learning_curve(150.0, 1100.0, 2_000_000.0, 5_000_000, 500_000, seed, 30),
+        }
+        .write(&root.join(format!("atari/scratch/seed{seed}")));
+        FakeRun {
+            task,
+            seed,
+            label: Some("single-task"),
+            kind: Some("finetune"),
+            components: Some(&["S", "P", "R", "decoder"]),
+            evals: learning_curve(300.0, 1400.0, 1_500_000.0, 5_000_000, 500_000, seed, 40),
+        }
+        .write(&root.join(format!("atari/single/seed{seed}")));
     }
 }
