@@ -128,7 +128,12 @@ pub fn run_phase(
     job: Job,
     before: &mut dyn FnMut(&RunDir) -> anyhow::Result<()>,
 ) -> anyhow::Result<()> {
-    let provenance = Provenance::current(env!("CARGO_PKG_VERSION"), device);
+    let kind = match job {
+        Job::Pretrain => "pretrain",
+        Job::Train if config.finetune.from.is_empty() => "train",
+        Job::Train => "finetune",
+    };
+    let provenance = Provenance::current(env!("CARGO_PKG_VERSION"), device, kind);
     let run = RunDir::open(run_dir, config, &provenance).map_err(experiment_error)?;
     before(&run)?;
 

@@ -31,15 +31,18 @@ pub struct Provenance {
     pub version: String,
     /// The device the agent computes on, in the agent's words (e.g. "cuda:0 (NVIDIA H100)").
     pub device: String,
+    /// What the run is: `train`, `pretrain` or `finetune` (reports tell methods apart by it).
+    pub kind: String,
 }
 
 impl Provenance {
-    /// This process's command line with the given version and device.
-    pub fn current(version: &str, device: &str) -> Self {
+    /// This process's command line with the given version, device and kind of run.
+    pub fn current(version: &str, device: &str, kind: &str) -> Self {
         Provenance {
             command: std::env::args().collect(),
             version: version.to_string(),
             device: device.to_string(),
+            kind: kind.to_string(),
         }
     }
 }
@@ -109,6 +112,7 @@ impl RunDir {
             start: RunStart::Fresh,
         };
         let info = json!({
+            "kind": provenance.kind,
             "command": provenance.command,
             "cwd": std::env::current_dir().ok().map(|p| p.display().to_string()),
             "version": provenance.version,

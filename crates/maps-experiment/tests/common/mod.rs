@@ -225,6 +225,7 @@ pub fn provenance() -> Provenance {
         command: vec!["test".into()],
         version: "0".into(),
         device: "none".into(),
+        kind: "train".into(),
     }
 }
 
