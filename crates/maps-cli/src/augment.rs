@@ -125,7 +125,7 @@ fn run_gallery(args: GalleryArgs) -> anyhow::Result<()> {
     }
     for row in &mut rows {
         for f in &mut row.frames {
-            *f = upscale(f, args.scale.max(1));
+            *f = crate::png_out::upscale(f, args.scale.max(1));
         }
     }
     std::fs::create_dir_all(&args.out)
@@ -134,10 +134,16 @@ fn run_gallery(args: GalleryArgs) -> anyhow::Result<()> {
     for (i, row) in rows.iter().enumerate() {
         let path = args.out.join(format!("{i:02}-{}.png", row.name));
         let strip = mosaic(std::slice::from_ref(row), 2);
-        crate::png_out::write_png(&path, &labelled(&strip, &names, &[row.name.as_str()], 2))?;
+        crate::png_out::write_png(
+            &path,
+            &crate::png_out::labelled(&strip, &names, &[row.name.as_str()], 2),
+        )?;
     }
     let all = args.out.join("gallery.png");
-    crate::png_out::write_png(&all, &labelled(&mosaic(&rows, 2), &names, &names, 2))?;
+    crate::png_out::write_png(
+        &all,
+        &crate::png_out::labelled(&mosaic(&rows, 2), &names, &names, 2),
+    )?;
     eprintln!(
         "wrote {} strips and {} (rows: {})",
         rows.len(),
@@ -145,53 +151,6 @@ fn run_gallery(args: GalleryArgs) -> anyhow::Result<()> {
         names.join(", ")
     );
     Ok(())
-}
-
-/// A gallery mosaic (rows of equal height, `pad` pixels apart) with a white column on the left
-/// holding each row's name (the augmentation id, or `original`), drawn with the report's font.
-/// The column is as wide as the longest of `all_names`, so that every strip of one gallery
-/// has the same layout.
-fn labelled(mosaic: &Observation, all_names: &[&str], names: &[&str], pad: usize) -> Observation {
-    use maps_eval::plot::text::{cap_height, draw_text_rgb, text_width};
-    let [h, w, _] = mosaic.shape;
-    let row_h = (h - pad) / names.len().max(1) - pad;
-    let size = (row_h as f64 * 0.22).clamp(11.0, 18.0);
-    let margin = (size * 0.7).round() as usize;
-    let col = all_names
-        .iter()
-        .map(|n| text_width(n, size))
-        .fold(0.0, f64::max)
-        .ceil() as usize
-        + 2 * margin;
-    let width = col + w;
-    let mut data = vec![255u8; h * width * 3];
-    for y in 0..h {
-        let src = &mosaic.data[y * w * 3..(y + 1) * w * 3];
-        data[(y * width + col) * 3..(y * width + col + w) * 3].copy_from_slice(src);
-    }
-    for (i, name) in names.iter().enumerate() {
-        let centre = (pad + i * (row_h + pad)) as f64 + row_h as f64 / 2.0;
-        let baseline = centre + cap_height(size) / 2.0;
-        let x = (col - margin) as f64 - text_width(name, size);
-        draw_text_rgb(&mut data, width, h, x, baseline, name, size, [34, 34, 34]);
-    }
-    Observation::new(ObsKind::Rgb, [h, width, 3], data)
-}
-
-/// Nearest-neighbour upscaling by an integer factor.
-fn upscale(f: &Observation, k: usize) -> Observation {
-    if k == 1 {
-        return f.clone();
-    }
-    let [h, w, c] = f.shape;
-    let mut data = Vec::with_capacity(h * w * c * k * k);
-    for y in 0..h * k {
-        for x in 0..w * k {
-            let i = ((y / k) * w + x / k) * c;
-            data.extend_from_slice(&f.data[i..i + c]);
-        }
-    }
-    Observation::new(ObsKind::Rgb, [h * k, w * k, c], data)
 }
 
 /// Stands in for an environment that failed to start after the first one did; its failure is

@@ -497,6 +497,41 @@ mod tests {
         ]))
         .unwrap();
 
+        // The zero-shot figure of the pre-trained world model on the fine-tuning task: five
+        // labelled rows of 6 frames (8-pixel cells × 7, scale 2, 2-pixel gaps).
+        let png = root.join("recon.png");
+        crate::reconstruct::run(parse(&[
+            "--from",
+            pre.to_str().unwrap(),
+            "--task",
+            "microgrid+exterior-noisy-color-swap",
+            "--out",
+            png.to_str().unwrap(),
+            "--steps",
+            "6",
+            "--scale",
+            "2",
+        ]))
+        .unwrap();
+        let decoder =
+            png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&png).unwrap()));
+        let info = decoder.read_info().unwrap().info().clone();
+        assert_eq!(info.height as usize, 2 + 5 * (7 * 8 * 2 + 2));
+        assert!(
+            info.width as usize > 6 * (7 * 8 * 2 + 2),
+            "frames and a label column"
+        );
+        let e = crate::reconstruct::run(parse(&[
+            "--from",
+            pre.to_str().unwrap(),
+            "--task",
+            "macrogrid",
+            "--out",
+            png.to_str().unwrap(),
+        ]))
+        .unwrap_err();
+        assert!(e.to_string().contains("reads symbolic observations"), "{e}");
+
         // A source without a checkpoint, and a component that does not fit, are usage errors.
         let e = super::run(parse(&[
             "--from",

@@ -8,6 +8,7 @@ mod eval;
 mod finetune;
 mod png_out;
 mod pretrain;
+mod reconstruct;
 mod report;
 mod runner;
 mod slurm;
@@ -44,6 +45,9 @@ enum Command {
     /// Fine-tune a fresh agent on a task with components transferred from a run
     /// (`maps finetune --from RUN --components S+P+R --task microgrid+hflip`).
     Finetune(finetune::FinetuneArgs),
+    /// The zero-shot reconstruction figure: a run's world model on a task's frames
+    /// (`maps reconstruct --from RUN --task microgrid+hflip --out recon.png`).
+    Reconstruct(reconstruct::ReconstructArgs),
     /// Print, run (`--jobs N`) or submit to Slurm (`--backend slurm`) an experiment file's
     /// runs (`maps sweep configs/experiments/ablation-same-task.toml --jobs 2`).
     Sweep(sweep::SweepArgs),
@@ -72,6 +76,7 @@ fn run(command: Command) -> anyhow::Result<()> {
         Command::Pretrain(args) => pretrain::run(args),
         Command::Finetune(args) => finetune::run(args),
         Command::Sweep(args) => sweep::run(args),
+        Command::Reconstruct(args) => reconstruct::run(args),
         Command::Eval(args) => eval::run(args),
         Command::Config(args) => config::run(args),
         Command::Report(args) => report::run(args),
