@@ -4,13 +4,13 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Args;
-use maps_experiment::checkpoint::{agent_dir, locate};
+use maps_experiment::checkpoint::agent_dir;
 use maps_experiment::eval::EvalEpisode;
-use maps_experiment::{evaluate, Agent, ExperimentError, ReturnStats, RunDir};
+use maps_experiment::{evaluate, Agent, ReturnStats, RunDir};
 use maps_replay::rng::derive_seed;
 use serde_json::json;
 
-use crate::runner::{build_agent, experiment_error};
+use crate::runner::{build_agent, experiment_error, readable_checkpoint};
 use crate::tasks::make_pool;
 use crate::train::spaces;
 
@@ -35,11 +35,7 @@ pub struct EvalArgs {
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let (config, _) = RunDir::read_config(&args.run_dir).map_err(experiment_error)?;
     // A reader: the run may still be training, so nothing in its directory is touched.
-    let checkpoint = locate(&args.run_dir).ok_or_else(|| {
-        experiment_error(ExperimentError::NoCheckpoint {
-            dir: args.run_dir.clone(),
-        })
-    })?;
+    let checkpoint = readable_checkpoint(&args.run_dir)?;
     let (obs_space, action_space) = spaces(&config)?;
     let (mut agent, device) = build_agent(&config, obs_space, action_space)?;
     let dir = agent_dir(&checkpoint);

@@ -12,11 +12,12 @@ use maps_agent::checkpoint::{Component, LoadReport};
 use maps_config::{resolve, resolve_over, to_toml_string, Config};
 use maps_env::{ActionSpace, ObservationSpace};
 use maps_experiment::checkpoint::{agent_dir, locate, read_state};
-use maps_experiment::{ExperimentError, LoopState, RunDir};
+use maps_experiment::{LoopState, RunDir};
 use serde_json::json;
 
 use crate::runner::{
-    announce, build_agent, default_run_dir, experiment_error, run_phase, Job, RunArgs,
+    announce, build_agent, default_run_dir, experiment_error, readable_checkpoint, run_phase, Job,
+    RunArgs,
 };
 use crate::train::spaces;
 use crate::usage::UsageError;
@@ -104,11 +105,7 @@ struct Source {
 impl Source {
     fn open(dir: &Path) -> anyhow::Result<Self> {
         let (config, _) = RunDir::read_config(dir).map_err(experiment_error)?;
-        let checkpoint = locate(dir).ok_or_else(|| {
-            experiment_error(ExperimentError::NoCheckpoint {
-                dir: dir.to_path_buf(),
-            })
-        })?;
+        let checkpoint = readable_checkpoint(dir)?;
         let state: LoopState = read_state(&checkpoint).map_err(experiment_error)?;
         Ok(Source {
             dir: dir.to_path_buf(),

@@ -11,14 +11,14 @@ use clap::Args;
 use maps_augment::gallery::{display, mosaic, GalleryRow};
 use maps_augment::sprites::Painter;
 use maps_env::{ObsKind, Observation};
-use maps_experiment::checkpoint::{agent_dir, locate, read_state};
-use maps_experiment::{ActMode, Agent, ExperimentError, LoopState, RunDir};
+use maps_experiment::checkpoint::{agent_dir, read_state};
+use maps_experiment::{ActMode, Agent, LoopState, RunDir};
 use maps_replay::rng::derive_seed;
 use maps_replay::SequenceBatch;
 use serde_json::json;
 
 use crate::png_out::{labelled, upscale, write_png};
-use crate::runner::{build_agent, experiment_error};
+use crate::runner::{build_agent, experiment_error, readable_checkpoint};
 use crate::tasks::make_env;
 use crate::train::spaces_of;
 use crate::usage::UsageError;
@@ -54,11 +54,7 @@ pub struct ReconstructArgs {
 /// Runs `maps reconstruct …`.
 pub fn run(args: ReconstructArgs) -> anyhow::Result<()> {
     let (config, _) = RunDir::read_config(&args.from).map_err(experiment_error)?;
-    let checkpoint = locate(&args.from).ok_or_else(|| {
-        experiment_error(ExperimentError::NoCheckpoint {
-            dir: args.from.clone(),
-        })
-    })?;
+    let checkpoint = readable_checkpoint(&args.from)?;
     let state: LoopState = read_state(&checkpoint).map_err(experiment_error)?;
     let task = args.task.clone().unwrap_or_else(|| config.env.task.clone());
     let (obs_space, action_space) = spaces_of(&config, &task)?;

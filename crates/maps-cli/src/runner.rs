@@ -253,6 +253,23 @@ fn progress_message(p: &Progress) -> String {
     msg
 }
 
+/// The newest checkpoint of a run that verifies, for commands that only read runs (eval,
+/// reconstruct, a fine-tuning run's source); warns on stderr when it had to fall back to the
+/// previous one.
+pub fn readable_checkpoint(dir: &Path) -> anyhow::Result<PathBuf> {
+    let found = maps_experiment::checkpoint::open_for_reading(dir)
+        .map_err(experiment_error)?
+        .ok_or_else(|| {
+            experiment_error(ExperimentError::NoCheckpoint {
+                dir: dir.to_path_buf(),
+            })
+        })?;
+    for w in &found.warnings {
+        eprintln!("warning: {w}; using the previous checkpoint");
+    }
+    Ok(found.dir)
+}
+
 /// Usage errors of the experiment layer (a changed config, a wrong directory) exit with 2.
 pub fn experiment_error(e: ExperimentError) -> anyhow::Error {
     if e.is_usage() {

@@ -28,6 +28,10 @@ pub enum ExperimentError {
     #[error("there is no run directory at {}\nhint: pass the --run-dir of a run that `maps train` wrote", .dir.display())]
     NoRunDir { dir: PathBuf },
 
+    /// Another process is writing the run directory.
+    #[error("{} is being written by another process ({holder})\nhint: wait for that run to finish, or stop it (Ctrl-C or kill; it checkpoints and resumes later); pass another --run-dir for a separate run", .dir.display())]
+    Locked { dir: PathBuf, holder: String },
+
     /// A non-empty directory that is not a run directory.
     #[error("{} is not empty and is not a maps run directory (it has no config.toml)\nhint: pass a new or empty directory as --run-dir", .dir.display())]
     NotARunDir { dir: PathBuf },
@@ -47,6 +51,10 @@ pub enum ExperimentError {
         reason: String,
         hint: String,
     },
+
+    /// Every checkpoint of a run fails verification.
+    #[error("the run's checkpoints are damaged: {} ({reason})\nhint: restore that file from a copy of the run, or delete the run's checkpoint/ and checkpoint.prev/ to start it over (its other files are kept)", .file.display())]
+    Damaged { file: PathBuf, reason: String },
 
     /// A run directory without a checkpoint where one is needed (e.g. `maps eval`).
     #[error("{} has no checkpoint yet\nhint: a run writes its first checkpoint after train.save_every steps; wait for it or train longer", .dir.display())]
@@ -129,6 +137,7 @@ impl ExperimentError {
         matches!(
             self,
             ExperimentError::ConfigChanged { .. }
+                | ExperimentError::Locked { .. }
                 | ExperimentError::NoRunDir { .. }
                 | ExperimentError::NotARunDir { .. }
                 | ExperimentError::NoCheckpoint { .. }

@@ -14,6 +14,7 @@ pub mod crc32c;
 pub mod driver;
 pub mod error;
 pub mod eval;
+pub mod lock;
 mod meter;
 pub mod metrics;
 pub mod pool;

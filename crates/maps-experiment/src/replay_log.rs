@@ -155,6 +155,18 @@ impl ReplayLog {
         Ok(self.next)
     }
 
+    /// The chunk files that hold the live steps of a replay that has seen `added` steps and
+    /// keeps `capacity` (what a checkpoint at `added` is rebuilt from).
+    pub fn live(&self, added: u64, capacity: usize) -> Result<Vec<String>, ExperimentError> {
+        let horizon = added.saturating_sub(capacity as u64);
+        Ok(self
+            .chunks()?
+            .into_iter()
+            .filter(|&(first, end, _)| end > horizon && first < added)
+            .map(|(first, end, _)| chunk_name(first, end))
+            .collect())
+    }
+
     /// Deletes chunks whose every step the replay has evicted (`added` steps added, the
     /// replay keeping `capacity`).
     pub fn prune(&self, added: u64, capacity: usize) -> Result<(), ExperimentError> {

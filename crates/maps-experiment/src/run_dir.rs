@@ -14,6 +14,7 @@ use serde_json::json;
 
 use crate::checkpoint::write_atomic;
 use crate::error::{io_err, ExperimentError};
+use crate::lock::{hostname, WriterLock, LOCK_FILE};
 use crate::time::now_rfc3339;
 
 /// Keys that may differ between a run and its resume.
@@ -54,15 +55,17 @@ pub enum RunStart {
     Resumed,
 }
 
-/// An open run directory.
+/// An open run directory, with its writer lock held (see [`crate::lock`]).
 #[derive(Clone, Debug)]
 pub struct RunDir {
     root: PathBuf,
     start: RunStart,
+    _lock: WriterLock,
 }
 
 impl RunDir {
-    /// Creates the run directory `root` for `config`, or reopens it to resume.
+    /// Creates the run directory `root` for `config`, or reopens it to resume, and takes its
+    /// writer lock: a second writer fails at once (see [`crate::lock`]).
     ///
     /// A missing or empty directory starts a new run (writing `config.toml` and `run.json`);
     /// a directory with a `config.toml` is resumed if its configuration equals `config`
@@ -73,6 +76,17 @@ impl RunDir {
         provenance: &Provenance,
     ) -> Result<Self, ExperimentError> {
         let config_path = root.join(CONFIG);
+        if root.exists() && !config_path.exists() {
+            let mut entries = fs::read_dir(root).map_err(io_err("cannot list", root))?;
+            // The lock file alone: a run that was starting (or died starting) here.
+            if entries.any(|e| e.is_ok_and(|e| e.file_name() != LOCK_FILE)) {
+                return Err(ExperimentError::NotARunDir {
+                    dir: root.to_path_buf(),
+                });
+            }
+        }
+        fs::create_dir_all(root).map_err(io_err("cannot create", root))?;
+        let lock = WriterLock::acquire(root)?;
         if config_path.exists() {
             let (stored, stored_value) = Self::read_config(root)?;
             let requested =
@@ -93,23 +107,16 @@ impl RunDir {
             let run = RunDir {
                 root: root.to_path_buf(),
                 start: RunStart::Resumed,
+                _lock: lock,
             };
             run.record_resume(provenance)?;
             return Ok(run);
         }
-        if root.exists() {
-            let mut entries = fs::read_dir(root).map_err(io_err("cannot list", root))?;
-            if entries.next().is_some() {
-                return Err(ExperimentError::NotARunDir {
-                    dir: root.to_path_buf(),
-                });
-            }
-        }
-        fs::create_dir_all(root).map_err(io_err("cannot create", root))?;
         write_atomic(&config_path, config_text(config).as_bytes())?;
         let run = RunDir {
             root: root.to_path_buf(),
             start: RunStart::Fresh,
+            _lock: lock,
         };
         let info = json!({
             "kind": provenance.kind,
@@ -216,11 +223,4 @@ fn git(args: &[&str]) -> Option<String> {
     out.status
         .success()
         .then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
-}
-
-fn hostname() -> Option<String> {
-    fs::read_to_string("/proc/sys/kernel/hostname")
-        .ok()
-        .map(|s| s.trim().to_string())
-        .or_else(|| std::env::var("HOSTNAME").ok())
 }

@@ -309,9 +309,10 @@ impl<'a> Session<'a> {
             aux: aux_len > 0,
         };
 
-        let (state, drivers, mut rec, resumed_from, warnings) = match checkpoint::find(run.root())?
-        {
-            Some(ckpt) => {
+        let found = checkpoint::find(run.root())?;
+        let (state, drivers, mut rec, resumed_from, warnings) = match found {
+            Some(found) => {
+                let ckpt = found.dir;
                 let mut state: LoopState = checkpoint::read_state(&ckpt)?;
                 // Going on again: only `finish` marks the run finished.
                 state.finished = false;
@@ -342,7 +343,11 @@ impl<'a> Session<'a> {
                 store.log.restore(state.replay_added, &mut store.replay)?;
                 let rec = Recorder::open(run.root(), Some(&state.files))?;
                 let mut drivers = Vec::new();
-                let mut warnings = Vec::new();
+                let mut warnings: Vec<String> = found
+                    .warnings
+                    .into_iter()
+                    .map(|w| format!("warning: {w}; resuming from the previous checkpoint"))
+                    .collect();
                 for (k, pool) in train_pools.into_iter().enumerate() {
                     let (driver, w) = Driver::resume(
                         pool,
@@ -781,16 +786,18 @@ impl<'a> Session<'a> {
     }
 
     /// Writes a checkpoint: the replay's open chunk closed, the drivers' and files' state,
-    /// the agent, then evicted replay chunks pruned.
+    /// the agent and the manifest; then the replay chunks that neither this checkpoint nor the
+    /// previous one (kept to fall back on) needs are pruned.
     pub fn save(&mut self) -> Result<(), ExperimentError> {
         let state = &mut self.state;
+        let capacity = self.config.train.replay_size;
+        let previous = state.replay_added;
         state.replay_added = self.store.log.commit()?;
         state.drivers = self.drivers.iter().map(Driver::state).collect();
         state.files = self.rec.sync()?;
-        checkpoint::write(self.run.root(), self.agent, state)?;
-        self.store
-            .log
-            .prune(state.replay_added, self.config.train.replay_size)?;
+        let chunks = self.store.log.live(state.replay_added, capacity)?;
+        checkpoint::write(self.run.root(), self.agent, state, &chunks)?;
+        self.store.log.prune(previous, capacity)?;
         Ok(())
     }
 

@@ -174,6 +174,8 @@ fn a_killed_pretraining_run_resumes_to_the_same_result() {
         let _ = pretrain(&c, &run, &mut killed, &make_any, Hooks::default());
     }));
     assert!(result.is_err(), "the run was not killed");
+    // The killed process's lock goes with it.
+    drop(run);
     let mut b = CountingAgent::new();
     let s = run_pretrain(&c, &parts, &mut b).unwrap();
     assert_eq!(s.resumed_from, Some(40));

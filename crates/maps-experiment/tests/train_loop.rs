@@ -203,6 +203,8 @@ fn a_stop_request_checkpoints_and_resumes() {
     let s = train(&c, &run_dir, &mut agent, &make_env, hooks).unwrap();
     assert!(s.stopped);
     assert!(s.step >= 333 && s.step < 1000);
+    // The stopped process has exited, and its lock with it.
+    drop(run_dir);
     let mut again = CountingAgent::new();
     let s2 = run(&c, &dir, &mut again).unwrap();
     assert_eq!(s2.resumed_from, Some(s.step));
@@ -244,32 +246,121 @@ fn a_changed_config_is_refused_with_the_difference() {
     std::fs::remove_dir_all(&other).unwrap();
 }
 
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let entry = entry.unwrap();
+        let target = to.join(entry.file_name());
+        if entry.path().is_dir() {
+            copy_dir(&entry.path(), &target);
+        } else {
+            std::fs::copy(entry.path(), target).unwrap();
+        }
+    }
+}
+
+/// Flips one bit in the middle of a file.
+fn flip_bit(path: &Path) {
+    let mut bytes = std::fs::read(path).unwrap();
+    let at = bytes.len() / 2;
+    bytes[at] ^= 0x10;
+    std::fs::write(path, bytes).unwrap();
+}
+
+/// One bit flipped in each kind of checkpoint file (state, agent weights, manifest, a replay
+/// chunk only the newest checkpoint needs): the run notices, says so in log.txt, resumes from
+/// the previous checkpoint and ends exactly as the undamaged run did. Damage in a file both
+/// checkpoints need is an error naming it; another format version is refused.
 #[test]
-fn damaged_checkpoints_are_clear_errors() {
-    let dir = temp_dir("damaged");
+fn damaged_checkpoints_fall_back_to_the_previous_one() {
+    let whole = temp_dir("damaged-whole");
     let c = config(&["train.steps=300", "train.eval_every=0"]);
-    run(&c, &dir, &mut CountingAgent::new()).unwrap();
-    let state = dir.join("checkpoint/state.json");
-    let good = std::fs::read_to_string(&state).unwrap();
+    run(&c, &whole, &mut CountingAgent::new()).unwrap();
+    let run_to = |dir: &Path, steps: u64| {
+        let c = config(&[&format!("train.steps={steps}"), "train.eval_every=0"]);
+        run(&c, dir, &mut CountingAgent::new())
+    };
+    // Checkpoints at steps 200 and 300 (save_every = 200, and the end).
+    let base = temp_dir("damaged-base");
+    run_to(&base, 300).unwrap();
+    let manifest: serde_json::Value =
+        serde_json::from_str(&read(&base, "checkpoint/manifest.json")).unwrap();
+    let previous: serde_json::Value =
+        serde_json::from_str(&read(&base, "checkpoint.prev/manifest.json")).unwrap();
+    let chunks = |m: &serde_json::Value| -> Vec<String> {
+        m["replay"].as_object().unwrap().keys().cloned().collect()
+    };
+    let newest_only = chunks(&manifest)
+        .into_iter()
+        .find(|c| !chunks(&previous).contains(c))
+        .unwrap();
+    let shared = chunks(&previous)[0].clone();
+    assert!(chunks(&manifest).contains(&shared));
 
-    std::fs::write(&state, "{ not json").unwrap();
-    let e = run(&c, &dir, &mut CountingAgent::new()).unwrap_err();
-    assert!(
-        matches!(e, ExperimentError::BadCheckpoint { .. })
-            && e.to_string().contains("not valid JSON"),
-        "{e}"
-    );
+    for (i, file) in [
+        "checkpoint/state.json".to_string(),
+        "checkpoint/agent/agent.json".to_string(),
+        "checkpoint/manifest.json".to_string(),
+        format!("replay/{newest_only}"),
+    ]
+    .iter()
+    .enumerate()
+    {
+        let dir = temp_dir(&format!("damaged-{i}"));
+        copy_dir(&base, &dir);
+        flip_bit(&dir.join(file));
+        // Extending the run to 400 steps resumes it from the previous checkpoint.
+        let s = run_to(&dir, 400).unwrap();
+        assert_eq!(s.resumed_from, Some(200), "{file}");
+        let log = read(&dir, "log.txt");
+        let name = Path::new(file).file_name().unwrap().to_str().unwrap();
+        assert!(
+            log.contains("failed verification") && log.contains(name),
+            "{file}: {log}"
+        );
+        assert!(dir.join("checkpoint.damaged").exists() || file.starts_with("replay"));
+        let reference = temp_dir(&format!("damaged-ref-{i}"));
+        copy_dir(&whole, &reference);
+        run_to(&reference, 400).unwrap();
+        assert_eq!(
+            metrics_without_timing(&dir),
+            metrics_without_timing(&reference),
+            "{file}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+        std::fs::remove_dir_all(&reference).unwrap();
+    }
 
-    std::fs::write(&state, good.replace("\"format\": 1", "\"format\": 7")).unwrap();
-    let e = run(&c, &dir, &mut CountingAgent::new()).unwrap_err();
-    assert!(e.to_string().contains("version 7"), "{e}");
-
-    std::fs::write(&state, &good).unwrap();
-    std::fs::remove_file(dir.join("checkpoint/agent/agent.json")).unwrap();
-    let e = run(&c, &dir, &mut CountingAgent::new()).unwrap_err();
-    assert!(matches!(e, ExperimentError::Agent { .. }), "{e}");
-
+    // Damage that both checkpoints share: no checkpoint is good, the error names the file.
+    let dir = temp_dir("damaged-both");
+    copy_dir(&base, &dir);
+    flip_bit(&dir.join("replay").join(&shared));
+    let e = run_to(&dir, 400).unwrap_err();
+    assert!(matches!(e, ExperimentError::Damaged { .. }), "{e}");
+    assert!(e.to_string().contains(&shared), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
+
+    // A checkpoint of another format version (its manifest updated to match) is refused.
+    let dir = temp_dir("damaged-format");
+    copy_dir(&base, &dir);
+    for ckpt in ["checkpoint", "checkpoint.prev"] {
+        let state = dir.join(ckpt).join("state.json");
+        let text = std::fs::read_to_string(&state)
+            .unwrap()
+            .replace("\"format\": 2", "\"format\": 7");
+        std::fs::write(&state, text).unwrap();
+        let path = dir.join(ckpt).join("manifest.json");
+        let mut m: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        m["files"]["state.json"] =
+            serde_json::to_value(maps_experiment::checkpoint::file_sum(&state).unwrap()).unwrap();
+        std::fs::write(&path, serde_json::to_vec(&m).unwrap()).unwrap();
+    }
+    let e = run_to(&dir, 400).unwrap_err();
+    assert!(e.to_string().contains("version 7"), "{e}");
+    for d in [dir, base, whole] {
+        std::fs::remove_dir_all(&d).unwrap();
+    }
 }
 
 /// Where an environment of a [`Watched`] pool is.
@@ -414,6 +505,7 @@ fn a_failing_environment_is_a_run_error_not_a_panic() {
     let cause = std::error::Error::source(&e).unwrap().to_string();
     assert_eq!(cause, "the worker died (simulated)");
     assert!(!e.is_usage());
+    drop(run_dir);
     // The failure came at step 152, before the first checkpoint (save_every = 200): a re-run
     // starts over and finishes.
     let s = run(&c, &dir, &mut CountingAgent::new()).unwrap();
