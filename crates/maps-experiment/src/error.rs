@@ -115,6 +115,16 @@ pub enum ExperimentError {
         source: anyhow::Error,
     },
 
+    /// A loss or gradient norm became NaN or infinite.
+    #[error("update {update} (step {step}) gave {term} = {value}; the run stopped without writing a checkpoint{}\nhint: the updates diverged: lower the learning rates (agent.optim.model_lr, actor_lr, critic_lr) or the gradient clips, or use agent.precision = \"f32\" if it is \"bf16\"; a changed configuration is a new run (--run-dir), so start one, e.g. by fine-tuning from this run's checkpoint", .last_checkpoint.map(|s| format!(" (its last checkpoint, from step {s}, is intact)")).unwrap_or_default())]
+    NonFinite {
+        term: String,
+        value: f64,
+        step: u64,
+        update: u64,
+        last_checkpoint: Option<u64>,
+    },
+
     /// The agent broke the [`crate::Agent`] contract.
     #[error("the agent returned {got} actions for {expected} environments")]
     AgentContract { got: usize, expected: usize },

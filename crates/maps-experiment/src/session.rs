@@ -219,6 +219,8 @@ pub struct Session<'a> {
     hooks: Hooks<'a>,
     spec: SessionSpec,
     resumed_from: Option<u64>,
+    /// The step of the newest checkpoint on disk.
+    last_saved_step: Option<u64>,
 }
 
 impl std::fmt::Debug for Session<'_> {
@@ -421,6 +423,7 @@ impl<'a> Session<'a> {
             rec.log(&w)?;
         }
         let meter = Meter::new(state.step, state.updates);
+        let state_step = state.step;
         Ok(Session {
             config,
             run,
@@ -434,6 +437,7 @@ impl<'a> Session<'a> {
             hooks,
             spec,
             resumed_from,
+            last_saved_step: resumed_from.map(|_| state_step),
         })
     }
 
@@ -536,6 +540,17 @@ impl<'a> Session<'a> {
             return Ok(false);
         };
         let report = self.agent.update(&drawn.batch, kind);
+        // A NaN or Inf in a loss or gradient norm stops the run before it goes any further:
+        // no checkpoint is written, so the last one (from before it) stays as it was.
+        if let Some((term, value)) = report.scalars.iter().find(|(_, v)| !v.is_finite()) {
+            return Err(ExperimentError::NonFinite {
+                term: term.clone(),
+                value: *value,
+                step: self.state.step,
+                update: self.state.updates + 1,
+                last_checkpoint: self.last_saved_step,
+            });
+        }
         let pending = &mut self.state.pending;
         for (name, value) in report.scalars {
             let entry = pending.agent.entry(name).or_insert((0.0, 0));
@@ -798,6 +813,7 @@ impl<'a> Session<'a> {
         let chunks = self.store.log.live(state.replay_added, capacity)?;
         checkpoint::write(self.run.root(), self.agent, state, &chunks)?;
         self.store.log.prune(previous, capacity)?;
+        self.last_saved_step = Some(state.step);
         Ok(())
     }
 

@@ -512,3 +512,41 @@ fn a_failing_environment_is_a_run_error_not_a_panic() {
     assert_eq!(s.step, 1000);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A NaN loss stops the run at once with the step and the term, writes no checkpoint (the
+/// last one stays), and the run resumes from that checkpoint.
+#[test]
+fn a_nan_loss_stops_the_run_and_keeps_the_last_checkpoint() {
+    let dir = temp_dir("nan");
+    let c = config(&["train.eval_every=0"]);
+    let mut agent = CountingAgent::new();
+    // Update 70 comes at step 450 (one update at step 100, then two every 10 steps), after
+    // the checkpoint of step 400.
+    agent.nan_at_update = Some(70);
+    let e = run(&c, &dir, &mut agent).unwrap_err();
+    assert!(
+        matches!(e, ExperimentError::NonFinite { ref term, .. } if term == "model_loss"),
+        "{e}"
+    );
+    let text = e.to_string();
+    assert!(
+        text.contains("update 70 (step 450) gave model_loss = NaN"),
+        "{text}"
+    );
+    assert!(
+        text.contains("last checkpoint, from step 400, is intact"),
+        "{text}"
+    );
+    assert!(
+        text.contains("hint:") && text.contains("learning rates"),
+        "{text}"
+    );
+    assert!(!e.is_usage());
+    let state: serde_json::Value =
+        serde_json::from_str(&read(&dir, "checkpoint/state.json")).unwrap();
+    assert_eq!(state["step"], 400);
+    let s = run(&c, &dir, &mut CountingAgent::new()).unwrap();
+    assert_eq!(s.resumed_from, Some(400));
+    assert_eq!(s.step, 1000);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

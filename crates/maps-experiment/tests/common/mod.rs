@@ -102,6 +102,9 @@ pub struct CountingAgent {
     /// Panics (a simulated kill) when `train_calls` reaches this count.
     #[serde(skip)]
     pub kill_at_update: Option<u64>,
+    /// Reports a NaN loss at this update (a diverged update).
+    #[serde(skip)]
+    pub nan_at_update: Option<u64>,
 }
 
 impl CountingAgent {
@@ -117,6 +120,7 @@ impl CountingAgent {
             epsilons: Vec::new(),
             kill_at: None,
             kill_at_update: None,
+            nan_at_update: None,
         }
     }
 }
@@ -164,8 +168,14 @@ impl Agent for CountingAgent {
             .chunks(per_row.max(1))
             .map(|r| r.iter().map(|&b| f64::from(b)).sum())
             .collect();
+        let loss = if self.nan_at_update == Some(self.train_calls) {
+            f64::NAN
+        } else {
+            1.0
+        };
         UpdateReport {
             scalars: vec![
+                ("model_loss".into(), loss),
                 ("obs_sum".into(), obs),
                 ("reward_sum".into(), reward),
                 ("firsts".into(), firsts),
