@@ -83,8 +83,14 @@ pub fn file_sum(path: &Path) -> Result<FileSum, ExperimentError> {
 
 /// Checks a checkpoint directory against its manifest (the replay chunks too with
 /// `replay = true`). Returns the first damaged or missing file and what is wrong with it.
+///
+/// A checkpoint of format 1 (written before manifests existed) has nothing to verify against:
+/// it is accepted as it is when its state file says so.
 fn verify(dir: &Path, run: &Path, replay: bool) -> Result<(), (PathBuf, String)> {
     let path = dir.join(MANIFEST);
+    if !path.exists() && state_format(dir) == Some(1) {
+        return Ok(());
+    }
     let text = fs::read(&path).map_err(|_| {
         (
             path.clone(),
@@ -301,7 +307,15 @@ fn rename(from: &Path, to: &Path) -> Result<(), ExperimentError> {
     fs::rename(from, to).map_err(io_err("cannot rename", from))
 }
 
-/// Reads a checkpoint's loop state, checking its format version.
+/// The format version a checkpoint's state file declares.
+fn state_format(dir: &Path) -> Option<u64> {
+    let bytes = fs::read(dir.join(STATE)).ok()?;
+    let value: serde_json::Value = serde_json::from_slice(&bytes).ok()?;
+    value.get("format")?.as_u64()
+}
+
+/// Reads a checkpoint's loop state, checking its format version (this build's, or 1: the same
+/// state, from before checkpoints had manifests).
 pub fn read_state<S: DeserializeOwned>(checkpoint: &Path) -> Result<S, ExperimentError> {
     let path = checkpoint.join(STATE);
     let bytes = fs::read(&path).map_err(io_err("cannot read", &path))?;
@@ -315,7 +329,7 @@ pub fn read_state<S: DeserializeOwned>(checkpoint: &Path) -> Result<S, Experimen
     let value: serde_json::Value =
         serde_json::from_slice(&bytes).map_err(|e| bad(format!("it is not valid JSON ({e})")))?;
     match value.get("format").and_then(serde_json::Value::as_u64) {
-        Some(v) if v == u64::from(FORMAT) => {}
+        Some(v) if v == u64::from(FORMAT) || v == 1 => {}
         Some(v) => {
             return Err(bad(format!(
                 "its format is version {v}, this build reads version {FORMAT}"
