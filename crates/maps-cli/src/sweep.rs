@@ -100,7 +100,10 @@ fn print_plan(sweep: &Sweep) {
             "[{}] {} {}{after}\n    maps {}\n",
             run.index,
             run.id,
-            status_name(run.status()),
+            match maps_experiment::lock::holder(&run.run_dir) {
+                Some(holder) => format!("running ({holder})"),
+                None => status_name(run.status()).to_string(),
+            },
             shell_words(&run.args)
         ));
     }
@@ -138,6 +141,9 @@ fn run_local(sweep: &Sweep, jobs: usize) -> anyhow::Result<()> {
     let exe = std::env::current_exe()?;
     let logs = sweep.dir.join("logs");
     std::fs::create_dir_all(&logs)?;
+    // One local scheduler per experiment directory (each run also locks its own directory).
+    let _lock = maps_experiment::lock::WriterLock::acquire(&sweep.dir)
+        .map_err(crate::runner::experiment_error)?;
     let mut done: BTreeSet<usize> = BTreeSet::new();
     let mut failed: BTreeSet<usize> = BTreeSet::new();
     let mut skipped = 0;
