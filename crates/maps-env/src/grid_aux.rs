@@ -22,7 +22,8 @@ const MAGIC: u8 = 0xA7;
 const VERSION: u8 = 1;
 const HEADER: usize = 16;
 
-/// Which observation the world produced (mirrors `doorkey::GridObs` without depending on it).
+/// Which observation the world produced, as the record stores it (one byte): DoorKey's
+/// `GridObs`, read by [`GridAux::of_doorkey`], with the view and full-grid renderings apart.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum AuxObs {
     /// The agent's symbolic view, `[view, view, 3]`.

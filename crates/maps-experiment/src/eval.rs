@@ -16,11 +16,6 @@ pub struct EvalEpisode {
     pub length: u64,
 }
 
-/// The seed of evaluation episode `index`; a different stream from the training episodes.
-pub fn eval_seed(seed: u64, purpose: &str, index: u64) -> u64 {
-    derive_seed(seed, purpose, index)
-}
-
 /// Runs `episodes` episodes on environment 0 of `pool` with [`ActMode::Eval`], numbered from
 /// `first_index`. Episode `i` is reset with `derive_seed(seed, purpose, i)`, so the same seed
 /// and purpose give the same layouts whenever the evaluation runs. The agent sees env index 0
@@ -40,7 +35,7 @@ pub fn evaluate(
     };
     let mut out = Vec::with_capacity(episodes as usize);
     for index in first_index..first_index + episodes {
-        let mut obs = one(pool.reset(&[(0, eval_seed(seed, purpose, index))])).map_err(failed)?;
+        let mut obs = one(pool.reset(&[(0, derive_seed(seed, purpose, index))])).map_err(failed)?;
         let mut is_first = true;
         let (mut ret, mut length) = (0.0, 0u64);
         loop {
