@@ -1,5 +1,7 @@
-//! Every augmentation's parameters, typed, with defaults, deserialisable from the config's
-//! `[augment.<id>]` tables (kebab-case keys as the ids; unknown keys are errors).
+//! Every augmentation's parameters, typed, with defaults, deserialisable from TOML tables keyed
+//! by augmentation id (kebab-case keys as the ids; unknown keys are errors), as `maps augment
+//! gallery --params '…'` takes them. Runs use the defaults: there is no `[augment]` section in
+//! the run configuration yet.
 //!
 //! Augmentations without a field here have no parameters. Defaults marked **Decision** are
 //! this project's where the thesis gives none; docs/augmentations.md lists them all.
@@ -151,7 +153,7 @@ impl Default for GaussianNoiseParams {
     }
 }
 
-/// Parameters of every augmentation (the config's `[augment]` table).
+/// Parameters of every augmentation (a TOML table keyed by augmentation id).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
 pub struct AugmentParams {
