@@ -18,7 +18,7 @@ fn main() {
         .unwrap_or(20);
     let mut env = DoorKey::new(DoorKeyConfig::new(8, GridObs::Rgb), 0);
     let aux_len = {
-        env.reset(Some(0));
+        env.reset(Some(0)).unwrap();
         env.aux().map_or(0, |a| a.len())
     };
     let steps = 20_000;
@@ -33,7 +33,7 @@ fn main() {
     )
     .expect("replay");
     let mut rng = Rng::new(1);
-    let obs = env.reset(Some(1));
+    let obs = env.reset(Some(1)).unwrap();
     replay
         .add(
             StreamKey::task(0),
@@ -51,7 +51,7 @@ fn main() {
             )
             .expect("add");
         if step.done() {
-            let obs = env.reset(None);
+            let obs = env.reset(None).unwrap();
             replay
                 .add(
                     StreamKey::task(0),

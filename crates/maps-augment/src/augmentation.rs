@@ -122,6 +122,15 @@ impl Augmentation {
         }
     }
 
+    /// The augmentations of the catalog that fit `task` with `params`, in catalog order.
+    pub fn fitting(task: &TaskInfo, params: &AugmentParams) -> Vec<Augmentation> {
+        AugId::ALL
+            .into_iter()
+            .map(|id| Augmentation::new(id, params))
+            .filter(|aug| aug.check(task).is_ok())
+            .collect()
+    }
+
     /// Checks that the augmentation fits the task (observation layout, aux, action set).
     pub fn check(&self, task: &TaskInfo) -> Result<(), AugmentError> {
         self.id.check(task.target)?;

@@ -33,4 +33,7 @@ pub enum AugmentError {
     BadPlan { reason: String },
     #[error(transparent)]
     Replay(#[from] maps_replay::ReplayError),
+    /// The environment an augmentation was shown on failed (the gallery's episodes).
+    #[error(transparent)]
+    Env(#[from] maps_env::EnvError),
 }

@@ -3,11 +3,10 @@
 
 use maps_env::grid::code;
 use maps_env::grid_aux::decode_object;
-use maps_env::{Color, Env, Object, ObsKind, Observation};
+use maps_env::{Color, Env, EnvError, Object, ObsKind, Observation};
 use maps_replay::Rng;
 
 use crate::augmentation::{Augmentation, TaskInfo};
-use crate::catalog::AugId;
 use crate::error::AugmentError;
 use crate::params::AugmentParams;
 use crate::sprites::{FrameSpec, Layer, Painter, TileSpec};
@@ -26,6 +25,8 @@ pub struct GalleryRow {
 /// augmentations visibly change from frame to frame and dynamical ones visibly act
 /// differently. Augmentations run in their wrapper form (the sequence form gives the same
 /// frames; see tests/forms.rs). Symbolic views are drawn as pictures (see [`display`]).
+/// A row ends early where its environment refuses a step past the episode's end; an
+/// environment that fails is an [`AugmentError::Env`].
 pub fn gallery(
     make: &mut dyn FnMut() -> Box<dyn Env>,
     seed: u64,
@@ -47,29 +48,27 @@ pub fn gallery(
         })
         .collect();
     let mut painter = Painter::new();
-    let mut play = |env: &mut dyn Env| -> Vec<Observation> {
-        let mut frames = vec![display(&env.reset(Some(seed)), &mut painter)];
+    let mut play = |env: &mut dyn Env| -> Result<Vec<Observation>, AugmentError> {
+        let mut frames = vec![display(&env.reset(Some(seed))?, &mut painter)];
         for &a in &actions {
             match env.step(a) {
                 Ok(step) => frames.push(display(&step.obs, &mut painter)),
-                Err(_) => break,
+                Err(EnvError::NotReset) => break,
+                Err(e) => return Err(e.into()),
             }
         }
-        frames
+        Ok(frames)
     };
     let mut rows = vec![GalleryRow {
         name: "original".into(),
-        frames: play(make().as_mut()),
+        frames: play(make().as_mut())?,
     }];
-    for id in AugId::ALL {
-        let aug = Augmentation::new(id, params);
-        if aug.check(&info).is_err() {
-            continue;
-        }
+    for aug in Augmentation::fitting(&info, params) {
+        let id = aug.id;
         let mut env = AugmentedEnv::new(make(), format!("{}+{id}", info.id), vec![aug], seed)?;
         rows.push(GalleryRow {
             name: id.name().into(),
-            frames: play(&mut env),
+            frames: play(&mut env)?,
         });
     }
     Ok(rows)

@@ -35,7 +35,7 @@ pub use error::AugmentError;
 pub use params::AugmentParams;
 pub use seqform::{apply_to_sequence, SequenceWorkspace};
 pub use set::AugmentationSet;
-pub use task::{make_task, make_task_with, wrap_task, TaskError, TaskId};
+pub use task::{augmented_ids, make_task, make_task_with, wrap_task, TaskError, TaskId};
 pub use wrapper::AugmentedEnv;
 
 /// The replay's generator, re-exported: augmentations draw from it too.

@@ -4,7 +4,7 @@
 use maps_env::registry::{self, RegistryError};
 use maps_env::Env;
 
-use crate::augmentation::Augmentation;
+use crate::augmentation::{Augmentation, TaskInfo};
 use crate::catalog::AugId;
 use crate::error::AugmentError;
 use crate::params::AugmentParams;
@@ -56,6 +56,20 @@ pub fn make_task_with(
     })?;
     let base = registry::make(&parsed.base, seed)?;
     wrap_task(id, base, seed, params)
+}
+
+/// The augmented task ids over the native environment `base`: `base+aug` for every
+/// augmentation that fits it (in catalog order), then the chain of all of them
+/// (`base+aug1+aug2+…`). The fuzz and the conformance check run over these.
+pub fn augmented_ids(base: &str) -> Result<Vec<String>, TaskError> {
+    let env = registry::make(base, 0)?;
+    let fitting = Augmentation::fitting(&TaskInfo::of_env(env.as_ref()), &AugmentParams::default());
+    let names: Vec<&str> = fitting.iter().map(|a| a.id.name()).collect();
+    let mut ids: Vec<String> = names.iter().map(|n| format!("{base}+{n}")).collect();
+    if names.len() > 1 {
+        ids.push(format!("{base}+{}", names.join("+")));
+    }
+    Ok(ids)
 }
 
 /// Wraps `base`, an environment already made for the base part of task `id` (by the registry,

@@ -91,7 +91,7 @@ impl AugmentedEnv {
         self.inner.as_ref()
     }
 
-    fn augment(&mut self, obs: &mut Observation) {
+    fn augment(&mut self, obs: &mut Observation) -> Result<(), EnvError> {
         let aux = if self.needs_aux {
             self.inner.aux().and_then(|a| GridAux::decode(&a).ok())
         } else {
@@ -99,9 +99,9 @@ impl AugmentedEnv {
         };
         let pairs: Vec<(&Augmentation, &Draw)> = self.chain.iter().zip(&self.draws).collect();
         // `new` checked every augmentation against this environment, so a failure here is a
-        // broken environment (aux missing mid-episode): leave the observation unaugmented
-        // rather than abort an episode, and let the debug build say so.
-        let r = apply_obs_chain(
+        // broken environment (its grid record missing mid-episode): the episode cannot go on
+        // as the task defines it, so it fails rather than go on unaugmented.
+        apply_obs_chain(
             &pairs,
             self.t,
             obs.kind,
@@ -109,8 +109,19 @@ impl AugmentedEnv {
             &mut obs.data,
             aux.as_ref(),
             &mut self.ws,
-        );
-        debug_assert!(r.is_ok(), "augmentation failed on {}: {r:?}", self.id);
+        )
+        .map_err(|e| EnvError::Failed {
+            id: self.id.clone(),
+            cause: format!(
+                "the augmentations of `{}` could not be applied at episode step {}: {e}",
+                self.id, self.t
+            ),
+            stderr_tail: None,
+            hint: "the augmentations were checked against the environment when the task was \
+                   made, so its grid record went missing mid-episode: a bug in the base \
+                   environment"
+                .into(),
+        })
     }
 }
 
@@ -127,7 +138,7 @@ impl Env for AugmentedEnv {
         self.inner.action_space()
     }
 
-    fn reset(&mut self, seed: Option<u64>) -> Observation {
+    fn reset(&mut self, seed: Option<u64>) -> Result<Observation, EnvError> {
         match seed {
             Some(s) => {
                 self.seed = derive_seed(s, "augment", 0);
@@ -140,9 +151,9 @@ impl Env for AugmentedEnv {
             .map(|i| self.chain[i].draw(self.draw_seed(i), &self.task))
             .collect();
         self.t = 0;
-        let mut obs = self.inner.reset(seed);
-        self.augment(&mut obs);
-        obs
+        let mut obs = self.inner.reset(seed)?;
+        self.augment(&mut obs)?;
+        Ok(obs)
     }
 
     fn step(&mut self, action: Action) -> Result<Step, EnvError> {
@@ -150,13 +161,16 @@ impl Env for AugmentedEnv {
         if action >= n {
             return Err(EnvError::InvalidAction { action, n });
         }
-        self.t += 1;
+        // The step counter moves only with a step the inner environment takes, so that a
+        // refused step (before the first reset, past an episode's end) leaves no trace.
+        let t = self.t + 1;
         let mut executed = action;
         for (aug, draw) in self.chain.iter().zip(&self.draws) {
-            executed = aug.env_action(draw, self.t, executed, &self.task);
+            executed = aug.env_action(draw, t, executed, &self.task);
         }
         let mut step = self.inner.step(executed)?;
-        self.augment(&mut step.obs);
+        self.t = t;
+        self.augment(&mut step.obs)?;
         Ok(step)
     }
 

@@ -10,7 +10,7 @@ use maps_replay::{Replay, ReplayConfig, StepRecord, StreamKey};
 
 fn fill(replay: &mut Replay, task: u16, env: &mut dyn Env, steps: usize, seed: u64) {
     let mut rng = Rng::new(seed);
-    let obs = env.reset(Some(seed));
+    let obs = env.reset(Some(seed)).unwrap();
     let aux = env.aux();
     replay
         .add(
@@ -29,7 +29,7 @@ fn fill(replay: &mut Replay, task: u16, env: &mut dyn Env, steps: usize, seed: u
             )
             .unwrap();
         if step.done() {
-            let obs = env.reset(None);
+            let obs = env.reset(None).unwrap();
             let aux = env.aux();
             replay
                 .add(

@@ -59,9 +59,9 @@ impl Env for Blobs {
     fn action_space(&self) -> ActionSpace {
         ActionSpace { n: 18 }
     }
-    fn reset(&mut self, seed: Option<u64>) -> Observation {
+    fn reset(&mut self, seed: Option<u64>) -> Result<Observation, EnvError> {
         self.pos = (seed.unwrap_or(0) as usize % 8, 3);
-        self.frame()
+        Ok(self.frame())
     }
     fn step(&mut self, a: Action) -> Result<Step, EnvError> {
         match a % 5 {
@@ -127,7 +127,7 @@ fn sequence_form_equals_wrapper_form_for_observation_augmentations() {
                 let mut wrapped =
                     AugmentedEnv::new(make(seed), format!("{name}+{id}"), vec![aug.clone()], 99)
                         .unwrap();
-                let mut shown = vec![wrapped.reset(Some(seed)).data];
+                let mut shown = vec![wrapped.reset(Some(seed)).unwrap().data];
                 let draw_seed = wrapped.draw_seed(0);
                 for &a in &actions {
                     let step = wrapped.step(a).unwrap();
@@ -176,7 +176,7 @@ fn relabelled_swapped_actions_replayed_in_the_wrapped_env_reproduce_the_observat
                 5,
             )
             .unwrap();
-            let first = wrapped.reset(Some(seed));
+            let first = wrapped.reset(Some(seed)).unwrap();
             let mut relabelled = recorded.clone();
             let draw = apply_to_sequence(
                 &aug,
@@ -221,7 +221,7 @@ fn inserted_noop_frames_are_what_an_ignored_action_shows() {
         assert_eq!(seq.length, recorded.length);
         // Replaying in the base world, a repeated zero-reward frame is an ignored action.
         let mut env = make(seed);
-        assert_eq!(&env.reset(Some(seed)).data[..], seq.obs_at(0));
+        assert_eq!(&env.reset(Some(seed)).unwrap().data[..], seq.obs_at(0));
         let mut inserted = 0;
         for t in 1..seq.length {
             if seq.is_first[t] {
@@ -255,7 +255,7 @@ fn wrapper_random_noop_with_certainty_freezes_the_world() {
         0,
     )
     .unwrap();
-    let first = env.reset(Some(3));
+    let first = env.reset(Some(3)).unwrap();
     for a in [2, 2, 0, 1, 2] {
         assert_eq!(env.step(a).unwrap().obs, first);
     }
@@ -272,11 +272,11 @@ fn wrapper_episodes_draw_afresh_and_reseeding_repeats_them() {
         0,
     )
     .unwrap();
-    env.reset(Some(10));
+    env.reset(Some(10)).unwrap();
     let a = env.draws().to_vec();
-    env.reset(None);
+    env.reset(None).unwrap();
     let b = env.draws().to_vec();
-    env.reset(Some(10));
+    env.reset(Some(10)).unwrap();
     assert_ne!(a, b);
     assert_eq!(env.draws(), &a[..]);
 }

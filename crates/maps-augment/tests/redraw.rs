@@ -12,7 +12,7 @@ fn check(size: usize, obs: GridObs, seeds: std::ops::Range<u64>) {
     let mut painter = Painter::new();
     for seed in seeds {
         let mut env = DoorKey::new(DoorKeyConfig::new(size, obs), seed);
-        let mut frame = env.reset(Some(seed));
+        let mut frame = env.reset(Some(seed)).unwrap();
         for (t, &a) in common::random_actions(120, seed).iter().enumerate() {
             let aux = GridAux::decode(&GridAux::of_doorkey(&env).encode()).unwrap();
             assert_eq!(
@@ -29,7 +29,7 @@ fn check(size: usize, obs: GridObs, seeds: std::ops::Range<u64>) {
             );
             let step = env.step(a).unwrap();
             frame = if step.done() {
-                env.reset(None)
+                env.reset(None).unwrap()
             } else {
                 step.obs
             };
@@ -50,7 +50,7 @@ fn agent_view_rgb_frames_are_reproduced_from_the_record() {
 #[test]
 fn record_length_is_fixed_per_world() {
     let mut env = common::macrogrid(1);
-    env.reset(None);
+    env.reset(None).unwrap();
     let n = env.aux().unwrap().len();
     assert_eq!(n, GridAux::encoded_len(8, 8, 7));
     assert_eq!(n, 223);

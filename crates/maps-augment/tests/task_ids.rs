@@ -6,10 +6,10 @@ use maps_augment::{make_task, make_task_with, AugmentParams, TaskError};
 fn augmented_ids_make_wrapped_environments() {
     let mut env = make_task("microgrid+exterior-noisy-color-swap", 0).unwrap();
     assert_eq!(env.id(), "microgrid+exterior-noisy-color-swap");
-    let obs = env.reset(Some(1));
+    let obs = env.reset(Some(1)).unwrap();
     assert_eq!(obs.shape, [7, 7, 3]);
     let mut m = make_task("macrogrid+sprite-set+hflip", 0).unwrap();
-    assert_eq!(m.reset(Some(1)).shape, [64, 64, 3]);
+    assert_eq!(m.reset(Some(1)).unwrap().shape, [64, 64, 3]);
     assert!(m.aux().is_some());
     // A plain id is the base environment.
     assert_eq!(make_task("macrogrid", 0).unwrap().id(), "macrogrid");
@@ -36,7 +36,7 @@ fn params_come_from_config() {
     let mut p = AugmentParams::default();
     p.black_flicker.p = 1.0;
     let mut env = make_task_with("macrogrid+black-flicker", 0, &p).unwrap();
-    assert!(env.reset(Some(0)).data.iter().all(|&v| v == 0));
+    assert!(env.reset(Some(0)).unwrap().data.iter().all(|&v| v == 0));
     p.black_flicker.p = 2.0;
     assert!(make_task_with("macrogrid+black-flicker", 0, &p).is_err());
 }

@@ -171,8 +171,8 @@ impl Env for Dead {
     fn action_space(&self) -> maps_env::ActionSpace {
         maps_env::ActionSpace { n: 1 }
     }
-    fn reset(&mut self, _seed: Option<u64>) -> Observation {
-        Observation::zeros(ObsKind::Rgb, [1, 1, 3])
+    fn reset(&mut self, _seed: Option<u64>) -> Result<Observation, maps_env::EnvError> {
+        Ok(Observation::zeros(ObsKind::Rgb, [1, 1, 3]))
     }
     fn step(&mut self, _action: maps_env::Action) -> Result<maps_env::Step, maps_env::EnvError> {
         Err(maps_env::EnvError::NotReset)

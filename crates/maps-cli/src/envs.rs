@@ -177,7 +177,7 @@ fn show(args: ShowArgs) -> anyhow::Result<()> {
         ..Default::default()
     };
     let mut env = make(&args.id, seed, options)?;
-    env.reset(Some(seed));
+    env.reset(Some(seed))?;
     let text = env.render_text().unwrap_or_default();
     print!("{text}");
     if !text.ends_with('\n') {
@@ -209,7 +209,7 @@ fn rollout(args: RolloutArgs) -> anyhow::Result<()> {
     let mut env = make(&args.id, seed, options)?;
     let actions = parse_actions(&args.actions, env.action_space().n)?;
     let mut out = std::io::BufWriter::new(std::io::stdout().lock());
-    let obs = env.reset(Some(seed));
+    let obs = env.reset(Some(seed))?;
     // Written by hand so that the keys keep the documented order.
     let [s0, s1, s2] = obs.shape;
     writeln!(

@@ -87,7 +87,7 @@ pub fn run(args: ReconstructArgs) -> anyhow::Result<()> {
     let seed = args.seed.unwrap_or(config.seed);
     let steps = args.steps.max(2);
     let mut env = make_env(&config.env, &task, derive_seed(seed, "reconstruct-env", 0))?;
-    let mut obs = env.reset(Some(derive_seed(seed, "reconstruct-episode", 0)));
+    let mut obs = env.reset(Some(derive_seed(seed, "reconstruct-episode", 0)))?;
     let mut batch = SequenceBatch::empty(obs.kind, obs.shape, steps);
     batch.batch = 1;
     batch.task = vec![0];
@@ -113,7 +113,7 @@ pub fn run(args: ReconstructArgs) -> anyhow::Result<()> {
         obs = if step.done() {
             first = true;
             (reward, terminal) = (0.0, false);
-            env.reset(None)
+            env.reset(None)?
         } else {
             step.obs
         };

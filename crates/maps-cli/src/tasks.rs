@@ -8,8 +8,8 @@
 
 use maps_augment::{wrap_task, AugmentParams, TaskId};
 use maps_config::EnvConfig;
-use maps_env::{Action, ActionSpace, Env, Observation, ObservationSpace, Step};
-use maps_experiment::{EnvFactory, EnvPool, SerialPool};
+use maps_env::{Action, ActionSpace, Env, EnvError, Observation, ObservationSpace, Step};
+use maps_experiment::{EnvFactory, EnvPool, MakePoolError, SerialPool};
 use maps_gym::{GymError, Transport, VecEnv};
 
 use crate::usage::UsageError;
@@ -49,13 +49,22 @@ pub fn make_pool(env: &EnvConfig, task: &str, seeds: &[u64]) -> anyhow::Result<B
     Ok(Box::new(SerialPool::new(envs)?))
 }
 
-/// The environment factory of a run: [`make_pool`] with the run's `[env]` settings.
+/// The environment factory of a run: [`make_pool`] with the run's `[env]` settings. Usage
+/// errors (an unknown id, a missing package or ROM, a bad setting) become
+/// [`MakePoolError::Setup`], so that the run reports them with exit code 2; everything else (a
+/// worker that could not start or died) [`MakePoolError::Failed`], with its cause chain.
 #[derive(Debug)]
 pub struct TaskEnvs<'a>(pub &'a EnvConfig);
 
 impl EnvFactory for TaskEnvs<'_> {
-    fn make_pool(&self, task: &str, seeds: &[u64]) -> anyhow::Result<Box<dyn EnvPool>> {
-        make_pool(self.0, task, seeds)
+    fn make_pool(&self, task: &str, seeds: &[u64]) -> Result<Box<dyn EnvPool>, MakePoolError> {
+        make_pool(self.0, task, seeds).map_err(|e| match e.downcast::<UsageError>() {
+            Ok(usage) => MakePoolError::Setup {
+                message: usage.message,
+                hint: usage.hint,
+            },
+            Err(e) => MakePoolError::Failed(e),
+        })
     }
 }
 
@@ -92,31 +101,20 @@ fn parse(task: &str) -> anyhow::Result<TaskId> {
     Ok(parsed)
 }
 
-/// A bridge error: what the user must fix (Python, a package, an id, a setting) is a usage
-/// error; anything else (a worker that died) a failure with the task as context.
+/// A bridge error: what the user must fix ([`GymError::is_usage`]: Python, a package, a ROM,
+/// an id, a setting) is a usage error; anything else (a worker that could not start or died)
+/// a failure with the task as context and the bridge's error as its cause.
 fn gym_error(task: &str, e: GymError) -> anyhow::Error {
-    let setup = e.is_missing_dependency()
-        || matches!(
-            e,
-            GymError::UnknownId { .. }
-                | GymError::RomUnavailable { .. }
-                | GymError::UnsupportedSpace { .. }
-                | GymError::InvalidTask { .. }
-                | GymError::InvalidConfig { .. }
-                | GymError::VecMismatch { .. }
-        );
-    if setup {
-        let mut usage = UsageError::from_error(&e);
-        usage.message = format!("cannot start task `{task}`: {}", usage.message);
-        usage.into()
+    if e.is_usage() {
+        UsageError::new(format!("cannot start task `{task}`: {}", e.message()), e.hint()).into()
     } else {
         anyhow::Error::new(e).context(format!("cannot start task `{task}`"))
     }
 }
 
 /// Gymnasium environments in worker processes, stepped concurrently: every action is sent
-/// before any reply is read. Worker failures come back as errors (never the panics of
-/// `GymEnv`'s `Env` implementation).
+/// before any reply is read. Worker failures come back as [`EnvError`]s, as from any other
+/// environment (a dead worker: [`EnvError::Failed`] with its exit status and stderr tail).
 struct GymPool {
     task: String,
     envs: VecEnv,
@@ -141,11 +139,11 @@ impl EnvPool for GymPool {
 
     fn reset(&mut self, which: &[(usize, u64)]) -> anyhow::Result<Vec<Observation>> {
         let which: Vec<(usize, Option<u64>)> = which.iter().map(|&(i, s)| (i, Some(s))).collect();
-        Ok(self.envs.reset_some(&which)?)
+        Ok(self.envs.reset_some(&which).map_err(EnvError::from)?)
     }
 
     fn step(&mut self, actions: &[(usize, Action)]) -> anyhow::Result<Vec<Step>> {
-        Ok(self.envs.step_some(actions)?)
+        Ok(self.envs.step_some(actions).map_err(EnvError::from)?)
     }
 }
 
@@ -163,7 +161,7 @@ mod tests {
         let mut env = make_env(&c, "microgrid+hflip", 3).unwrap();
         assert_eq!(env.id(), "microgrid+hflip");
         let mut plain = make_env(&c, "microgrid", 3).unwrap();
-        let (a, b) = (env.reset(None), plain.reset(None));
+        let (a, b) = (env.reset(None).unwrap(), plain.reset(None).unwrap());
         assert_eq!(a.shape, b.shape);
         assert_ne!(a, b, "hflip must change the view");
     }

@@ -3,6 +3,8 @@
 use std::fmt;
 use std::process::ExitCode;
 
+use maps_experiment::{ExperimentError, MakePoolError};
+
 /// A mistake in how the program was called (bad id, flag value, config key): exit code 2.
 /// The message is one line; the hint says how to fix it.
 #[derive(Debug)]
@@ -19,8 +21,17 @@ impl UsageError {
         }
     }
 
-    /// Builds a usage error from a library error whose text is `message\nhint: hint`.
-    pub fn from_error(err: &dyn std::error::Error) -> Self {
+    /// Builds a usage error from a library error: from the message and hint of an error that
+    /// carries them apart (an environment pool's [`MakePoolError::Setup`]), else from a text
+    /// of the form `message\nhint: hint`.
+    pub fn from_error(err: &(dyn std::error::Error + 'static)) -> Self {
+        if let Some(ExperimentError::MakeEnv {
+            task,
+            source: MakePoolError::Setup { message, hint },
+        }) = err.downcast_ref::<ExperimentError>()
+        {
+            return UsageError::new(format!("cannot make environment `{task}`: {message}"), hint);
+        }
         let text = err.to_string();
         match text.split_once("\nhint: ") {
             Some((message, hint)) => UsageError::new(message, hint),

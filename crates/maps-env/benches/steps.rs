@@ -27,7 +27,7 @@ const CASES: [(usize, GridObs, &str); 3] = [
 
 fn bench(size: usize, obs: GridObs, seconds: f64) -> f64 {
     let mut env = DoorKey::new(DoorKeyConfig::new(size, obs), 0);
-    env.reset(None);
+    env.reset(None).unwrap();
     // SplitMix64 for the actions: cheap and deterministic.
     let mut state = 0x9e37_79b9_7f4a_7c15u64;
     let mut next_action = move || {
@@ -40,7 +40,7 @@ fn bench(size: usize, obs: GridObs, seconds: f64) -> f64 {
     // Warm up (tile caches, page faults).
     for _ in 0..10_000 {
         if env.step(next_action()).unwrap().done() {
-            env.reset(None);
+            env.reset(None).unwrap();
         }
     }
     let budget = Duration::from_secs_f64(seconds);
@@ -52,7 +52,7 @@ fn bench(size: usize, obs: GridObs, seconds: f64) -> f64 {
             let done = s.done();
             black_box(s.obs);
             if done {
-                black_box(env.reset(None));
+                black_box(env.reset(None).unwrap());
             }
         }
         steps += 1000;

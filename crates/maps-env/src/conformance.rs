@@ -21,18 +21,27 @@ pub enum ConformanceError {
     NeverEnds { id: String, limit: usize },
     #[error("{id}: the action space is empty")]
     NoActions { id: String },
+    #[error("{id}: a step before the first reset was not refused with EnvError::NotReset (got {got})")]
+    StepBeforeReset { id: String, got: String },
+    #[error("{id}: {what} failed: {error}")]
+    Env { id: String, what: &'static str, error: EnvError },
 }
 
-/// A tiny deterministic generator for the check's own random actions (splitmix64).
-struct SplitMix(u64);
+/// A tiny deterministic generator for the checks' own random actions (splitmix64).
+pub(crate) struct SplitMix(pub(crate) u64);
 
 impl SplitMix {
-    fn next(&mut self) -> u64 {
+    pub(crate) fn next(&mut self) -> u64 {
         self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
         let mut z = self.0;
         z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
         z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
         z ^ (z >> 31)
+    }
+
+    /// A value in `0..n` (`n > 0`).
+    pub(crate) fn below(&mut self, n: u64) -> u64 {
+        self.next() % n
     }
 }
 
@@ -52,7 +61,9 @@ fn run_episodes(
     let mut rng = SplitMix(action_seed);
     let mut out = Vec::new();
     for episode in 0..episodes {
-        let obs = env.reset(if episode == 0 { seed } else { None });
+        let obs = env
+            .reset(if episode == 0 { seed } else { None })
+            .map_err(|error| ConformanceError::Env { id: id.clone(), what: "reset", error })?;
         if !space.contains(&obs) {
             return Err(ConformanceError::ObsOutsideSpace { id, what: "reset", kind: obs.kind, shape: obs.shape });
         }
@@ -61,8 +72,10 @@ fn run_episodes(
             if step == limit {
                 return Err(ConformanceError::NeverEnds { id, limit });
             }
-            let action = (rng.next() % n as u64) as usize;
-            let s = env.step(action).expect("in-range action refused");
+            let action = rng.below(n as u64) as usize;
+            let s = env
+                .step(action)
+                .map_err(|error| ConformanceError::Env { id: id.clone(), what: "step", error })?;
             if !space.contains(&s.obs) {
                 return Err(ConformanceError::ObsOutsideSpace { id, what: "step", kind: s.obs.kind, shape: s.obs.shape });
             }
@@ -92,17 +105,22 @@ fn first_divergence(a: &[Trajectory], b: &[Trajectory]) -> Option<(usize, usize)
 }
 
 /// Checks the contract on environments built by `make(seed)`:
-/// observations lie in the observation space; rewards are finite; an out-of-range action is
-/// refused with [`EnvError::InvalidAction`]; episodes end within `limit` steps; two
-/// environments built with the same seed give the same episodes (including unseeded resets,
-/// which continue the stream); and `reset(Some(seed))` on a used environment reproduces the
-/// first episode of a fresh one.
+/// a step before the first reset is refused with [`EnvError::NotReset`]; observations lie in
+/// the observation space; rewards are finite; an out-of-range action is refused with
+/// [`EnvError::InvalidAction`]; episodes end within `limit` steps; two environments built with
+/// the same seed give the same episodes (including unseeded resets, which continue the
+/// stream); and `reset(Some(seed))` on a used environment reproduces the first episode of a
+/// fresh one. An environment that fails ([`EnvError::Failed`]) fails the check with its error.
 pub fn check(make: &dyn Fn(u64) -> Box<dyn Env>, seed: u64, limit: usize) -> Result<(), ConformanceError> {
     let mut a = make(seed);
     let id = a.id().to_string();
     let n = a.action_space().n;
     if n == 0 {
         return Err(ConformanceError::NoActions { id });
+    }
+    match a.step(0) {
+        Err(EnvError::NotReset) => {}
+        other => return Err(ConformanceError::StepBeforeReset { id, got: format!("{other:?}") }),
     }
     let first = run_episodes(a.as_mut(), None, 3, 7, limit)?;
     let mut b = make(seed);
@@ -115,7 +133,7 @@ pub fn check(make: &dyn Fn(u64) -> Box<dyn Env>, seed: u64, limit: usize) -> Res
     if first_divergence(&first[..1], &again).is_some() {
         return Err(ConformanceError::ReseedDiffers { id, seed });
     }
-    a.reset(None);
+    a.reset(None).map_err(|error| ConformanceError::Env { id: id.clone(), what: "reset", error })?;
     match a.step(n) {
         Err(EnvError::InvalidAction { action, n: m }) if action == n && m == n => Ok(()),
         _ => Err(ConformanceError::InvalidActionAccepted { id, action: n }),

@@ -577,7 +577,7 @@ impl Env for DoorKey {
         ActionSpace { n: action::COUNT }
     }
 
-    fn reset(&mut self, seed: Option<u64>) -> Observation {
+    fn reset(&mut self, seed: Option<u64>) -> Result<Observation, EnvError> {
         if let Some(seed) = seed {
             self.rng = NpRandom::from_seed(seed);
         }
@@ -585,7 +585,7 @@ impl Env for DoorKey {
         self.carrying = None;
         self.step_count = 0;
         self.has_reset = true;
-        self.observe()
+        Ok(self.observe())
     }
 
     fn step(&mut self, action: Action) -> Result<Step, EnvError> {
@@ -675,10 +675,10 @@ mod tests {
         // for s in (5, 8):
         //     e = gym.make(f'MiniGrid-DoorKey-{s}x{s}-v0'); e.reset(seed=0); print(repr(e.unwrapped.pprint_grid()))"
         let mut e = env(5, 0);
-        e.reset(None);
+        e.reset(None).unwrap();
         assert_eq!(e.ascii(), PY_5X5_SEED0);
         let mut e = env(8, 0);
-        e.reset(Some(0));
+        e.reset(Some(0)).unwrap();
         assert_eq!(e.ascii(), PY_8X8_SEED0);
     }
 
@@ -689,7 +689,7 @@ mod tests {
     fn step_before_reset_and_bad_actions_are_errors() {
         let mut e = env(5, 1);
         assert_eq!(e.step(0), Err(EnvError::NotReset));
-        e.reset(None);
+        e.reset(None).unwrap();
         assert_eq!(e.step(7), Err(EnvError::InvalidAction { action: 7, n: 7 }));
         assert_eq!(e.step_count(), 0);
     }
@@ -699,7 +699,7 @@ mod tests {
         let mut cfg = DoorKeyConfig::new(5, GridObs::Symbolic);
         cfg.max_steps = Some(3);
         let mut e = DoorKey::new(cfg, 3);
-        e.reset(None);
+        e.reset(None).unwrap();
         assert!(!e.step(action::DONE).unwrap().truncated);
         assert!(!e.step(action::LEFT).unwrap().truncated);
         let s = e.step(action::DONE).unwrap();
@@ -710,7 +710,7 @@ mod tests {
     /// A 5x5 world with the agent at (1, 2) facing east toward (2, 2).
     fn staged(front: Option<Object>, carrying: Option<Object>) -> DoorKey {
         let mut e = env(5, 0);
-        e.reset(None);
+        e.reset(None).unwrap();
         let mut g = Grid::new(5, 5);
         g.wall_rect(0, 0, 5, 5, Object::Wall(Color::Grey));
         g.set(3, 3, Some(Object::Goal));

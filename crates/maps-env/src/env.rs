@@ -25,12 +25,53 @@ impl Step {
 }
 
 /// Errors an environment reports to its caller.
+///
+/// [`EnvError::InvalidAction`] and [`EnvError::NotReset`] are the caller's mistakes and leave
+/// the environment as it was; [`EnvError::Failed`] means the environment itself broke (its
+/// worker process died, the simulator raised an exception) and cannot be used again.
 #[derive(Debug, thiserror::Error, Clone, PartialEq, Eq)]
 pub enum EnvError {
     #[error("action {action} is out of range for this environment's {n} actions\nhint: valid actions are 0..={max}", max = .n.saturating_sub(1))]
     InvalidAction { action: Action, n: usize },
     #[error("step called before reset\nhint: call reset() once before stepping")]
     NotReset,
+    /// The environment failed: what happened, the end of its worker process's stderr when it
+    /// runs in one (what a dying process printed last is usually the reason), and what to do.
+    #[error("{cause}{}\nhint: {hint}", stderr_block(.stderr_tail))]
+    Failed {
+        /// The id of the environment that failed.
+        id: String,
+        /// What happened, e.g. "the Python worker of `gym:ALE/Pong-v5` (pid 4242) died
+        /// (signal: 9 (SIGKILL))".
+        cause: String,
+        /// The last lines its worker process wrote to stderr; `None` for an environment that
+        /// has no worker process.
+        stderr_tail: Option<String>,
+        hint: String,
+    },
+}
+
+impl EnvError {
+    /// True when the environment broke ([`EnvError::Failed`]) rather than refused a call.
+    pub fn is_failure(&self) -> bool {
+        matches!(self, EnvError::Failed { .. })
+    }
+}
+
+/// The stderr tail of [`EnvError::Failed`], indented under a heading line.
+fn stderr_block(tail: &Option<String>) -> String {
+    match tail.as_deref().map(str::trim_end) {
+        None => String::new(),
+        Some("") => "\nits stderr was empty".into(),
+        Some(text) => {
+            let mut out = String::from("\nthe end of its stderr:");
+            for line in text.lines() {
+                out.push_str("\n  | ");
+                out.push_str(line);
+            }
+            out
+        }
+    }
 }
 
 /// An environment with Gymnasium's semantics: `reset` then `step` until `terminated` or
@@ -43,9 +84,12 @@ pub trait Env: Send {
     fn id(&self) -> &str;
     fn observation_space(&self) -> ObservationSpace;
     fn action_space(&self) -> ActionSpace;
-    /// Starts a new episode and returns its first observation.
-    fn reset(&mut self, seed: Option<u64>) -> Observation;
-    /// Applies one action.
+    /// Starts a new episode and returns its first observation. Fails only when the
+    /// environment broke ([`EnvError::Failed`]).
+    fn reset(&mut self, seed: Option<u64>) -> Result<Observation, EnvError>;
+    /// Applies one action: an action outside the action space is refused with
+    /// [`EnvError::InvalidAction`] and changes nothing, and a step before the first reset with
+    /// [`EnvError::NotReset`].
     fn step(&mut self, action: Action) -> Result<Step, EnvError>;
     /// An RGB picture of the current state for people (PNG output, galleries), if the
     /// environment can draw itself.
@@ -76,7 +120,7 @@ impl Env for Box<dyn Env> {
     fn action_space(&self) -> ActionSpace {
         (**self).action_space()
     }
-    fn reset(&mut self, seed: Option<u64>) -> Observation {
+    fn reset(&mut self, seed: Option<u64>) -> Result<Observation, EnvError> {
         (**self).reset(seed)
     }
     fn step(&mut self, action: Action) -> Result<Step, EnvError> {
@@ -90,5 +134,33 @@ impl Env for Box<dyn Env> {
     }
     fn aux(&self) -> Option<Vec<u8>> {
         (**self).aux()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_failure_prints_its_cause_stderr_tail_and_hint() {
+        let e = EnvError::Failed {
+            id: "gym:ALE/Pong-v5".into(),
+            cause: "the worker died (signal: 9)".into(),
+            stderr_tail: Some("A.L.E: Arcade Learning Environment\nlast words\n".into()),
+            hint: "run it in Python".into(),
+        };
+        assert_eq!(
+            e.to_string(),
+            "the worker died (signal: 9)\nthe end of its stderr:\n  | A.L.E: Arcade Learning \
+             Environment\n  | last words\nhint: run it in Python"
+        );
+        assert!(e.is_failure() && !EnvError::NotReset.is_failure());
+        let quiet = EnvError::Failed {
+            id: "x".into(),
+            cause: "gone".into(),
+            stderr_tail: Some(String::new()),
+            hint: "h".into(),
+        };
+        assert_eq!(quiet.to_string(), "gone\nits stderr was empty\nhint: h");
     }
 }

@@ -7,6 +7,7 @@
 pub mod conformance;
 pub mod doorkey;
 pub mod env;
+pub mod fuzz;
 pub mod grid;
 pub mod grid_aux;
 pub mod observation;

@@ -41,7 +41,7 @@ impl<E: Env> Env for TimeLimit<E> {
     fn action_space(&self) -> ActionSpace {
         self.inner.action_space()
     }
-    fn reset(&mut self, seed: Option<u64>) -> Observation {
+    fn reset(&mut self, seed: Option<u64>) -> Result<Observation, EnvError> {
         self.elapsed = 0;
         self.inner.reset(seed)
     }
@@ -87,9 +87,10 @@ impl<E: Env> Env for Checked<E> {
     fn action_space(&self) -> ActionSpace {
         self.inner.action_space()
     }
-    fn reset(&mut self, seed: Option<u64>) -> Observation {
+    fn reset(&mut self, seed: Option<u64>) -> Result<Observation, EnvError> {
+        let obs = self.inner.reset(seed)?;
         self.has_reset = true;
-        self.inner.reset(seed)
+        Ok(obs)
     }
     fn step(&mut self, action: Action) -> Result<Step, EnvError> {
         if !self.has_reset {

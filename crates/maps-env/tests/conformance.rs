@@ -39,7 +39,7 @@ fn aliases_have_the_thesis_observations() {
 fn alias_and_full_id_give_the_same_episode() {
     let mut a = registry::make("microgrid", 9).unwrap();
     let mut b = registry::make("MiniGrid-DoorKey-5x5-v0", 9).unwrap();
-    assert_eq!(a.reset(None), b.reset(None));
+    assert_eq!(a.reset(None).unwrap(), b.reset(None).unwrap());
     for action in [0, 2, 2, 1, 3, 5, 2, 2] {
         assert_eq!(a.step(action).unwrap(), b.step(action).unwrap());
     }
@@ -66,7 +66,7 @@ fn bad_options_are_refused() {
 fn max_steps_override_truncates() {
     let options = EnvOptions { max_steps: Some(3), ..Default::default() };
     let mut env = registry::make_with("microgrid", 0, options).unwrap();
-    env.reset(None);
+    env.reset(None).unwrap();
     assert!(!env.step(0).unwrap().truncated);
     assert!(!env.step(0).unwrap().truncated);
     assert!(env.step(0).unwrap().truncated);

@@ -4,6 +4,8 @@ use std::path::PathBuf;
 
 use maps_config::Difference;
 
+use crate::pool::MakePoolError;
+
 /// Everything that can stop an experiment, with what the caller needs to explain it.
 #[derive(Debug, thiserror::Error)]
 pub enum ExperimentError {
@@ -60,12 +62,14 @@ pub enum ExperimentError {
     #[error("{} has no checkpoint yet\nhint: a run writes its first checkpoint after train.save_every steps; wait for it or train longer", .dir.display())]
     NoCheckpoint { dir: PathBuf },
 
-    /// The environment factory failed.
-    #[error("cannot make environment `{task}`: {source}")]
+    /// The environment factory failed: a usage error when the user must fix something
+    /// ([`MakePoolError::Setup`], whose message and hint this one repeats), else a run
+    /// failure whose cause is left to the error chain.
+    #[error("cannot make environment `{task}`{}", setup_detail(.source))]
     MakeEnv {
         task: String,
         #[source]
-        source: anyhow::Error,
+        source: MakePoolError,
     },
 
     /// An environment rejected a step or failed (e.g. its worker process died). The message
@@ -151,7 +155,10 @@ impl ExperimentError {
                 | ExperimentError::NoRunDir { .. }
                 | ExperimentError::NotARunDir { .. }
                 | ExperimentError::NoCheckpoint { .. }
-                | ExperimentError::MakeEnv { .. }
+                | ExperimentError::MakeEnv {
+                    source: MakePoolError::Setup { .. },
+                    ..
+                }
                 | ExperimentError::Tasks { .. }
                 | ExperimentError::NoSequences { .. }
         )
@@ -168,6 +175,15 @@ pub(crate) fn io_err(
         action,
         path,
         source,
+    }
+}
+
+/// The part of [`ExperimentError::MakeEnv`]'s message after the task: the setup problem and
+/// its hint, or nothing for a failure (its cause follows in the chain).
+fn setup_detail(source: &MakePoolError) -> String {
+    match source {
+        MakePoolError::Setup { message, hint } => format!(": {message}\nhint: {hint}"),
+        MakePoolError::Failed(_) => String::new(),
     }
 }
 

@@ -106,7 +106,7 @@ impl EnvPool for SerialPool {
     fn reset(&mut self, which: &[(usize, u64)]) -> anyhow::Result<Vec<Observation>> {
         which
             .iter()
-            .map(|&(i, seed)| Ok(self.env(i)?.reset(Some(seed))))
+            .map(|&(i, seed)| Ok(self.env(i)?.reset(Some(seed))?))
             .collect()
     }
 
@@ -122,22 +122,38 @@ impl EnvPool for SerialPool {
     }
 }
 
+/// Why an [`EnvFactory`] could not build a pool, and so how the run reports it.
+#[derive(Debug, thiserror::Error)]
+pub enum MakePoolError {
+    /// Something the user must fix before the task can be made: an unknown id, a missing
+    /// Python package or ROM, a bad setting. The run reports it as a usage error (exit code 2)
+    /// with the hint.
+    #[error("{message}\nhint: {hint}")]
+    Setup { message: String, hint: String },
+    /// The environments could not start: a worker process that could not start or died, a
+    /// pool that refused them. The run fails (exit code 1) with the whole cause chain.
+    #[error(transparent)]
+    Failed(#[from] anyhow::Error),
+}
+
 /// Builds the pools a run needs: one of `train.envs` environments for training, one of a
 /// single environment for evaluation.
 ///
-/// Any environment constructor `Fn(task, seed) -> Box<dyn Env>` is a factory; its pools are
-/// [`SerialPool`]s. A caller with a faster way to step several environments of a task (worker
-/// processes stepped concurrently) implements this trait itself.
+/// Any environment constructor `Fn(task, seed) -> anyhow::Result<Box<dyn Env>>` is a
+/// factory; its pools are [`SerialPool`]s and its errors [`MakePoolError::Failed`]. A caller
+/// with a faster way to step several environments of a task (worker processes stepped
+/// concurrently), or that knows which of its errors are the user's to fix, implements this
+/// trait itself.
 pub trait EnvFactory {
     /// `seeds.len()` environments of `task`, environment `i` built with `seeds[i]`.
-    fn make_pool(&self, task: &str, seeds: &[u64]) -> anyhow::Result<Box<dyn EnvPool>>;
+    fn make_pool(&self, task: &str, seeds: &[u64]) -> Result<Box<dyn EnvPool>, MakePoolError>;
 }
 
 impl<F> EnvFactory for F
 where
     F: Fn(&str, u64) -> anyhow::Result<Box<dyn Env>>,
 {
-    fn make_pool(&self, task: &str, seeds: &[u64]) -> anyhow::Result<Box<dyn EnvPool>> {
+    fn make_pool(&self, task: &str, seeds: &[u64]) -> Result<Box<dyn EnvPool>, MakePoolError> {
         let envs = seeds
             .iter()
             .map(|&seed| self(task, seed))
@@ -172,10 +188,10 @@ mod tests {
         fn action_space(&self) -> ActionSpace {
             ActionSpace { n: 2 }
         }
-        fn reset(&mut self, seed: Option<u64>) -> Observation {
+        fn reset(&mut self, seed: Option<u64>) -> Result<Observation, EnvError> {
             self.base = seed.unwrap_or(0) as u8;
             self.t = 0;
-            Observation::new(ObsKind::Symbolic, [1, 1, 1], vec![self.base])
+            Ok(Observation::new(ObsKind::Symbolic, [1, 1, 1], vec![self.base]))
         }
         fn step(&mut self, action: Action) -> Result<Step, EnvError> {
             if action >= 2 {

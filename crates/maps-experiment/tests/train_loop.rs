@@ -10,7 +10,9 @@ use std::sync::atomic::AtomicBool;
 use common::*;
 use maps_config::Config;
 use maps_env::{Action, ActionSpace, Observation, ObservationSpace, Step};
-use maps_experiment::{train, EnvFactory, EnvPool, ExperimentError, Hooks, RunDir};
+use maps_experiment::{
+    train, EnvFactory, EnvPool, ExperimentError, Hooks, MakePoolError, RunDir,
+};
 
 #[test]
 fn counts_steps_updates_and_evaluations() {
@@ -432,7 +434,7 @@ struct WatchedFactory {
 }
 
 impl EnvFactory for WatchedFactory {
-    fn make_pool(&self, task: &str, seeds: &[u64]) -> anyhow::Result<Box<dyn EnvPool>> {
+    fn make_pool(&self, task: &str, seeds: &[u64]) -> Result<Box<dyn EnvPool>, MakePoolError> {
         let first = self.made.replace(self.made.get() + 1) == 0;
         Ok(Box::new(Watched {
             inner: make_env.make_pool(task, seeds)?,
@@ -548,5 +550,53 @@ fn a_nan_loss_stops_the_run_and_keeps_the_last_checkpoint() {
     let s = run(&c, &dir, &mut CountingAgent::new()).unwrap();
     assert_eq!(s.resumed_from, Some(400));
     assert_eq!(s.step, 1000);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A factory that fails as `setup` says: with something for the user to fix, or with a worker
+/// that died while starting.
+struct FailingFactory {
+    setup: bool,
+}
+
+impl EnvFactory for FailingFactory {
+    fn make_pool(&self, _task: &str, _seeds: &[u64]) -> Result<Box<dyn EnvPool>, MakePoolError> {
+        Err(if self.setup {
+            MakePoolError::Setup {
+                message: "Python package `ale-py` is missing".into(),
+                hint: "pip install ale-py".into(),
+            }
+        } else {
+            let died = std::io::Error::other("the worker died (exit status: 1); its stderr: boom");
+            MakePoolError::Failed(anyhow::Error::new(died).context("cannot start task `corridor`"))
+        })
+    }
+}
+
+#[test]
+fn a_pool_that_cannot_be_made_keeps_its_exit_class_and_cause() {
+    let dir = temp_dir("make-pool");
+    let c = config(&["train.eval_every=0"]);
+    let run_dir = RunDir::open(&dir, &c, &provenance()).unwrap();
+    let fail = |setup| {
+        let factory = FailingFactory { setup };
+        train(&c, &run_dir, &mut CountingAgent::new(), &factory, Hooks::default()).unwrap_err()
+    };
+
+    // What the user must fix: a usage error whose own message carries the problem and hint.
+    let e = fail(true);
+    assert!(matches!(e, ExperimentError::MakeEnv { .. }), "{e}");
+    assert!(e.is_usage());
+    assert_eq!(
+        e.to_string(),
+        "cannot make environment `corridor`: Python package `ale-py` is missing\nhint: pip install ale-py"
+    );
+
+    // A worker that died: a run failure, and the whole cause chain survives.
+    let e = fail(false);
+    assert!(!e.is_usage());
+    assert_eq!(e.to_string(), "cannot make environment `corridor`");
+    let chain = format!("{:#}", anyhow::Error::new(e));
+    assert!(chain.contains("cannot start task `corridor`: the worker died (exit status: 1); its stderr: boom"), "{chain}");
     std::fs::remove_dir_all(&dir).unwrap();
 }

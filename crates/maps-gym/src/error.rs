@@ -2,142 +2,193 @@
 
 use std::io;
 
+use maps_env::EnvError;
+
+use crate::task::TASK_PREFIX;
+
 /// The pinned packages the bridge is tested with (python/requirements-atari.txt).
 pub const PIP_INSTALL: &str = "pip install gymnasium==1.4.0 ale-py==0.12.1";
 
-/// Errors of the Gymnasium bridge. Each message ends with a `hint:` line saying what to do.
+/// Errors of the Gymnasium bridge. Each message ends with a `hint:` line saying what to do;
+/// [`GymError::message`] and [`GymError::hint`] give the two parts apart.
 #[derive(Debug, thiserror::Error)]
 pub enum GymError {
-    #[error(
-        "cannot start the Python interpreter `{python}`: {source}\n\
-         hint: install Python 3.10 or newer and then `{PIP_INSTALL}`, or set MAPS_PYTHON to an \
-         interpreter that has them"
-    )]
+    /// The interpreter could not be started.
     PythonNotFound {
         python: String,
         #[source]
         source: io::Error,
     },
-
-    #[error("{}", missing_package(.python, .package, .detail))]
+    /// A Python package the environment needs is not installed.
     MissingPackage {
         python: String,
         package: String,
         detail: String,
     },
-
-    #[error("{}", unknown_id(.id, .suggestions))]
+    /// No Gymnasium environment has this id.
     UnknownId {
         id: String,
         suggestions: Vec<String>,
     },
-
-    #[error(
-        "the ROM of `{id}` (`{game}`) is not available: {detail}\n\
-         hint: ALE runs only the ROMs it supports, and ale-py bundles them all (list them with \
-         `python3 -c \"from ale_py import roms; print(roms.get_all_rom_ids())\"`); a game ALE \
-         lacks needs a Gymnasium environment of its own (docs/atari.md)"
-    )]
+    /// ALE does not have the game's ROM.
     RomUnavailable {
         id: String,
         game: String,
         detail: String,
     },
-
-    #[error(
-        "`{id}` cannot be bridged: observation space {observation}, action space {action}\n\
-         hint: the bridge takes discrete actions and uint8 image observations of shape [H, W], \
-         [H, W, 1] or [H, W, 3]; wrap the environment (e.g. gymnasium's AddRenderObservation) \
-         and register the wrapped id"
-    )]
+    /// The environment's spaces are not ones the bridge carries.
     UnsupportedSpace {
         id: String,
         observation: String,
         action: String,
     },
-
-    #[error(
-        "the Python worker for `{id}` died ({status}); the end of its stderr:\n{stderr_tail}\n\
-         hint: run the same id directly in Python to see the failure, e.g. \
-         `python3 -c \"import gymnasium as g, ale_py; g.make('{id}').reset()\"`"
-    )]
+    /// The worker process died (or stopped answering and was killed).
     WorkerCrashed {
         id: String,
+        /// The worker's process id.
+        pid: u32,
+        /// How it ended, e.g. `signal: 9 (SIGKILL)` or `exit status: 1`.
         status: String,
+        /// The end of what it wrote to stderr, `(nothing)` when it wrote nothing.
         stderr_tail: String,
     },
-
-    #[error(
-        "the Python worker for `{id}` failed: {message}\n{traceback}\
-         hint: this is an exception inside the Gymnasium environment or the worker script"
-    )]
+    /// An exception inside the Gymnasium environment or the worker script.
     WorkerFailed {
         id: String,
         message: String,
         traceback: String,
     },
-
-    #[error(
-        "protocol error with the worker for `{id}`: {detail}\n\
-         hint: the worker script and the Rust side disagree; this is a bug in maps-gym"
-    )]
+    /// The worker and this side disagree about the protocol.
     Protocol { id: String, detail: String },
-
-    #[error(
-        "`{task}` is not a Gymnasium task id\n\
-         hint: Gymnasium task ids look like `gym:ALE/SpaceInvaders-v5` or `gym:my_pkg:MyEnv-v0`"
-    )]
+    /// A task id that is not `gym:<id>`.
     InvalidTask { task: String },
-
-    #[error("invalid [env.atari] setting: {detail}\nhint: see docs/atari.md for every key and its default")]
+    /// An `[env.atari]` setting out of range.
     InvalidConfig { detail: String },
-
-    #[error(
-        "action {action} is out of range for `{id}`'s {n} actions\n\
-         hint: valid actions are 0..={max}",
-        max = .n.saturating_sub(1)
-    )]
+    /// An action outside the environment's action space.
     InvalidAction { id: String, action: usize, n: usize },
-
-    #[error(
-        "step called on `{id}` before reset, or after the episode ended\nhint: call reset() first"
-    )]
+    /// A step before the first reset or after the episode ended.
     NotReset { id: String },
-
-    #[error(
-        "{detail}\nhint: a vector of environments takes one action per environment and tasks \
-         that share one observation and action space"
-    )]
+    /// A vector of environments called with the wrong number of actions, or built from tasks
+    /// with different spaces.
     VecMismatch { detail: String },
 }
 
-fn missing_package(python: &str, package: &str, detail: &str) -> String {
-    let hint = match package {
-        "gymnasium" | "ale-py" | "ale_py" | "numpy" => {
-            format!("`{python} -m {PIP_INSTALL}` (or `-r python/requirements-atari.txt`)")
-        }
-        other => format!(
-            "install the Python package that provides the module `{other}` for `{python}` \
-             (for a user-registered environment, the package that registers it)"
-        ),
-    };
-    format!("Python package `{package}` is missing for `{python}` ({detail})\nhint: {hint}")
-}
-
-fn unknown_id(id: &str, suggestions: &[String]) -> String {
-    let hint = if suggestions.is_empty() {
-        "list the registered ids with `maps_gym::list_ids` or \
-         `python3 -c \"import gymnasium, ale_py; gymnasium.pprint_registry()\"`; an id of your \
-         own package is written `gym:my_pkg:MyEnv-v0`"
-            .to_string()
-    } else {
-        let list: Vec<String> = suggestions.iter().map(|s| format!("gym:{s}")).collect();
-        format!("did you mean {}?", list.join(", "))
-    };
-    format!("no Gymnasium environment is registered as `{id}`\nhint: {hint}")
+impl std::fmt::Display for GymError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}\nhint: {}", self.message(), self.hint())
+    }
 }
 
 impl GymError {
+    /// What went wrong (one or more lines, without the hint).
+    pub fn message(&self) -> String {
+        match self {
+            GymError::PythonNotFound { python, source } => {
+                format!("cannot start the Python interpreter `{python}`: {source}")
+            }
+            GymError::MissingPackage { python, package, detail } => {
+                format!("Python package `{package}` is missing for `{python}` ({detail})")
+            }
+            GymError::UnknownId { id, .. } => {
+                format!("no Gymnasium environment is registered as `{id}`")
+            }
+            GymError::RomUnavailable { id, game, detail } => {
+                format!("the ROM of `{id}` (`{game}`) is not available: {detail}")
+            }
+            GymError::UnsupportedSpace { id, observation, action } => format!(
+                "`{id}` cannot be bridged: observation space {observation}, action space {action}"
+            ),
+            GymError::WorkerCrashed { id, pid, status, stderr_tail } => format!(
+                "the Python worker for `{id}` (pid {pid}) died ({status}); the end of its \
+                 stderr:\n{stderr_tail}"
+            ),
+            GymError::WorkerFailed { id, message, traceback } => {
+                let mut text = format!("the Python worker for `{id}` failed: {message}");
+                if !traceback.trim().is_empty() {
+                    text.push('\n');
+                    text.push_str(traceback.trim_end());
+                }
+                text
+            }
+            GymError::Protocol { id, detail } => {
+                format!("protocol error with the worker for `{id}`: {detail}")
+            }
+            GymError::InvalidTask { task } => format!("`{task}` is not a Gymnasium task id"),
+            GymError::InvalidConfig { detail } => format!("invalid [env.atari] setting: {detail}"),
+            GymError::InvalidAction { id, action, n } => {
+                format!("action {action} is out of range for `{id}`'s {n} actions")
+            }
+            GymError::NotReset { id } => {
+                format!("step called on `{id}` before reset, or after the episode ended")
+            }
+            GymError::VecMismatch { detail } => detail.clone(),
+        }
+    }
+
+    /// What to do about it.
+    pub fn hint(&self) -> String {
+        match self {
+            GymError::PythonNotFound { .. } => format!(
+                "install Python 3.10 or newer and then `{PIP_INSTALL}`, or set MAPS_PYTHON to an \
+                 interpreter that has them"
+            ),
+            GymError::MissingPackage { python, package, .. } => match package.as_str() {
+                "gymnasium" | "ale-py" | "ale_py" | "numpy" => {
+                    format!("`{python} -m {PIP_INSTALL}` (or `-r python/requirements-atari.txt`)")
+                }
+                other => format!(
+                    "install the Python package that provides the module `{other}` for \
+                     `{python}` (for a user-registered environment, the package that registers it)"
+                ),
+            },
+            GymError::UnknownId { suggestions, .. } if suggestions.is_empty() => {
+                "list the registered ids with `maps_gym::list_ids` or \
+                 `python3 -c \"import gymnasium, ale_py; gymnasium.pprint_registry()\"`; an id of \
+                 your own package is written `gym:my_pkg:MyEnv-v0`"
+                    .into()
+            }
+            GymError::UnknownId { suggestions, .. } => {
+                let list: Vec<String> = suggestions.iter().map(|s| format!("gym:{s}")).collect();
+                format!("did you mean {}?", list.join(", "))
+            }
+            GymError::RomUnavailable { .. } => {
+                "ALE runs only the ROMs it supports, and ale-py bundles them all (list them with \
+                 `python3 -c \"from ale_py import roms; print(roms.get_all_rom_ids())\"`); a game \
+                 ALE lacks needs a Gymnasium environment of its own (docs/atari.md)"
+                    .into()
+            }
+            GymError::UnsupportedSpace { .. } => {
+                "the bridge takes discrete actions and uint8 image observations of shape [H, W], \
+                 [H, W, 1] or [H, W, 3]; wrap the environment (e.g. gymnasium's \
+                 AddRenderObservation) and register the wrapped id"
+                    .into()
+            }
+            GymError::WorkerCrashed { id, .. } => format!(
+                "the worker was killed from outside (the OOM killer, a signal) or the environment \
+                 ended the process; run the same id directly in Python to see the failure, e.g. \
+                 `python3 -c \"import gymnasium as g, ale_py; g.make('{id}').reset()\"`; \
+                 a training command run again resumes from its last checkpoint"
+            ),
+            GymError::WorkerFailed { .. } => {
+                "this is an exception inside the Gymnasium environment or the worker script".into()
+            }
+            GymError::Protocol { .. } => {
+                "the worker script and the Rust side disagree; this is a bug in maps-gym".into()
+            }
+            GymError::InvalidTask { .. } => "Gymnasium task ids look like \
+                 `gym:ALE/SpaceInvaders-v5` or `gym:my_pkg:MyEnv-v0`"
+                .into(),
+            GymError::InvalidConfig { .. } => "see docs/atari.md for every key and its default".into(),
+            GymError::InvalidAction { n, .. } => {
+                format!("valid actions are 0..={}", n.saturating_sub(1))
+            }
+            GymError::NotReset { .. } => "call reset() first".into(),
+            GymError::VecMismatch { .. } => "a vector of environments takes one action per \
+                 environment and tasks that share one observation and action space"
+                .into(),
+        }
+    }
+
     /// True for the errors that mean "Python, gymnasium or ale-py is not installed", which
     /// gated tests turn into a skip.
     pub fn is_missing_dependency(&self) -> bool {
@@ -145,6 +196,76 @@ impl GymError {
             self,
             GymError::PythonNotFound { .. } | GymError::MissingPackage { .. }
         )
+    }
+
+    /// True for what the user must fix before the environment can be made: a missing
+    /// interpreter, package or ROM, an unknown id, unsupported spaces, a bad setting or task
+    /// list (a usage error, exit code 2). False for failures of a running or starting worker
+    /// (a crash, an exception, a protocol error; exit code 1) and for refused calls.
+    pub fn is_usage(&self) -> bool {
+        match self {
+            GymError::PythonNotFound { .. }
+            | GymError::MissingPackage { .. }
+            | GymError::UnknownId { .. }
+            | GymError::RomUnavailable { .. }
+            | GymError::UnsupportedSpace { .. }
+            | GymError::InvalidTask { .. }
+            | GymError::InvalidConfig { .. }
+            | GymError::VecMismatch { .. } => true,
+            GymError::WorkerCrashed { .. }
+            | GymError::WorkerFailed { .. }
+            | GymError::Protocol { .. }
+            | GymError::InvalidAction { .. }
+            | GymError::NotReset { .. } => false,
+        }
+    }
+}
+
+/// The [`maps_env::Env`] form of a bridge error: refused calls stay refused calls, and every
+/// failure of the worker becomes [`EnvError::Failed`] with its cause, the worker's stderr tail
+/// when it died, and the hint.
+impl From<GymError> for EnvError {
+    fn from(e: GymError) -> EnvError {
+        match e {
+            GymError::InvalidAction { action, n, .. } => EnvError::InvalidAction { action, n },
+            GymError::NotReset { .. } => EnvError::NotReset,
+            GymError::WorkerCrashed { ref id, pid, ref status, ref stderr_tail } => EnvError::Failed {
+                id: format!("{TASK_PREFIX}{id}"),
+                cause: format!("the Python worker for `{id}` (pid {pid}) died ({status})"),
+                stderr_tail: Some(if stderr_tail == NOTHING { String::new() } else { stderr_tail.clone() }),
+                hint: e.hint(),
+            },
+            other => EnvError::Failed {
+                id: other.task_id(),
+                cause: other.message(),
+                stderr_tail: None,
+                hint: other.hint(),
+            },
+        }
+    }
+}
+
+/// What [`GymError::WorkerCrashed`] says for a worker that wrote nothing to stderr.
+pub(crate) const NOTHING: &str = "(nothing)";
+
+impl GymError {
+    /// The task id (`gym:<id>`) the error is about, or a placeholder for errors of no task.
+    fn task_id(&self) -> String {
+        match self {
+            GymError::UnknownId { id, .. }
+            | GymError::RomUnavailable { id, .. }
+            | GymError::UnsupportedSpace { id, .. }
+            | GymError::WorkerCrashed { id, .. }
+            | GymError::WorkerFailed { id, .. }
+            | GymError::Protocol { id, .. }
+            | GymError::InvalidAction { id, .. }
+            | GymError::NotReset { id } => format!("{TASK_PREFIX}{id}"),
+            GymError::InvalidTask { task } => task.clone(),
+            GymError::PythonNotFound { .. }
+            | GymError::MissingPackage { .. }
+            | GymError::InvalidConfig { .. }
+            | GymError::VecMismatch { .. } => "gym:".into(),
+        }
     }
 }
 
@@ -169,6 +290,7 @@ mod tests {
             },
             GymError::WorkerCrashed {
                 id: "x".into(),
+                pid: 1,
                 status: "signal: 9".into(),
                 stderr_tail: "boom".into(),
             },

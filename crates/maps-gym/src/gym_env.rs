@@ -38,9 +38,11 @@ pub enum Transport {
 /// max-pooled full screen; this side resizes it. Observations are `Rgb` `[h, w, 3]` or `Gray`
 /// `[h, w, 1]` u8 frames of `config.size`.
 ///
-/// The [`Env`] implementation panics when the worker fails (a crash, an exception inside the
-/// environment), since the trait's `reset` cannot return an error; use [`GymEnv::try_reset`]
-/// and [`GymEnv::try_step`] (or [`crate::VecEnv`]) to get those as [`GymError`]s.
+/// A worker that fails (dies, raises an exception inside the environment) is an error of every
+/// later call, never a panic: [`GymEnv::try_reset`] and [`GymEnv::try_step`] give the
+/// [`GymError`], the [`Env`] implementation the same as [`EnvError::Failed`] (with the
+/// worker's exit status and stderr tail), and out-of-range actions and steps after an
+/// episode's end as [`EnvError::InvalidAction`] and [`EnvError::NotReset`].
 pub struct GymEnv {
     /// `gym:` followed by the Gymnasium id.
     task: String,
@@ -367,22 +369,11 @@ impl Env for GymEnv {
         }
     }
 
-    /// # Panics
-    /// When the worker fails; see [`GymEnv::try_reset`].
-    fn reset(&mut self, seed: Option<u64>) -> Observation {
-        self.try_reset(seed).unwrap_or_else(|e| panic!("{e}"))
+    fn reset(&mut self, seed: Option<u64>) -> Result<Observation, EnvError> {
+        Ok(self.try_reset(seed)?)
     }
 
-    /// # Panics
-    /// When the worker fails; see [`GymEnv::try_step`].
     fn step(&mut self, action: Action) -> Result<Step, EnvError> {
-        match self.try_step(action) {
-            Ok(step) => Ok(step),
-            Err(GymError::InvalidAction { action, n, .. }) => {
-                Err(EnvError::InvalidAction { action, n })
-            }
-            Err(GymError::NotReset { .. }) => Err(EnvError::NotReset),
-            Err(e) => panic!("{e}"),
-        }
+        Ok(self.try_step(action)?)
     }
 }

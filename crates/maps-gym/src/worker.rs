@@ -244,9 +244,10 @@ impl Worker {
         let text = text.trim_end();
         GymError::WorkerCrashed {
             id: self.id.clone(),
+            pid: self.child.id(),
             status,
             stderr_tail: if text.is_empty() {
-                "(nothing)".into()
+                crate::error::NOTHING.into()
             } else {
                 text.into()
             },

@@ -132,11 +132,12 @@ fn spaces_and_seeding() {
     );
     assert_eq!(env.handshake().game.as_deref(), Some("space_invaders"));
     // Built with seed 5: the first reset(None) is reset(Some(5)).
-    let first = env.reset(None);
+    let first = env.reset(None).unwrap();
     assert!(env.observation_space().contains(&first));
     let again = GymEnv::new("gym:ALE/SpaceInvaders-v5", &gray, 0)
         .unwrap()
-        .reset(Some(5));
+        .reset(Some(5))
+        .unwrap();
     assert_eq!(first, again);
     // Misuse is an EnvError, not a Python exception.
     assert!(env.step(6).is_err());

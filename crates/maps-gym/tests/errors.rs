@@ -9,7 +9,7 @@ use std::path::Path;
 use std::process::Command;
 
 use common::{ale_available, temp_path};
-use maps_env::{Env, ObsKind};
+use maps_env::{Env, EnvError, ObsKind};
 use maps_gym::{AtariConfig, GymEnv, GymError};
 
 /// A user package with a generic image env and two ALE subclasses, one with a ROM ALE lacks.
@@ -68,6 +68,11 @@ fn real_python() -> String {
         .output()
         .unwrap();
     String::from_utf8(out.stdout).unwrap().trim().to_string()
+}
+
+fn kill(pid: u32) {
+    let killed = Command::new("kill").args(["-9", &pid.to_string()]).status().unwrap();
+    assert!(killed.success());
 }
 
 fn make_err(task: &str) -> GymError {
@@ -164,16 +169,42 @@ fn error_cases_and_user_environments() {
     let mut env = GymEnv::new("gym:ALE/Pong-v5", &AtariConfig::default(), 0).unwrap();
     env.try_reset(None).unwrap();
     env.try_step(0).unwrap();
-    let killed = Command::new("kill")
-        .args(["-9", &env.worker_pid().to_string()])
-        .status()
-        .unwrap();
-    assert!(killed.success());
+    kill(env.worker_pid());
     let e = env.try_step(0).unwrap_err();
     assert!(
         matches!(&e, GymError::WorkerCrashed { status, .. } if status.contains("signal: 9")),
         "{e}"
     );
+
+    // Through the `Env` trait: errors with the cause and the worker's stderr tail (ALE's
+    // banner, the last thing it printed), never a panic, on every later call too.
+    let mut gym = GymEnv::new("gym:ALE/Pong-v5", &AtariConfig::default(), 0).unwrap();
+    let kill_at = gym.worker_pid();
+    let env: &mut dyn Env = &mut gym;
+    env.reset(None).unwrap();
+    env.step(1).unwrap();
+    kill(kill_at);
+    for (what, e) in [
+        ("step", env.step(0).unwrap_err()),
+        ("reset", env.reset(Some(3)).unwrap_err()),
+        ("step after the failure", env.step(0).unwrap_err()),
+    ] {
+        match &e {
+            EnvError::Failed { id, cause, stderr_tail, hint } => {
+                assert_eq!(id, "gym:ALE/Pong-v5", "{what}");
+                assert!(cause.contains("died (signal: 9"), "{what}: {e}");
+                assert!(stderr_tail.as_deref().unwrap_or("").contains("A.L.E"), "{what}: {e}");
+                assert!(hint.contains("python3 -c"), "{what}: {e}");
+            }
+            other => panic!("{what}: expected a failure, got {other:?}"),
+        }
+        assert!(e.to_string().contains("the end of its stderr:\n  | A.L.E"), "{e}");
+    }
+    // Refused calls stay refused calls.
+    let mut env = GymEnv::new("gym:ALE/Pong-v5", &AtariConfig::default(), 0).unwrap();
+    assert_eq!(Env::step(&mut env, 0), Err(EnvError::NotReset));
+    Env::reset(&mut env, None).unwrap();
+    assert_eq!(Env::step(&mut env, 99), Err(EnvError::InvalidAction { action: 99, n: 18 }));
 
     // User packages, imported through the `module:` part of the id.
     let dir = root().join("user");
@@ -196,7 +227,7 @@ fn user_environments(_dir: &Path) {
     assert_eq!(env.handshake().pipeline, "generic");
     assert_eq!(env.observation_space().shape, [12, 16, 1]);
     assert_eq!(env.observation_space().kind, ObsKind::Gray);
-    let first = env.reset(None);
+    let first = env.reset(None).unwrap();
     let t0 = first.data[0] as usize;
     assert!(first.data.iter().all(|&v| v as usize == t0));
     for k in 1..=5 {

@@ -31,7 +31,7 @@ pub fn random_actions(n: usize, seed: u64) -> Vec<usize> {
 /// after episode ends) as one sequence, aux included.
 pub fn record(env: &mut dyn Env, seed: u64, actions: &[usize]) -> Sequence {
     let space = env.observation_space();
-    let first = env.reset(Some(seed));
+    let first = env.reset(Some(seed)).unwrap();
     let aux_len = env.aux().map_or(0, |a| a.len());
     let len = actions.len() + 1;
     let mut seq = Sequence::zeros(len, space.kind, space.shape, aux_len);
@@ -48,7 +48,7 @@ pub fn record(env: &mut dyn Env, seed: u64, actions: &[usize]) -> Sequence {
     for (i, &a) in actions.iter().enumerate() {
         let t = i + 1;
         if done {
-            let obs = env.reset(None);
+            let obs = env.reset(None).unwrap();
             put(&mut seq, t, &obs.data, env.aux());
             seq.is_first[t] = true;
             done = false;

@@ -46,13 +46,13 @@ impl Env for Corridor {
     fn action_space(&self) -> ActionSpace {
         ActionSpace { n: 3 }
     }
-    fn reset(&mut self, seed: Option<u64>) -> Observation {
+    fn reset(&mut self, seed: Option<u64>) -> Result<Observation, EnvError> {
         if let Some(seed) = seed {
             self.rng = Rng::new(seed);
         }
         self.pos = self.rng.index(LEN - 1);
         self.t = 0;
-        self.obs()
+        Ok(self.obs())
     }
     fn step(&mut self, action: Action) -> Result<Step, EnvError> {
         match action {
