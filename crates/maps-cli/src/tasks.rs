@@ -193,6 +193,18 @@ mod tests {
     }
 
     #[test]
+    fn the_run_factory_keeps_usage_errors_apart() {
+        let c = env_config();
+        let e = TaskEnvs(&c).make_pool("microgird", &[0]).err().unwrap();
+        assert!(
+            matches!(&e, MakePoolError::Setup { message, hint }
+                if message.contains("`microgird`") && hint.contains("did you mean `microgrid`")),
+            "{e}"
+        );
+        assert!(TaskEnvs(&c).make_pool("microgrid", &[0, 1]).is_ok());
+    }
+
+    #[test]
     fn groups_expand() {
         let tasks = expand_tasks(&["microgrid".into(), "atari-similar-multi".into()]);
         assert_eq!(tasks.len(), 4);

@@ -49,14 +49,49 @@ impl fmt::Display for UsageError {
 impl std::error::Error for UsageError {}
 
 /// Prints the error chain to stderr and picks the exit code: 2 for usage errors, 1 otherwise.
+/// A message of several lines (a worker's stderr tail, a traceback, a hint) keeps its lines
+/// under its own heading, indented.
 pub fn report(err: &anyhow::Error) -> ExitCode {
     if let Some(usage) = err.downcast_ref::<UsageError>() {
         eprintln!("error: {usage}");
         return ExitCode::from(2);
     }
-    eprintln!("error: {err}");
+    eprintln!("error: {}", indent(&err.to_string(), "  "));
     for cause in err.chain().skip(1) {
-        eprintln!("  caused by: {cause}");
+        eprintln!("  caused by: {}", indent(&cause.to_string(), "    "));
     }
     ExitCode::from(1)
+}
+
+/// `text` with every line after the first indented by `by`.
+fn indent(text: &str, by: &str) -> String {
+    text.replace('\n', &format!("\n{by}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_pool_setup_error_gives_its_message_and_hint_as_they_are() {
+        let e = ExperimentError::MakeEnv {
+            task: "gym:ALE/Pong-v5".into(),
+            source: MakePoolError::Setup {
+                message: "Python package `ale-py` is missing".into(),
+                hint: "pip install ale-py".into(),
+            },
+        };
+        let usage = UsageError::from_error(&e);
+        assert_eq!(
+            usage.message,
+            "cannot make environment `gym:ALE/Pong-v5`: Python package `ale-py` is missing"
+        );
+        assert_eq!(usage.hint, "pip install ale-py");
+    }
+
+    #[test]
+    fn continuation_lines_are_indented() {
+        assert_eq!(indent("a\nb\n  | c", "    "), "a\n    b\n      | c");
+        assert_eq!(indent("one line", "  "), "one line");
+    }
 }

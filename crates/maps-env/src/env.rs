@@ -37,7 +37,7 @@ pub enum EnvError {
     NotReset,
     /// The environment failed: what happened, the end of its worker process's stderr when it
     /// runs in one (what a dying process printed last is usually the reason), and what to do.
-    #[error("{cause}{}\nhint: {hint}", stderr_block(.stderr_tail))]
+    #[error("{cause}{}\nhint: {hint}", stderr_block(.stderr_tail.as_deref()))]
     Failed {
         /// The id of the environment that failed.
         id: String,
@@ -58,9 +58,11 @@ impl EnvError {
     }
 }
 
-/// The stderr tail of [`EnvError::Failed`], indented under a heading line.
-fn stderr_block(tail: &Option<String>) -> String {
-    match tail.as_deref().map(str::trim_end) {
+/// How a worker process's stderr tail is shown in messages ([`EnvError::Failed`], the
+/// Gymnasium bridge's errors): nothing for `None`, else on new lines under a heading, each
+/// line marked with `|` so that it stands apart from the message around it.
+pub fn stderr_block(tail: Option<&str>) -> String {
+    match tail.map(str::trim_end) {
         None => String::new(),
         Some("") => "\nits stderr was empty".into(),
         Some(text) => {

@@ -2,6 +2,7 @@
 
 use std::io;
 
+use maps_env::env::stderr_block;
 use maps_env::EnvError;
 
 use crate::task::TASK_PREFIX;
@@ -49,7 +50,7 @@ pub enum GymError {
         pid: u32,
         /// How it ended, e.g. `signal: 9 (SIGKILL)` or `exit status: 1`.
         status: String,
-        /// The end of what it wrote to stderr, `(nothing)` when it wrote nothing.
+        /// The end of what it wrote to stderr (empty when it wrote nothing).
         stderr_tail: String,
     },
     /// An exception inside the Gymnasium environment or the worker script.
@@ -99,8 +100,8 @@ impl GymError {
                 "`{id}` cannot be bridged: observation space {observation}, action space {action}"
             ),
             GymError::WorkerCrashed { id, pid, status, stderr_tail } => format!(
-                "the Python worker for `{id}` (pid {pid}) died ({status}); the end of its \
-                 stderr:\n{stderr_tail}"
+                "the Python worker for `{id}` (pid {pid}) died ({status}){}",
+                stderr_block(Some(stderr_tail))
             ),
             GymError::WorkerFailed { id, message, traceback } => {
                 let mut text = format!("the Python worker for `{id}` failed: {message}");
@@ -164,8 +165,8 @@ impl GymError {
                     .into()
             }
             GymError::WorkerCrashed { id, .. } => format!(
-                "the worker was killed from outside (the OOM killer, a signal) or the environment \
-                 ended the process; run the same id directly in Python to see the failure, e.g. \
+                "a signal (the OOM killer, a scheduler) or the environment itself ended the \
+                 worker; run the same id directly in Python to see the failure, e.g. \
                  `python3 -c \"import gymnasium as g, ale_py; g.make('{id}').reset()\"`; \
                  a training command run again resumes from its last checkpoint"
             ),
@@ -232,7 +233,7 @@ impl From<GymError> for EnvError {
             GymError::WorkerCrashed { ref id, pid, ref status, ref stderr_tail } => EnvError::Failed {
                 id: format!("{TASK_PREFIX}{id}"),
                 cause: format!("the Python worker for `{id}` (pid {pid}) died ({status})"),
-                stderr_tail: Some(if stderr_tail == NOTHING { String::new() } else { stderr_tail.clone() }),
+                stderr_tail: Some(stderr_tail.clone()),
                 hint: e.hint(),
             },
             other => EnvError::Failed {
@@ -244,9 +245,6 @@ impl From<GymError> for EnvError {
         }
     }
 }
-
-/// What [`GymError::WorkerCrashed`] says for a worker that wrote nothing to stderr.
-pub(crate) const NOTHING: &str = "(nothing)";
 
 impl GymError {
     /// The task id (`gym:<id>`) the error is about, or a placeholder for errors of no task.

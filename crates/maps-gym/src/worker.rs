@@ -246,11 +246,7 @@ impl Worker {
             id: self.id.clone(),
             pid: self.child.id(),
             status,
-            stderr_tail: if text.is_empty() {
-                crate::error::NOTHING.into()
-            } else {
-                text.into()
-            },
+            stderr_tail: text.into(),
         }
     }
 
