@@ -43,7 +43,9 @@ fn main() -> ExitCode {
     for (k, id) in ids.iter().enumerate() {
         let t = Instant::now();
         let make = |s| make_task(id, s).expect("a listed id");
-        let run = catch_unwind(AssertUnwindSafe(|| fuzz(&make, seed.wrapping_add(k as u64), per_id, 10_000)));
+        let run = catch_unwind(AssertUnwindSafe(|| {
+            fuzz(&make, seed.wrapping_add(k as u64), per_id, 10_000)
+        }));
         let report = match run {
             Ok(Ok(report)) => report,
             Ok(Err(e)) => {

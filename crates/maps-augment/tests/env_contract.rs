@@ -13,12 +13,16 @@ use maps_env::registry::{self, EnvOptions};
 use maps_env::Env;
 
 fn all_ids() -> Vec<String> {
-    let ids: Vec<String> =
-        registry::ids().into_iter().flat_map(|base| augmented_ids(base).unwrap()).collect();
+    let ids: Vec<String> = registry::ids()
+        .into_iter()
+        .flat_map(|base| augmented_ids(base).unwrap())
+        .collect();
     // Every base has grid augmentations, and the chains are there.
     assert!(ids.len() > 6 * 8, "{ids:?}");
     assert!(ids.contains(&"macrogrid+sprite-set".to_string()), "{ids:?}");
-    assert!(ids.iter().any(|id| id.starts_with("microgrid+") && id.matches('+').count() > 3));
+    assert!(ids
+        .iter()
+        .any(|id| id.starts_with("microgrid+") && id.matches('+').count() > 3));
     ids
 }
 
@@ -27,7 +31,10 @@ fn all_ids() -> Vec<String> {
 /// otherwise) take no longer than on the small ones; the contract is the same.
 fn capped(id: &str, seed: u64) -> Box<dyn Env> {
     let base = TaskId::parse(id).unwrap().base;
-    let options = EnvOptions { max_steps: Some(250), ..Default::default() };
+    let options = EnvOptions {
+        max_steps: Some(250),
+        ..Default::default()
+    };
     let env = registry::make_with(&base, seed, options).unwrap();
     wrap_task(id, env, seed, &AugmentParams::default()).unwrap()
 }
@@ -45,13 +52,24 @@ fn every_augmented_id_conforms() {
 #[test]
 fn every_augmented_id_survives_the_fuzz() {
     for (k, id) in all_ids().iter().enumerate() {
-        let report =
-            fuzz(&|s| make_task(id, s).unwrap(), 200 + k as u64, 2_000, 10_000).unwrap_or_else(|e| panic!("{e}"));
-        assert!(report.invalid_actions > 30 && report.resets > 0, "{id}: {report:?}");
+        let report = fuzz(
+            &|s| make_task(id, s).unwrap(),
+            200 + k as u64,
+            2_000,
+            10_000,
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        assert!(
+            report.invalid_actions > 30 && report.resets > 0,
+            "{id}: {report:?}"
+        );
         // Augmentations never change when an episode ends: truncation stays at the base's
         // time limit (`10 * size²`, 250 for the 5x5 grids).
         if id.starts_with("microgrid+") || id.starts_with("MiniGrid-DoorKey-5x5-v0+") {
-            assert!(report.truncation_lengths.iter().all(|&l| l == 250), "{id}: {report:?}");
+            assert!(
+                report.truncation_lengths.iter().all(|&l| l == 250),
+                "{id}: {report:?}"
+            );
         }
     }
 }

@@ -106,7 +106,11 @@ fn parse(task: &str) -> anyhow::Result<TaskId> {
 /// a failure with the task as context and the bridge's error as its cause.
 fn gym_error(task: &str, e: GymError) -> anyhow::Error {
     if e.is_usage() {
-        UsageError::new(format!("cannot start task `{task}`: {}", e.message()), e.hint()).into()
+        UsageError::new(
+            format!("cannot start task `{task}`: {}", e.message()),
+            e.hint(),
+        )
+        .into()
     } else {
         anyhow::Error::new(e).context(format!("cannot start task `{task}`"))
     }

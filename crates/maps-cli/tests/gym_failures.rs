@@ -18,7 +18,10 @@ fn ale_available() -> bool {
         .output()
         .is_ok_and(|o| o.status.success());
     if !ok && std::env::var("MAPS_REQUIRE_ALE").as_deref() == Ok("1") {
-        panic!("MAPS_REQUIRE_ALE=1 but `{}` cannot import gymnasium and ale_py", python());
+        panic!(
+            "MAPS_REQUIRE_ALE=1 but `{}` cannot import gymnasium and ale_py",
+            python()
+        );
     }
     if !ok {
         eprintln!("skipped: `{}` cannot import gymnasium and ale_py", python());
@@ -27,7 +30,10 @@ fn ale_available() -> bool {
 }
 
 fn python() -> String {
-    std::env::var("MAPS_PYTHON").ok().filter(|s| !s.is_empty()).unwrap_or_else(|| "python3".into())
+    std::env::var("MAPS_PYTHON")
+        .ok()
+        .filter(|s| !s.is_empty())
+        .unwrap_or_else(|| "python3".into())
 }
 
 fn temp_dir(name: &str) -> PathBuf {
@@ -60,9 +66,13 @@ fn workers_of(parent: u32) -> Vec<u32> {
         .filter(|pid| {
             let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
             // The parent's pid is the second field after the parenthesised command name.
-            let ppid = stat.rsplit(')').next().and_then(|rest| rest.split_whitespace().nth(1));
+            let ppid = stat
+                .rsplit(')')
+                .next()
+                .and_then(|rest| rest.split_whitespace().nth(1));
             let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
-            ppid == Some(&parent.to_string()) && String::from_utf8_lossy(&cmdline).contains("gym_worker")
+            ppid == Some(&parent.to_string())
+                && String::from_utf8_lossy(&cmdline).contains("gym_worker")
         })
         .collect();
     pids.sort();
@@ -78,21 +88,34 @@ fn checkpoint_step(run_dir: &Path) -> Option<u64> {
 /// Starts `maps train` on `task`, waits for its first checkpoint and kills its oldest
 /// training worker with SIGKILL; returns what the run printed and how it ended.
 fn train_and_kill_a_worker(task: &str, run_dir: &Path) -> Output {
-    let mut child = train(task, run_dir).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    let mut child = train(task, run_dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
     let deadline = Instant::now() + Duration::from_secs(300);
     while checkpoint_step(run_dir).is_none() {
-        assert!(child.try_wait().unwrap().is_none(), "the run ended before its first checkpoint");
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the run ended before its first checkpoint"
+        );
         assert!(Instant::now() < deadline, "no checkpoint after 300 s");
         std::thread::sleep(Duration::from_millis(10));
     }
     // Two training workers, started first, and the evaluation worker.
     let workers = workers_of(child.id());
     assert_eq!(workers.len(), 3, "{workers:?}");
-    let killed = Command::new("kill").args(["-9", &workers[0].to_string()]).status().unwrap();
+    let killed = Command::new("kill")
+        .args(["-9", &workers[0].to_string()])
+        .status()
+        .unwrap();
     assert!(killed.success());
     let out = child.wait_with_output().unwrap();
     let text = stderr(&out);
-    assert!(text.contains(&format!("(pid {}) died (signal: 9 (SIGKILL))", workers[0])), "{text}");
+    assert!(
+        text.contains(&format!("(pid {}) died (signal: 9 (SIGKILL))", workers[0])),
+        "{text}"
+    );
     out
 }
 
@@ -101,10 +124,22 @@ fn train_and_kill_a_worker(task: &str, run_dir: &Path) -> Output {
 fn assert_reported(out: &Output, task: &str) {
     let text = stderr(out);
     assert_eq!(out.status.code(), Some(1), "{text}");
-    assert!(text.contains(&format!("error: environment `{task}` failed\n")), "{text}");
-    assert!(text.contains("  caused by: the Python worker for `ALE/SpaceInvaders-v5`"), "{text}");
-    assert!(text.contains("the end of its stderr:\n      | A.L.E: Arcade Learning Environment"), "{text}");
-    assert!(text.contains("    hint: a signal (the OOM killer, a scheduler) or the environment"), "{text}");
+    assert!(
+        text.contains(&format!("error: environment `{task}` failed\n")),
+        "{text}"
+    );
+    assert!(
+        text.contains("  caused by: the Python worker for `ALE/SpaceInvaders-v5`"),
+        "{text}"
+    );
+    assert!(
+        text.contains("the end of its stderr:\n      | A.L.E: Arcade Learning Environment"),
+        "{text}"
+    );
+    assert!(
+        text.contains("    hint: a signal (the OOM killer, a scheduler) or the environment"),
+        "{text}"
+    );
     assert!(!text.contains("panicked"), "{text}");
 }
 
@@ -126,9 +161,16 @@ fn a_killed_worker_fails_the_run_and_the_same_command_resumes_it() {
 
     let out = train(task, &run_dir).output().unwrap();
     assert!(out.status.success(), "{}", stderr(&out));
-    assert!(stderr(&out).starts_with(&format!("resuming run {}", run_dir.display())), "{}", stderr(&out));
+    assert!(
+        stderr(&out).starts_with(&format!("resuming run {}", run_dir.display())),
+        "{}",
+        stderr(&out)
+    );
     let log = std::fs::read_to_string(run_dir.join("log.txt")).unwrap();
-    assert!(log.contains(&format!("resumed at step {saved} of 300")), "{log}");
+    assert!(
+        log.contains(&format!("resumed at step {saved} of 300")),
+        "{log}"
+    );
     assert!(!log.contains("did not replay"), "{log}");
     assert!(log.contains("finished: 300 steps"), "{log}");
 
@@ -140,7 +182,10 @@ fn a_killed_worker_fails_the_run_and_the_same_command_resumes_it() {
 
 /// The interpreter's own path (what `python3` resolves to).
 fn real_python() -> String {
-    let out = Command::new(python()).args(["-c", "import sys; print(sys.executable)"]).output().unwrap();
+    let out = Command::new(python())
+        .args(["-c", "import sys; print(sys.executable)"])
+        .output()
+        .unwrap();
     String::from_utf8(out.stdout).unwrap().trim().to_string()
 }
 
@@ -177,11 +222,20 @@ fn a_pool_that_cannot_start_keeps_its_cause_and_exit_class() {
     let died = dir.join("died");
     std::fs::create_dir_all(&died).unwrap();
     let wrapper = flaky_python(&died, 1, "echo 'worker start refused (test)' >&2; exit 3");
-    let out = train(task, &died.join("run")).env("MAPS_PYTHON", &wrapper).output().unwrap();
+    let out = train(task, &died.join("run"))
+        .env("MAPS_PYTHON", &wrapper)
+        .output()
+        .unwrap();
     let text = stderr(&out);
     assert_eq!(out.status.code(), Some(1), "{text}");
-    assert!(text.contains(&format!("error: cannot make environment `{task}`\n")), "{text}");
-    assert!(text.contains(&format!("  caused by: cannot start task `{task}`\n")), "{text}");
+    assert!(
+        text.contains(&format!("error: cannot make environment `{task}`\n")),
+        "{text}"
+    );
+    assert!(
+        text.contains(&format!("  caused by: cannot start task `{task}`\n")),
+        "{text}"
+    );
     assert!(
         text.contains("died (exit status: 3)\n    the end of its stderr:\n      | worker start refused (test)"),
         "{text}"
@@ -191,18 +245,27 @@ fn a_pool_that_cannot_start_keeps_its_cause_and_exit_class() {
     std::fs::create_dir_all(&missing).unwrap();
     // `-S` hides site-packages, and gymnasium with them.
     let wrapper = flaky_python(&missing, 1, &format!("exec {} -S \"$@\"", real_python()));
-    let out = train(task, &missing.join("run")).env("MAPS_PYTHON", &wrapper).output().unwrap();
+    let out = train(task, &missing.join("run"))
+        .env("MAPS_PYTHON", &wrapper)
+        .output()
+        .unwrap();
     let text = stderr(&out);
     assert_eq!(out.status.code(), Some(2), "{text}");
     // One line: the task, the missing package and the pip command.
-    let error = text.lines().find(|l| l.starts_with("error: ")).unwrap_or_default();
+    let error = text
+        .lines()
+        .find(|l| l.starts_with("error: "))
+        .unwrap_or_default();
     assert!(
         error.starts_with(&format!(
             "error: cannot make environment `{task}`: cannot start task `{task}`: Python package `gymnasium` is missing"
         )),
         "{text}"
     );
-    assert!(error.contains("(hint: `") && error.contains("-m pip install gymnasium=="), "{text}");
+    assert!(
+        error.contains("(hint: `") && error.contains("-m pip install gymnasium=="),
+        "{text}"
+    );
     assert!(!text.contains("caused by"), "{text}");
     std::fs::remove_dir_all(&dir).unwrap();
 }

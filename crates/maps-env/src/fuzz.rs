@@ -91,17 +91,39 @@ pub enum FuzzError {
     #[error("{id}: call {call}: reward {reward} is not finite")]
     NonFiniteReward { id: String, call: u64, reward: f64 },
     #[error("{id}: call {call}: out-of-range action {action} of {n} was not refused with InvalidAction (got {got})")]
-    InvalidActionAccepted { id: String, call: u64, action: Action, n: usize, got: String },
+    InvalidActionAccepted {
+        id: String,
+        call: u64,
+        action: Action,
+        n: usize,
+        got: String,
+    },
     #[error("{id}: call {call}: a valid step was refused: {error}")]
-    StepRefused { id: String, call: u64, error: EnvError },
+    StepRefused {
+        id: String,
+        call: u64,
+        error: EnvError,
+    },
     #[error("{id}: call {call}: {what} failed: {error}")]
-    Failed { id: String, call: u64, what: &'static str, error: EnvError },
+    Failed {
+        id: String,
+        call: u64,
+        what: &'static str,
+        error: EnvError,
+    },
     #[error("{id}: call {call}: the twin that never saw the refused calls diverged ({what})")]
     Diverged { id: String, call: u64, what: String },
     #[error("{id}: call {call}: the episode did not end within {limit} steps")]
     NeverEnds { id: String, call: u64, limit: u64 },
-    #[error("{id}: call {call}: the auxiliary record changed length from {before} to {after} bytes")]
-    AuxLength { id: String, call: u64, before: usize, after: usize },
+    #[error(
+        "{id}: call {call}: the auxiliary record changed length from {before} to {after} bytes"
+    )]
+    AuxLength {
+        id: String,
+        call: u64,
+        before: usize,
+        after: usize,
+    },
     #[error("{id}: the action space is empty")]
     NoActions { id: String },
 }
@@ -151,13 +173,26 @@ pub fn fuzz(
             })
         }
     };
-    let failed = |what, call, error: EnvError| FuzzError::Failed { id: id.clone(), call, what, error };
+    let failed = |what, call, error: EnvError| FuzzError::Failed {
+        id: id.clone(),
+        call,
+        what,
+        error,
+    };
 
     // Gymnasium's OrderEnforcing: no step before the first reset (the twin gets none).
     match env.step(0) {
         Err(EnvError::NotReset) => {}
-        Err(error @ EnvError::Failed { .. }) => return Err(failed("step before reset", call, error)),
-        other => return Err(FuzzError::StepBeforeReset { id, call, got: format!("{other:?}") }),
+        Err(error @ EnvError::Failed { .. }) => {
+            return Err(failed("step before reset", call, error))
+        }
+        other => {
+            return Err(FuzzError::StepBeforeReset {
+                id,
+                call,
+                got: format!("{other:?}"),
+            })
+        }
     }
 
     let mut aux_len: Option<usize> = None;
@@ -177,10 +212,16 @@ pub fn fuzz(
                 _ => None,
             };
             let obs = env.reset(seed).map_err(|e| failed("reset", call, e))?;
-            let twin_obs = twin.reset(seed).map_err(|e| failed("the twin's reset", call, e))?;
+            let twin_obs = twin
+                .reset(seed)
+                .map_err(|e| failed("the twin's reset", call, e))?;
             in_space("reset", &obs, call)?;
             if obs != twin_obs {
-                return Err(FuzzError::Diverged { id, call, what: format!("reset({seed:?})") });
+                return Err(FuzzError::Diverged {
+                    id,
+                    call,
+                    what: format!("reset({seed:?})"),
+                });
             }
             report.resets += 1;
             episode_len = 0;
@@ -209,7 +250,11 @@ pub fn fuzz(
             let action = rng.below(n as u64) as usize;
             let (got, twin_got) = (env.step(action), twin.step(action));
             if got != twin_got {
-                return Err(FuzzError::Diverged { id, call, what: format!("step({action})") });
+                return Err(FuzzError::Diverged {
+                    id,
+                    call,
+                    what: format!("step({action})"),
+                });
             }
             let step: Step = match got {
                 Ok(step) => step,
@@ -223,7 +268,11 @@ pub fn fuzz(
             };
             in_space("step", &step.obs, call)?;
             if !step.reward.is_finite() {
-                return Err(FuzzError::NonFiniteReward { id, call, reward: step.reward });
+                return Err(FuzzError::NonFiniteReward {
+                    id,
+                    call,
+                    reward: step.reward,
+                });
             }
             report.steps += 1;
             if !ended {
@@ -243,7 +292,12 @@ pub fn fuzz(
         if let Some(aux) = env.aux() {
             match aux_len {
                 Some(before) if before != aux.len() => {
-                    return Err(FuzzError::AuxLength { id, call, before, after: aux.len() })
+                    return Err(FuzzError::AuxLength {
+                        id,
+                        call,
+                        before,
+                        after: aux.len(),
+                    })
                 }
                 _ => aux_len = Some(aux.len()),
             }
@@ -270,7 +324,11 @@ mod tests {
             "flawed"
         }
         fn observation_space(&self) -> ObservationSpace {
-            ObservationSpace { kind: ObsKind::Symbolic, shape: [1, 1, 1], high: 9 }
+            ObservationSpace {
+                kind: ObsKind::Symbolic,
+                shape: [1, 1, 1],
+                high: 9,
+            }
         }
         fn action_space(&self) -> ActionSpace {
             ActionSpace { n: 2 }
@@ -304,22 +362,45 @@ mod tests {
     }
 
     fn run(flaw: u8) -> Result<FuzzReport, FuzzError> {
-        fuzz(&|_| Box::new(Flawed { flaw, t: 0, started: false }), 1, 5_000, 100)
+        fuzz(
+            &|_| {
+                Box::new(Flawed {
+                    flaw,
+                    t: 0,
+                    started: false,
+                })
+            },
+            1,
+            5_000,
+            100,
+        )
     }
 
     #[test]
     fn a_sound_environment_passes_and_every_kind_of_call_is_made() {
         let r = run(0).unwrap();
         assert_eq!(r.step_calls(), 5_000);
-        assert!(r.invalid_actions > 150 && r.resets > 500 && r.truncated > 500, "{r:?}");
+        assert!(
+            r.invalid_actions > 150 && r.resets > 500 && r.truncated > 500,
+            "{r:?}"
+        );
         assert_eq!(r.truncation_lengths, [5]);
     }
 
     #[test]
     fn each_flaw_is_found() {
-        assert!(matches!(run(1), Err(FuzzError::InvalidActionAccepted { .. })));
+        assert!(matches!(
+            run(1),
+            Err(FuzzError::InvalidActionAccepted { .. })
+        ));
         assert!(matches!(run(2), Err(FuzzError::Diverged { .. })));
-        assert!(matches!(run(3), Err(FuzzError::ObsOutsideSpace { what: "step", .. })));
-        assert!(matches!(run(4), Err(FuzzError::NeverEnds { limit: 100, .. })));
+        assert!(matches!(
+            run(3),
+            Err(FuzzError::ObsOutsideSpace { what: "step", .. })
+        ));
+        assert!(matches!(
+            run(4),
+            Err(FuzzError::NeverEnds { limit: 100, .. })
+        ));
     }
 }

@@ -25,13 +25,24 @@ fn max_steps(id: &str) -> u64 {
 #[test]
 fn every_registered_id_survives_the_fuzz() {
     for (k, id) in registry::ids().into_iter().enumerate() {
-        let report = fuzz(&|s| registry::make(id, s).unwrap(), 1000 + k as u64, 20_000, 10_000)
-            .unwrap_or_else(|e| panic!("{e}"));
-        assert!(report.invalid_actions > 500 && report.resets > 10, "{id}: {report:?}");
+        let report = fuzz(
+            &|s| registry::make(id, s).unwrap(),
+            1000 + k as u64,
+            20_000,
+            10_000,
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        assert!(
+            report.invalid_actions > 500 && report.resets > 10,
+            "{id}: {report:?}"
+        );
         // Random actions rarely reach the goal of a large grid, but every truncation comes at
         // MiniGrid's step limit and never earlier.
         assert!(
-            report.truncation_lengths.iter().all(|&l| l == max_steps(id)),
+            report
+                .truncation_lengths
+                .iter()
+                .all(|&l| l == max_steps(id)),
             "{id}: {report:?}"
         );
         if max_steps(id) <= 640 {
@@ -42,10 +53,24 @@ fn every_registered_id_survives_the_fuzz() {
 
 #[test]
 fn every_observation_mode_survives_the_fuzz() {
-    for obs in [GridObs::Symbolic, GridObs::Full, GridObs::Rgb, GridObs::RgbPartial] {
-        let options = EnvOptions { obs: Some(obs), max_steps: Some(60), ..Default::default() };
-        let report = fuzz(&|s| registry::make_with("MiniGrid-DoorKey-6x6-v0", s, options).unwrap(), 7, 5_000, 100)
-            .unwrap_or_else(|e| panic!("{obs:?}: {e}"));
+    for obs in [
+        GridObs::Symbolic,
+        GridObs::Full,
+        GridObs::Rgb,
+        GridObs::RgbPartial,
+    ] {
+        let options = EnvOptions {
+            obs: Some(obs),
+            max_steps: Some(60),
+            ..Default::default()
+        };
+        let report = fuzz(
+            &|s| registry::make_with("MiniGrid-DoorKey-6x6-v0", s, options).unwrap(),
+            7,
+            5_000,
+            100,
+        )
+        .unwrap_or_else(|e| panic!("{obs:?}: {e}"));
         assert_eq!(report.truncation_lengths, [60], "{obs:?}: {report:?}");
     }
 }

@@ -191,7 +191,11 @@ mod tests {
         fn reset(&mut self, seed: Option<u64>) -> Result<Observation, EnvError> {
             self.base = seed.unwrap_or(0) as u8;
             self.t = 0;
-            Ok(Observation::new(ObsKind::Symbolic, [1, 1, 1], vec![self.base]))
+            Ok(Observation::new(
+                ObsKind::Symbolic,
+                [1, 1, 1],
+                vec![self.base],
+            ))
         }
         fn step(&mut self, action: Action) -> Result<Step, EnvError> {
             if action >= 2 {

@@ -10,9 +10,7 @@ use std::sync::atomic::AtomicBool;
 use common::*;
 use maps_config::Config;
 use maps_env::{Action, ActionSpace, Observation, ObservationSpace, Step};
-use maps_experiment::{
-    train, EnvFactory, EnvPool, ExperimentError, Hooks, MakePoolError, RunDir,
-};
+use maps_experiment::{train, EnvFactory, EnvPool, ExperimentError, Hooks, MakePoolError, RunDir};
 
 #[test]
 fn counts_steps_updates_and_evaluations() {
@@ -580,7 +578,14 @@ fn a_pool_that_cannot_be_made_keeps_its_exit_class_and_cause() {
     let run_dir = RunDir::open(&dir, &c, &provenance()).unwrap();
     let fail = |setup| {
         let factory = FailingFactory { setup };
-        train(&c, &run_dir, &mut CountingAgent::new(), &factory, Hooks::default()).unwrap_err()
+        train(
+            &c,
+            &run_dir,
+            &mut CountingAgent::new(),
+            &factory,
+            Hooks::default(),
+        )
+        .unwrap_err()
     };
 
     // What the user must fix: a usage error whose own message carries the problem and hint.
@@ -597,6 +602,11 @@ fn a_pool_that_cannot_be_made_keeps_its_exit_class_and_cause() {
     assert!(!e.is_usage());
     assert_eq!(e.to_string(), "cannot make environment `corridor`");
     let chain = format!("{:#}", anyhow::Error::new(e));
-    assert!(chain.contains("cannot start task `corridor`: the worker died (exit status: 1); its stderr: boom"), "{chain}");
+    assert!(
+        chain.contains(
+            "cannot start task `corridor`: the worker died (exit status: 1); its stderr: boom"
+        ),
+        "{chain}"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -87,7 +87,11 @@ impl GymError {
             GymError::PythonNotFound { python, source } => {
                 format!("cannot start the Python interpreter `{python}`: {source}")
             }
-            GymError::MissingPackage { python, package, detail } => {
+            GymError::MissingPackage {
+                python,
+                package,
+                detail,
+            } => {
                 format!("Python package `{package}` is missing for `{python}` ({detail})")
             }
             GymError::UnknownId { id, .. } => {
@@ -96,14 +100,27 @@ impl GymError {
             GymError::RomUnavailable { id, game, detail } => {
                 format!("the ROM of `{id}` (`{game}`) is not available: {detail}")
             }
-            GymError::UnsupportedSpace { id, observation, action } => format!(
+            GymError::UnsupportedSpace {
+                id,
+                observation,
+                action,
+            } => format!(
                 "`{id}` cannot be bridged: observation space {observation}, action space {action}"
             ),
-            GymError::WorkerCrashed { id, pid, status, stderr_tail } => format!(
+            GymError::WorkerCrashed {
+                id,
+                pid,
+                status,
+                stderr_tail,
+            } => format!(
                 "the Python worker for `{id}` (pid {pid}) died ({status}){}",
                 stderr_block(Some(stderr_tail))
             ),
-            GymError::WorkerFailed { id, message, traceback } => {
+            GymError::WorkerFailed {
+                id,
+                message,
+                traceback,
+            } => {
                 let mut text = format!("the Python worker for `{id}` failed: {message}");
                 if !traceback.trim().is_empty() {
                     text.push('\n');
@@ -133,7 +150,9 @@ impl GymError {
                 "install Python 3.10 or newer and then `{PIP_INSTALL}`, or set MAPS_PYTHON to an \
                  interpreter that has them"
             ),
-            GymError::MissingPackage { python, package, .. } => match package.as_str() {
+            GymError::MissingPackage {
+                python, package, ..
+            } => match package.as_str() {
                 "gymnasium" | "ale-py" | "ale_py" | "numpy" => {
                     format!("`{python} -m {PIP_INSTALL}` (or `-r python/requirements-atari.txt`)")
                 }
@@ -179,7 +198,9 @@ impl GymError {
             GymError::InvalidTask { .. } => "Gymnasium task ids look like \
                  `gym:ALE/SpaceInvaders-v5` or `gym:my_pkg:MyEnv-v0`"
                 .into(),
-            GymError::InvalidConfig { .. } => "see docs/atari.md for every key and its default".into(),
+            GymError::InvalidConfig { .. } => {
+                "see docs/atari.md for every key and its default".into()
+            }
             GymError::InvalidAction { n, .. } => {
                 format!("valid actions are 0..={}", n.saturating_sub(1))
             }
@@ -230,7 +251,12 @@ impl From<GymError> for EnvError {
         match e {
             GymError::InvalidAction { action, n, .. } => EnvError::InvalidAction { action, n },
             GymError::NotReset { .. } => EnvError::NotReset,
-            GymError::WorkerCrashed { ref id, pid, ref status, ref stderr_tail } => EnvError::Failed {
+            GymError::WorkerCrashed {
+                ref id,
+                pid,
+                ref status,
+                ref stderr_tail,
+            } => EnvError::Failed {
                 id: format!("{TASK_PREFIX}{id}"),
                 cause: format!("the Python worker for `{id}` (pid {pid}) died ({status})"),
                 stderr_tail: Some(stderr_tail.clone()),

@@ -45,8 +45,14 @@ fn gym_ids_conform_and_survive_the_fuzz() {
     // augmentation wrapper too.
     let id = "gym:ALE/SpaceInvaders-v5+hflip";
     let report = fuzz(&|s| make(id, s), 3, 700, 200).unwrap_or_else(|e| panic!("{e}"));
-    assert!(report.truncated > 3 && report.invalid_actions > 10, "{report:?}");
-    assert!(report.refused_after_end > 0 && report.steps > 600, "{report:?}");
+    assert!(
+        report.truncated > 3 && report.invalid_actions > 10,
+        "{report:?}"
+    );
+    assert!(
+        report.refused_after_end > 0 && report.steps > 600,
+        "{report:?}"
+    );
     // No-op starts count towards the 400 frames: episodes of at most 100 agent steps.
     assert_eq!(report.truncation_lengths.last(), Some(&100), "{report:?}");
 }

@@ -71,7 +71,10 @@ fn real_python() -> String {
 }
 
 fn kill(pid: u32) {
-    let killed = Command::new("kill").args(["-9", &pid.to_string()]).status().unwrap();
+    let killed = Command::new("kill")
+        .args(["-9", &pid.to_string()])
+        .status()
+        .unwrap();
     assert!(killed.success());
 }
 
@@ -190,21 +193,35 @@ fn error_cases_and_user_environments() {
         ("step after the failure", env.step(0).unwrap_err()),
     ] {
         match &e {
-            EnvError::Failed { id, cause, stderr_tail, hint } => {
+            EnvError::Failed {
+                id,
+                cause,
+                stderr_tail,
+                hint,
+            } => {
                 assert_eq!(id, "gym:ALE/Pong-v5", "{what}");
                 assert!(cause.contains("died (signal: 9"), "{what}: {e}");
-                assert!(stderr_tail.as_deref().unwrap_or("").contains("A.L.E"), "{what}: {e}");
+                assert!(
+                    stderr_tail.as_deref().unwrap_or("").contains("A.L.E"),
+                    "{what}: {e}"
+                );
                 assert!(hint.contains("python3 -c"), "{what}: {e}");
             }
             other => panic!("{what}: expected a failure, got {other:?}"),
         }
-        assert!(e.to_string().contains("the end of its stderr:\n  | A.L.E"), "{e}");
+        assert!(
+            e.to_string().contains("the end of its stderr:\n  | A.L.E"),
+            "{e}"
+        );
     }
     // Refused calls stay refused calls.
     let mut env = GymEnv::new("gym:ALE/Pong-v5", &AtariConfig::default(), 0).unwrap();
     assert_eq!(Env::step(&mut env, 0), Err(EnvError::NotReset));
     Env::reset(&mut env, None).unwrap();
-    assert_eq!(Env::step(&mut env, 99), Err(EnvError::InvalidAction { action: 99, n: 18 }));
+    assert_eq!(
+        Env::step(&mut env, 99),
+        Err(EnvError::InvalidAction { action: 99, n: 18 })
+    );
 
     // User packages, imported through the `module:` part of the id.
     let dir = root().join("user");
