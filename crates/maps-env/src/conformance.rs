@@ -24,7 +24,7 @@ pub enum ConformanceError {
     #[error("{id}: a step before the first reset was not refused with EnvError::NotReset (got {got})")]
     StepBeforeReset { id: String, got: String },
     #[error("{id}: {what} failed: {error}")]
-    Env { id: String, what: &'static str, error: EnvError },
+    Env { id: String, what: &'static str, error: Box<EnvError> },
 }
 
 /// A tiny deterministic generator for the checks' own random actions (splitmix64).
@@ -45,6 +45,10 @@ impl SplitMix {
     }
 }
 
+fn env_failed(id: &str, what: &'static str, error: EnvError) -> ConformanceError {
+    ConformanceError::Env { id: id.to_string(), what, error: Box::new(error) }
+}
+
 /// One random-action trajectory: every observation and (reward bits, terminated, truncated).
 type Trajectory = Vec<(Observation, u64, bool, bool)>;
 
@@ -63,7 +67,7 @@ fn run_episodes(
     for episode in 0..episodes {
         let obs = env
             .reset(if episode == 0 { seed } else { None })
-            .map_err(|error| ConformanceError::Env { id: id.clone(), what: "reset", error })?;
+            .map_err(|e| env_failed(&id, "reset", e))?;
         if !space.contains(&obs) {
             return Err(ConformanceError::ObsOutsideSpace { id, what: "reset", kind: obs.kind, shape: obs.shape });
         }
@@ -75,7 +79,7 @@ fn run_episodes(
             let action = rng.below(n as u64) as usize;
             let s = env
                 .step(action)
-                .map_err(|error| ConformanceError::Env { id: id.clone(), what: "step", error })?;
+                .map_err(|e| env_failed(&id, "step", e))?;
             if !space.contains(&s.obs) {
                 return Err(ConformanceError::ObsOutsideSpace { id, what: "step", kind: s.obs.kind, shape: s.obs.shape });
             }
@@ -133,7 +137,7 @@ pub fn check(make: &dyn Fn(u64) -> Box<dyn Env>, seed: u64, limit: usize) -> Res
     if first_divergence(&first[..1], &again).is_some() {
         return Err(ConformanceError::ReseedDiffers { id, seed });
     }
-    a.reset(None).map_err(|error| ConformanceError::Env { id: id.clone(), what: "reset", error })?;
+    a.reset(None).map_err(|e| env_failed(&id, "reset", e))?;
     match a.step(n) {
         Err(EnvError::InvalidAction { action, n: m }) if action == n && m == n => Ok(()),
         _ => Err(ConformanceError::InvalidActionAccepted { id, action: n }),

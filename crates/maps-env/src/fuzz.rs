@@ -102,14 +102,14 @@ pub enum FuzzError {
     StepRefused {
         id: String,
         call: u64,
-        error: EnvError,
+        error: Box<EnvError>,
     },
     #[error("{id}: call {call}: {what} failed: {error}")]
     Failed {
         id: String,
         call: u64,
         what: &'static str,
-        error: EnvError,
+        error: Box<EnvError>,
     },
     #[error("{id}: call {call}: the twin that never saw the refused calls diverged ({what})")]
     Diverged { id: String, call: u64, what: String },
@@ -177,7 +177,7 @@ pub fn fuzz(
         id: id.clone(),
         call,
         what,
-        error,
+        error: Box::new(error),
     };
 
     // Gymnasium's OrderEnforcing: no step before the first reset (the twin gets none).
@@ -264,7 +264,10 @@ pub fn fuzz(
                     continue;
                 }
                 Err(error @ EnvError::Failed { .. }) => return Err(failed("step", call, error)),
-                Err(error) => return Err(FuzzError::StepRefused { id, call, error }),
+                Err(error) => {
+                    let error = Box::new(error);
+                    return Err(FuzzError::StepRefused { id, call, error });
+                }
             };
             in_space("step", &step.obs, call)?;
             if !step.reward.is_finite() {
