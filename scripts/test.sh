@@ -20,6 +20,13 @@ fi
 live=$(mktemp -d)
 trap 'rm -rf "$live"' EXIT
 seed_base=${MAPS_LIVE_SEED:-$(( (RANDOM << 15 | RANDOM) ))}
+
+# The environment fuzz at full size: 10⁶ random steps (out-of-range actions, steps past episode
+# ends and resets among them) over every native and augmented task id, on a fresh seed, in
+# release (about 15 s; the tests above run a smaller one). Only maps-augment and its
+# dependencies are built in release for it.
+cargo run -q --release -p maps-augment --example env_fuzz -- --steps 1000000 --seed "$seed_base"
+
 echo "live minigrid comparison, seed base $seed_base" >&2
 python3 python/minigrid_dump.py --out "$live/minigrid.jsonl" --episodes 240 --seed-base "$seed_base" --sizes 5,6,8,16
 MAPS_MINIGRID_LIVE="$live/minigrid.jsonl" cargo test -q --workspace --test differential -- --nocapture

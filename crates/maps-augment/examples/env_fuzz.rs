@@ -14,7 +14,7 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::process::ExitCode;
 use std::time::Instant;
 
-use maps_augment::{augmented_ids, make_task};
+use maps_augment::{augmented_ids, make_task, TaskId};
 use maps_env::fuzz::{fuzz, FuzzReport};
 use maps_env::registry;
 
@@ -57,6 +57,16 @@ fn main() -> ExitCode {
                 return ExitCode::FAILURE;
             }
         };
+        // Augmentations never move the end of an episode: truncations come at the base's limit.
+        let base = TaskId::parse(id).expect("a listed id").base;
+        let limit = registry::spec(&base).expect("a native base").max_steps() as u64;
+        if report.truncation_lengths.iter().any(|&l| l != limit) {
+            eprintln!(
+                "FAILED {id}: truncated at {:?}, the limit is {limit}",
+                report.truncation_lengths
+            );
+            return ExitCode::FAILURE;
+        }
         eprintln!(
             "{id}: {} steps, {} out-of-range actions, {} resets, {} terminated, {} truncated at {:?} in {:.2} s",
             report.steps,

@@ -63,13 +63,14 @@ fn every_augmented_id_survives_the_fuzz() {
             report.invalid_actions > 30 && report.resets > 0,
             "{id}: {report:?}"
         );
-        // Augmentations never change when an episode ends: truncation stays at the base's
-        // time limit (`10 * size²`, 250 for the 5x5 grids).
-        if id.starts_with("microgrid+") || id.starts_with("MiniGrid-DoorKey-5x5-v0+") {
-            assert!(
-                report.truncation_lengths.iter().all(|&l| l == 250),
-                "{id}: {report:?}"
-            );
-        }
+        // Augmentations never change when an episode ends: any truncation comes at the
+        // base's time limit (`10 * size²`).
+        let limit = registry::spec(&TaskId::parse(id).unwrap().base)
+            .unwrap()
+            .max_steps();
+        assert!(
+            report.truncation_lengths.iter().all(|&l| l == limit as u64),
+            "{id}: {report:?}"
+        );
     }
 }

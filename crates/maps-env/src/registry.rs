@@ -18,6 +18,13 @@ pub struct EnvSpec {
     obs: GridObs,
 }
 
+impl EnvSpec {
+    /// The episode step limit with the defaults: MiniGrid's `10 * size²`.
+    pub fn max_steps(&self) -> usize {
+        10 * self.size * self.size
+    }
+}
+
 /// Every native id, in the order `maps envs list` shows them.
 pub const SPECS: &[EnvSpec] = &[
     EnvSpec {

@@ -12,14 +12,7 @@ use maps_env::registry::{self, EnvOptions};
 
 /// MiniGrid's time limit of a DoorKey id, `10 * size²`.
 fn max_steps(id: &str) -> u64 {
-    let size = match id {
-        "microgrid" | "MiniGrid-DoorKey-5x5-v0" => 5,
-        "MiniGrid-DoorKey-6x6-v0" => 6,
-        "macrogrid" | "MiniGrid-DoorKey-8x8-v0" => 8,
-        "MiniGrid-DoorKey-16x16-v0" => 16,
-        other => panic!("unknown id {other}"),
-    };
-    10 * size * size
+    registry::spec(id).unwrap().max_steps() as u64
 }
 
 #[test]
@@ -36,18 +29,13 @@ fn every_registered_id_survives_the_fuzz() {
             report.invalid_actions > 500 && report.resets > 10,
             "{id}: {report:?}"
         );
-        // Random actions rarely reach the goal of a large grid, but every truncation comes at
-        // MiniGrid's step limit and never earlier.
-        assert!(
-            report
-                .truncation_lengths
-                .iter()
-                .all(|&l| l == max_steps(id)),
+        // Episodes are truncated, and always at MiniGrid's step limit (even the 2 560 steps
+        // of DoorKey-16x16: resets in mid-episode are rare).
+        assert_eq!(
+            report.truncation_lengths,
+            [max_steps(id)],
             "{id}: {report:?}"
         );
-        if max_steps(id) <= 640 {
-            assert!(report.truncated > 0, "{id}: {report:?}");
-        }
     }
 }
 
