@@ -171,11 +171,24 @@ pub fn run_phase(
         stop: Some(&stop),
     };
     let envs = crate::tasks::TaskEnvs(&config.env);
-    let summary = match job {
+    let result = match job {
         Job::Train => maps_experiment::train(config, &run, agent, &envs, hooks),
         Job::Pretrain => maps_experiment::pretrain(config, &run, agent, &envs, hooks),
-    }
-    .map_err(experiment_error)?;
+    };
+    let summary = match result {
+        Ok(summary) => summary,
+        Err(e) => {
+            // log.txt says why the run ended, with the whole cause chain.
+            let mut line = format!("failed: {e}");
+            let mut cause = std::error::Error::source(&e);
+            while let Some(c) = cause {
+                line.push_str(&format!("; caused by: {c}"));
+                cause = c.source();
+            }
+            let _ = run.append_log(&line.replace('\n', " "));
+            return Err(experiment_error(e));
+        }
+    };
     bar.finish_and_clear();
 
     let eval = summary

@@ -158,6 +158,12 @@ fn a_killed_worker_fails_the_run_and_the_same_command_resumes_it() {
     assert_reported(&out, task);
     let saved = checkpoint_step(&run_dir).unwrap();
     assert!((100..300).contains(&saved), "checkpoint at step {saved}");
+    // log.txt says why the run ended.
+    let log = std::fs::read_to_string(run_dir.join("log.txt")).unwrap();
+    assert!(
+        log.contains(&format!("failed: environment `{task}` failed; caused by:")),
+        "{log}"
+    );
 
     let out = train(task, &run_dir).output().unwrap();
     assert!(out.status.success(), "{}", stderr(&out));

@@ -169,6 +169,20 @@ impl RunDir {
         self.start
     }
 
+    /// Appends a timestamped line to `log.txt` (a run that failed says why, after the
+    /// loop that owned the file has ended).
+    pub fn append_log(&self, line: &str) -> Result<(), ExperimentError> {
+        use std::io::Write;
+        let path = self.root.join("log.txt");
+        let mut f = fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&path)
+            .map_err(io_err("cannot open", &path))?;
+        writeln!(f, "{} {line}", now_rfc3339()).map_err(io_err("cannot write", &path))?;
+        f.sync_data().map_err(io_err("cannot sync", &path))
+    }
+
     /// `replay/`, where the replay's chunks live.
     pub fn replay_dir(&self) -> PathBuf {
         self.root.join("replay")
