@@ -43,3 +43,9 @@ MAPS_AGENT_FIXTURES="$live/agent" cargo test -q --workspace --test parity
 # scipy's Mann-Whitney test inside rliable's probability-of-improvement bootstrap).
 python3 python/rliable_reference.py --out "$live/rliable.json" --seed "$(( seed_base % 100000 ))" --reps 1000 --poi-reps 1000
 MAPS_RLIABLE_FIXTURE="$live/rliable.json" cargo test -q --workspace --test rliable
+
+# `maps sweep --backend slurm` through a real one-node Slurm (installed with apt-get if missing):
+# a pre-train → fine-tune chain with afterok, one run preempted mid-way that requeues itself and
+# resumes, then `maps report` (about 2.5 minutes, 2 of them Slurm's fixed delay before a requeued
+# job may start again; docs/experiments.md).
+MAPS_BIN=target/debug/maps bash scripts/slurm_test.sh

@@ -117,9 +117,9 @@ pub enum Job {
 }
 
 /// Opens (or resumes) the run directory and runs `phase` in it with a progress bar, stopping
-/// cleanly on Ctrl-C or SIGTERM (a checkpoint, then exit 130); prints the summary line on
-/// stdout. `before` runs once the directory is open (a fresh fine-tuning run loads its
-/// components then).
+/// cleanly on Ctrl-C or SIGTERM (a checkpoint, then the error [`Stopped`]: exit 130); prints
+/// the summary line on stdout. `before` runs once the directory is open (a fresh fine-tuning
+/// run loads its components then).
 pub fn run_phase(
     config: &Config,
     run_dir: &Path,
@@ -204,16 +204,35 @@ pub fn run_phase(
     });
     println!("{line}");
     if summary.stopped {
-        eprintln!(
-            "stopped at step {}; run the same command again to resume",
-            summary.step
-        );
-        // As for any program stopped by a signal, so that scripts and schedulers do not take
-        // the run for finished (docs/reliability.md).
-        std::process::exit(130);
+        let at = match job {
+            Job::Train => format!("step {}", summary.step),
+            Job::Pretrain => format!("update {}", summary.updates),
+        };
+        return Err(Stopped { at }.into());
     }
     Ok(())
 }
+
+/// A run stopped by Ctrl-C or SIGTERM after writing its checkpoint: the program exits with 130,
+/// as any program stopped by a signal, so that scripts and schedulers do not take the run for
+/// finished. `maps sweep --index … --requeue` catches it to put its Slurm job back in the queue.
+#[derive(Debug)]
+pub struct Stopped {
+    /// Where the run stopped: `step N` (training) or `update N` (pre-training).
+    pub at: String,
+}
+
+impl std::fmt::Display for Stopped {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "stopped at {}; run the same command again to resume",
+            self.at
+        )
+    }
+}
+
+impl std::error::Error for Stopped {}
 
 /// Prints whether the run starts or resumes.
 pub fn announce(run: &RunDir, what: &str, device: &str) {

@@ -38,9 +38,14 @@ pub struct SweepArgs {
     #[arg(long)]
     jobs: Option<usize>,
     /// Run only run number I of the expanded list, in this process (Slurm array tasks run
-    /// `maps sweep FILE --index $SLURM_ARRAY_TASK_ID`).
+    /// `maps sweep FILE --index $SLURM_ARRAY_TASK_ID --requeue`).
     #[arg(long)]
     index: Option<usize>,
+    /// With `--index`: when the run is stopped by a signal inside a Slurm job that is still
+    /// running (a preemption or time-limit warning), requeue the job (`scontrol requeue
+    /// $SLURM_JOB_ID`) so that it resumes the run; a job being cancelled is left alone.
+    #[arg(long, requires = "index")]
+    requeue: bool,
     /// Where the runs go: `local` (with --jobs) or `slurm` (job arrays submitted with
     /// sbatch), e.g. `--backend slurm`.
     #[arg(long, value_enum, default_value = "local")]
@@ -51,8 +56,14 @@ pub struct SweepArgs {
 
 /// Runs `maps sweep …`.
 pub fn run(args: SweepArgs) -> anyhow::Result<()> {
+    // Slurm tasks may start elsewhere: every path in their commands is absolute.
+    let root = if args.backend == Backend::Slurm {
+        std::path::absolute(&args.root)?
+    } else {
+        args.root.clone()
+    };
     let sweep =
-        Sweep::load(&args.file, &args.scale, &args.root).map_err(|e| UsageError::from_error(&e))?;
+        Sweep::load(&args.file, &args.scale, &root).map_err(|e| UsageError::from_error(&e))?;
     if let Some(i) = args.index {
         let run = sweep.runs.get(i).ok_or_else(|| {
             UsageError::new(
@@ -66,7 +77,15 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
             )
         })?;
         eprintln!("sweep {} run {}: {}", sweep.name, run.index, run.id);
-        return crate::dispatch(&run.args);
+        let result = crate::dispatch(&run.args);
+        if args.requeue {
+            if let Err(e) = &result {
+                if e.is::<crate::runner::Stopped>() {
+                    crate::slurm::requeue_stopped_job();
+                }
+            }
+        }
+        return result;
     }
     match (args.backend, args.jobs) {
         (Backend::Slurm, _) => crate::slurm::submit(&sweep, &args.file, &args.slurm),

@@ -48,10 +48,14 @@ impl fmt::Display for UsageError {
 
 impl std::error::Error for UsageError {}
 
-/// Prints the error chain to stderr and picks the exit code: 2 for usage errors, 1 otherwise.
-/// A message of several lines (a worker's stderr tail, a traceback, a hint) keeps its lines
-/// under its own heading, indented.
+/// Prints the error chain to stderr and picks the exit code: 2 for usage errors, 130 for a run
+/// stopped by a signal (its checkpoint written), 1 otherwise. A message of several lines (a
+/// worker's stderr tail, a traceback, a hint) keeps its lines under its own heading, indented.
 pub fn report(err: &anyhow::Error) -> ExitCode {
+    if let Some(stopped) = err.downcast_ref::<crate::runner::Stopped>() {
+        eprintln!("{stopped}");
+        return ExitCode::from(130);
+    }
     if let Some(usage) = err.downcast_ref::<UsageError>() {
         eprintln!("error: {usage}");
         return ExitCode::from(2);

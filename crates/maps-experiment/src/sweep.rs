@@ -1,8 +1,8 @@
 //! Experiment files (`configs/experiments/*.toml`) and their expansion into runs: one file
 //! per thesis experiment declares runs (sources, pre-training, fine-tuning arms) × seeds at a
-//! named scale (`cpu`, `paper`), with the pre-train → fine-tune chains between them. `maps
-//! sweep` prints, runs or submits the expanded list; every run is an ordinary `maps train |
-//! pretrain | finetune` command line with its own run directory, so skipping finished runs
+//! named scale (`smoke`, `cpu`, `paper`), with the pre-train → fine-tune chains between them.
+//! `maps sweep` prints, runs or submits the expanded list; every run is an ordinary `maps train
+//! | pretrain | finetune` command line with its own run directory, so skipping finished runs
 //! and resuming interrupted ones is what re-running a command already does.
 //!
 //! # File format
@@ -26,8 +26,19 @@
 //! components = "S+P"
 //! task = "microgrid"
 //! steps = { cpu = 40000, paper = 225000 }
+//! [[runs]]
+//! each = { aug = ["hflip", "random-noop"] }  # one entry per value, `{aug}` replaced in every string
+//! name = "{aug}-S+P"
+//! label = "S+P"                   # the method name of reports (default: the name)
+//! command = "finetune"
+//! from = "source"
+//! components = "S+P"
+//! task = "microgrid+{aug}"
 //! ```
 //! A fine-tuning run takes its source's seed when the source has one seed, else its own.
+//! `each` with several variables expands to every combination, the variable used first in the
+//! name outermost.
+//! configs/experiments/README.md describes every field.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -103,8 +114,10 @@ pub struct SweepRun {
     pub index: usize,
     /// `<run name>-seed<seed>`, also the run directory's name.
     pub id: String,
-    /// The run entry's name (the method label of reports).
+    /// The run entry's name (after `each` substitution).
     pub name: String,
+    /// The method label of reports (`--label`): the entry's `label`, else its name.
+    pub label: String,
     pub seed: u64,
     pub command: Command,
     pub run_dir: PathBuf,
@@ -125,9 +138,22 @@ pub struct Sweep {
     /// `<root>/<name>`: where every run directory goes.
     pub dir: PathBuf,
     pub runs: Vec<SweepRun>,
-    /// The file's `[slurm]` resources (`cpus_per_task`, `mem`, `time`, `partition`, …).
+    /// The file's `[slurm]` resources at this scale, keyed as in the file ([`SLURM_KEYS`]).
     pub slurm: BTreeMap<String, String>,
 }
+
+/// The keys of a file's `[slurm]` table: resources of every array task, each the `sbatch`
+/// option of that name (`cpus_per_task` is `--cpus-per-task`).
+pub const SLURM_KEYS: &[&str] = &[
+    "partition",
+    "time",
+    "cpus_per_task",
+    "mem",
+    "gres",
+    "account",
+    "qos",
+    "constraint",
+];
 
 /// Fields a run entry may have, per command.
 const FIELDS: &[(&str, &[Command])] = &[
@@ -145,6 +171,10 @@ const FIELDS: &[(&str, &[Command])] = &[
     ),
     (
         "sets",
+        &[Command::Train, Command::Pretrain, Command::Finetune],
+    ),
+    (
+        "label",
         &[Command::Train, Command::Pretrain, Command::Finetune],
     ),
     ("task", &[Command::Train, Command::Finetune]),
@@ -193,7 +223,8 @@ impl Sweep {
         let mut runs: Vec<SweepRun> = Vec::new();
         // Entry name → indices of its runs, in seed order, with their seeds.
         let mut by_name: BTreeMap<String, Vec<(u64, usize)>> = BTreeMap::new();
-        for entry in &spec.runs {
+        let entries = expand_each(&spec.runs).map_err(|(reason, hint)| invalid(reason, hint))?;
+        for entry in &entries {
             let field = |key: &str| -> Result<Option<Value>, SweepError> {
                 match entry.get(key) {
                     None => Ok(None),
@@ -251,16 +282,23 @@ impl Sweep {
                 if !allowed {
                     return Err(invalid(
                         format!("run `{name}` ({}) has field `{key}`", command.name()),
-                        "fields: name, command, seeds, sets; train: task, steps; pretrain: tasks, method, augment, holdout, updates; finetune: from, components, freeze, task, steps",
+                        "fields: name, label, command, seeds, sets; train: task, steps; pretrain: tasks, method, augment, holdout, updates; finetune: from, components, freeze, task, steps",
                     ));
                 }
             }
             if by_name.contains_key(&name) {
                 return Err(invalid(
                     format!("two runs are named `{name}`"),
-                    "give every run its own name",
+                    "give every run its own name (with `each`, put its variables in the name: name = \"{task}-S+P\")",
                 ));
             }
+            if name.is_empty() || name.contains(['/', '\\']) || name.starts_with('.') {
+                return Err(invalid(
+                    format!("run name `{name}` cannot name a directory"),
+                    "use letters, digits and - _ + . (no slashes)",
+                ));
+            }
+            let label = text_of("label")?.unwrap_or_else(|| name.clone());
             let seeds: Vec<u64> = match field("seeds")? {
                 None => sc.seeds.clone(),
                 Some(Value::String(s)) if s == "all" => sc.seeds.clone(),
@@ -405,7 +443,7 @@ impl Sweep {
                     flag("preset", sc.presets.join(","));
                 }
                 flag("seed", seed.to_string());
-                flag("label", name.clone());
+                flag("label", label.clone());
                 for s in &sets {
                     flag("set", s.clone());
                 }
@@ -414,6 +452,7 @@ impl Sweep {
                     index,
                     id,
                     name: name.clone(),
+                    label: label.clone(),
                     seed,
                     command,
                     run_dir,
@@ -425,18 +464,37 @@ impl Sweep {
             }
             by_name.insert(name, indices);
         }
-        let slurm = spec
-            .slurm
-            .iter()
-            .map(|(k, v)| {
-                (
-                    k.clone(),
-                    v.as_str()
-                        .map(str::to_string)
-                        .unwrap_or_else(|| v.to_string()),
-                )
-            })
-            .collect();
+        let mut slurm = BTreeMap::new();
+        for (key, value) in &spec.slurm {
+            if !SLURM_KEYS.contains(&key.as_str()) {
+                return Err(invalid(
+                    format!("[slurm] has key `{key}`"),
+                    &format!(
+                        "keys: {} (other sbatch options: maps sweep --slurm-option)",
+                        SLURM_KEYS.join(", ")
+                    ),
+                ));
+            }
+            // A table keyed by scale names: this scale's value, or none at this scale.
+            let value = match value {
+                Value::Table(t) => match t.get(scale) {
+                    Some(v) => v,
+                    None => continue,
+                },
+                v => v,
+            };
+            let text = match value {
+                Value::String(s) => s.clone(),
+                Value::Integer(i) => i.to_string(),
+                other => {
+                    return Err(invalid(
+                        format!("[slurm] {key} = {other} is not a string or a number"),
+                        "e.g. time = \"24:00:00\", cpus_per_task = 2",
+                    ))
+                }
+            };
+            slurm.insert(key.clone(), text);
+        }
         Ok(Sweep {
             name: spec.name,
             description: spec.description,
@@ -445,6 +503,130 @@ impl Sweep {
             runs,
             slurm,
         })
+    }
+}
+
+/// Expands every entry with an `each` table into one entry per combination of the values of
+/// its variables, with `{variable}` replaced in every string value (nested ones included), in
+/// file order. A `{word}` left in a string after that is an error: a misspelt variable.
+fn expand_each(
+    entries: &[BTreeMap<String, Value>],
+) -> Result<Vec<BTreeMap<String, Value>>, (String, &'static str)> {
+    let mut out = Vec::new();
+    for entry in entries {
+        let mut entry = entry.clone();
+        let mut combos: Vec<Vec<(String, String)>> = vec![Vec::new()];
+        if let Some(each) = entry.remove("each") {
+            let Value::Table(vars) = each else {
+                return Err((
+                    format!("`each` is {each}, not a table"),
+                    "each = { task = [\"hflip\", \"random-noop\"] }",
+                ));
+            };
+            // Outermost first: the variables in the order the name uses them, so that runs
+            // come out in the order of their names.
+            let name = entry
+                .get("name")
+                .and_then(Value::as_str)
+                .unwrap_or("")
+                .to_string();
+            let mut vars: Vec<(String, Value)> = vars.into_iter().collect();
+            vars.sort_by_key(|(var, _)| name.find(&format!("{{{var}}}")).unwrap_or(usize::MAX));
+            for (var, values) in vars {
+                let values: Option<Vec<String>> = match &values {
+                    Value::Array(items) if !items.is_empty() => items
+                        .iter()
+                        .map(|v| match v {
+                            Value::String(s) => Some(s.clone()),
+                            Value::Integer(i) => Some(i.to_string()),
+                            _ => None,
+                        })
+                        .collect(),
+                    _ => None,
+                };
+                let Some(values) = values else {
+                    return Err((
+                        format!("`each.{var}` is not a list of strings"),
+                        "each = { task = [\"hflip\", \"random-noop\"] }",
+                    ));
+                };
+                let mut next = Vec::new();
+                for c in &combos {
+                    for v in &values {
+                        let mut c = c.clone();
+                        c.push((var.clone(), v.clone()));
+                        next.push(c);
+                    }
+                }
+                combos = next;
+            }
+        }
+        for combo in combos {
+            let mut expanded = BTreeMap::new();
+            for (key, value) in &entry {
+                let value = substitute(value, &combo);
+                if let Some(word) = placeholder_in(&value) {
+                    let name = entry
+                        .get("name")
+                        .and_then(Value::as_str)
+                        .unwrap_or("(unnamed)");
+                    return Err((
+                        format!(
+                            "run `{name}` has `{{{word}}}` in `{key}` but no such `each` variable"
+                        ),
+                        "declare it: each = { word = [\"a\", \"b\"] }, or fix the spelling",
+                    ));
+                }
+                expanded.insert(key.clone(), value);
+            }
+            out.push(expanded);
+        }
+    }
+    Ok(out)
+}
+
+fn substitute(value: &Value, vars: &[(String, String)]) -> Value {
+    match value {
+        Value::String(s) => {
+            let mut s = s.clone();
+            for (var, v) in vars {
+                s = s.replace(&format!("{{{var}}}"), v);
+            }
+            Value::String(s)
+        }
+        Value::Array(items) => Value::Array(items.iter().map(|v| substitute(v, vars)).collect()),
+        Value::Table(t) => Value::Table(
+            t.iter()
+                .map(|(k, v)| (k.clone(), substitute(v, vars)))
+                .collect(),
+        ),
+        other => other.clone(),
+    }
+}
+
+/// The first `{word}` (letters, digits, `_`, `-`) in a string of `value`.
+fn placeholder_in(value: &Value) -> Option<String> {
+    match value {
+        Value::String(s) => {
+            let mut rest = s.as_str();
+            while let Some(open) = rest.find('{') {
+                let after = &rest[open + 1..];
+                let close = after.find('}')?;
+                let word = &after[..close];
+                if !word.is_empty()
+                    && word
+                        .chars()
+                        .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+                {
+                    return Some(word.to_string());
+                }
+                rest = after;
+            }
+            None
+        }
+        Value::Array(items) => items.iter().find_map(placeholder_in),
+        Value::Table(t) => t.values().find_map(placeholder_in),
+        _ => None,
     }
 }
 
@@ -506,6 +688,7 @@ seeds = [0, 1, 2]
 [slurm]
 cpus_per_task = 2
 time = "1:00:00"
+gres = { paper = "gpu:1" }
 [[runs]]
 name = "source"
 command = "train"
@@ -560,6 +743,7 @@ task = "microgrid"
         assert_eq!(s.dir, Path::new("/r/demo"));
         assert_eq!(s.slurm["time"], "1:00:00");
         assert_eq!(s.slurm["cpus_per_task"], "2");
+        assert!(!s.slurm.contains_key("gres"));
         // One source seed: every fine-tuning seed transfers from it; several: the same seed.
         let deps: Vec<Option<usize>> = s.runs.iter().map(|r| r.depends_on).collect();
         assert_eq!(deps, [None, None, None, Some(0), Some(0), Some(1), Some(2)]);
@@ -578,6 +762,7 @@ task = "microgrid"
         let paper = parse(FILE, "paper").unwrap();
         assert_eq!(paper.runs.len(), 1 + 3 + 3 + 3);
         assert!(paper.runs[0].args.contains(&"225000".to_string()));
+        assert_eq!(paper.slurm["gres"], "gpu:1");
     }
 
     #[test]
@@ -608,6 +793,108 @@ task = "microgrid"
         );
         let e = parse(&bad, "cpu").unwrap_err().to_string();
         assert!(e.contains("run `wm` seed 2 has no source run"), "{e}");
+        let bad = FILE.replace("time = \"1:00:00\"", "walltime = \"1:00:00\"");
+        let e = parse(&bad, "cpu").unwrap_err().to_string();
+        assert!(
+            e.contains("[slurm] has key `walltime`") && e.contains("--slurm-option"),
+            "{e}"
+        );
+    }
+
+    /// `each` gives one entry per value (and per combination of several variables), its
+    /// variables replaced in every string, sources included; `label` names the method.
+    #[test]
+    fn each_expands_an_entry_per_value_and_label_names_the_method() {
+        let file = r#"
+name = "demo"
+[scales.cpu]
+presets = ["microgrid-cpu"]
+seeds = [0, 1]
+[[runs]]
+each = { aug = ["hflip", "random-noop"] }
+name = "pre-{aug}"
+label = "pre"
+command = "pretrain"
+tasks = ["microgrid"]
+holdout = ["{aug}"]
+updates = { cpu = 10 }
+seeds = "first"
+[[runs]]
+each = { part = ["S", "S+P"], aug = ["hflip", "random-noop"] }
+name = "{aug}-{part}"
+label = "{part}"
+command = "finetune"
+from = "pre-{aug}"
+components = "{part}"
+task = "microgrid+{aug}"
+sets = { cpu = ["label_of={aug}"] }
+"#;
+        let s = parse(file, "cpu").unwrap();
+        let ids: Vec<&str> = s.runs.iter().map(|r| r.id.as_str()).collect();
+        assert_eq!(
+            ids,
+            [
+                "pre-hflip-seed0",
+                "pre-random-noop-seed0",
+                "hflip-S-seed0",
+                "hflip-S-seed1",
+                "hflip-S+P-seed0",
+                "hflip-S+P-seed1",
+                "random-noop-S-seed0",
+                "random-noop-S-seed1",
+                "random-noop-S+P-seed0",
+                "random-noop-S+P-seed1",
+            ]
+        );
+        let deps: Vec<Option<usize>> = s.runs.iter().map(|r| r.depends_on).collect();
+        assert_eq!(
+            deps,
+            [
+                None,
+                None,
+                Some(0),
+                Some(0),
+                Some(0),
+                Some(0),
+                Some(1),
+                Some(1),
+                Some(1),
+                Some(1)
+            ]
+        );
+        assert_eq!(s.runs[1].label, "pre");
+        assert!(s.runs[1].args.join(" ").contains("--holdout random-noop"));
+        let run = &s.runs[9];
+        assert_eq!(
+            (run.name.as_str(), run.label.as_str()),
+            ("random-noop-S+P", "S+P")
+        );
+        let args = run.args.join(" ");
+        assert!(
+            args.contains("--components S+P --task microgrid+random-noop")
+                && args.contains("--label S+P --set label_of=random-noop"),
+            "{args}"
+        );
+
+        let bad = file.replace("task = \"microgrid+{aug}\"", "task = \"microgrid+{agu}\"");
+        let e = parse(&bad, "cpu").unwrap_err().to_string();
+        assert!(
+            e.contains("`{agu}` in `task` but no such `each` variable"),
+            "{e}"
+        );
+        let bad = file.replace("name = \"{aug}-{part}\"", "name = \"{aug}\"");
+        let e = parse(&bad, "cpu").unwrap_err().to_string();
+        assert!(
+            e.contains("two runs are named `hflip`") && e.contains("put its variables in the name"),
+            "{e}"
+        );
+        let bad = file.replace("part = [\"S\", \"S+P\"]", "part = \"S\"");
+        assert!(bad != file);
+        let e = parse(&bad, "cpu").unwrap_err().to_string();
+        assert!(e.contains("`each.part` is not a list"), "{e}");
+        let bad = file.replace("name = \"pre-{aug}\"", "name = \"pre/{aug}\"");
+        let e = parse(&bad, "cpu").unwrap_err().to_string();
+        assert!(e.contains("cannot name a directory"), "{e}");
     }
 
     #[test]

@@ -1,0 +1,24 @@
+#!/bin/bash
+# maps sweep slurm-chain at scale smoke: array `runs`, 2 run(s).
+# Written by `maps sweep --backend slurm`; submitted by submit.sh beside it.
+#SBATCH --job-name=maps-slurm-chain-runs
+#SBATCH --array=0,1
+#SBATCH --chdir=<CWD>
+#SBATCH --output=<ROOT>/slurm-chain/logs/slurm-%A_%a.out
+#SBATCH --comment=maps-sweep:<ROOT>/slurm-chain
+#SBATCH --open-mode=append
+#SBATCH --requeue
+#SBATCH --signal=B:TERM@120
+#SBATCH --partition=gpu
+#SBATCH --time=2:00:00
+#SBATCH --cpus-per-task=1
+#SBATCH --mem=1G
+#SBATCH --gres=gpu:1
+#SBATCH --exclude=node7
+
+# Run index (the array task id) → run id.
+declare -A runs=( [0]=pre-seed0 [1]=scratch-seed0 )
+run=${runs[$SLURM_ARRAY_TASK_ID]}
+log=<ROOT>/slurm-chain/logs/"$run".log
+echo "$(date '+%F %T') job $SLURM_JOB_ID (${SLURM_ARRAY_JOB_ID}_${SLURM_ARRAY_TASK_ID}, restart ${SLURM_RESTART_COUNT:-0}) on $(hostname): run $run, output in $log"
+exec <MAPS> sweep <FILE> --scale smoke --root <ROOT> --index "$SLURM_ARRAY_TASK_ID" --requeue >>"$log" 2>&1
