@@ -15,7 +15,8 @@ fn temp_dir(name: &str) -> PathBuf {
     dir
 }
 
-/// `maps train` at smoke-test scale in `dir`: 600 steps, evaluations and checkpoints on the
+/// `maps train` at smoke-test scale in `dir`: 1,000 steps (long enough that a signal sent
+/// a fifth of the way in always finds the loop running), evaluations and checkpoints on the
 /// way.
 fn train(dir: &Path) -> Command {
     let mut cmd = Command::new(MAPS);
@@ -24,7 +25,7 @@ fn train(dir: &Path) -> Command {
         "--preset",
         "microgrid,tiny",
         "--steps",
-        "600",
+        "1000",
         "--set",
         "train.eval_every=200",
         "--set",
@@ -144,7 +145,8 @@ fn a_second_writer_fails_at_once_naming_the_first_and_readers_never_wait() {
 fn sigterm_checkpoints_and_the_resumed_run_equals_an_uninterrupted_one() {
     let dir = temp_dir("sigterm");
     let mut child = train(&dir).spawn().unwrap();
-    wait_for_lines(&mut child, &dir, 4);
+    // The second line comes at step 100 of 1,000.
+    wait_for_lines(&mut child, &dir, 2);
     signal(&child, "-TERM");
     let out = child.wait_with_output().unwrap();
     assert_eq!(
