@@ -60,14 +60,14 @@ pub(crate) fn scale_symbolic(bytes: &mut [u8]) {
     }
 }
 
-/// SplitMix64-style mixing of (seed, purpose, index) into a libtorch seed.
+/// (seed, purpose, index) mixed into a non-negative libtorch seed with SplitMix64's mix. The
+/// agent's purposes are numbers (its streams predate the named ones, and keep their values).
 pub(crate) fn derive_seed(seed: u64, purpose: u64, index: u64) -> i64 {
-    let mut z = seed
-        .wrapping_add(purpose.wrapping_mul(0x9E37_79B9_7F4A_7C15))
+    use maps_env::seed::{mix64, GOLDEN};
+    let z = seed
+        .wrapping_add(purpose.wrapping_mul(GOLDEN))
         .wrapping_add(index.wrapping_mul(0xD1B5_4A32_D192_ED03));
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    ((z ^ (z >> 31)) >> 1) as i64
+    (mix64(z) >> 1) as i64
 }
 
 /// The recurrent state of one acting mode: one row per environment.

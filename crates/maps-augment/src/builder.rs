@@ -3,7 +3,7 @@
 
 use std::collections::BTreeMap;
 
-use maps_replay::rng::derive_seed;
+use maps_env::seed::{derive_seed, purpose};
 use maps_replay::{Replay, Rng, Sequence, SequenceBatch};
 
 use crate::augmentation::TaskInfo;
@@ -172,7 +172,7 @@ impl MapsBatchBuilder {
                 });
             }
         }
-        let batch_seed = derive_seed(self.seed, "maps-batch", self.built);
+        let batch_seed = derive_seed(self.seed, purpose::MAPS_BATCH, self.built);
         self.built += 1;
         let space = replay.observation_space();
         let mut out = SequenceBatch::empty(space.kind, space.shape, length);
@@ -280,7 +280,7 @@ fn fill(
     let n = space.len() * length;
     let mut counts = AugmentCounts::default();
     for (j, task_slot) in slots.task.iter_mut().enumerate() {
-        let mut rng = Rng::derive(batch_seed, "sequence", (slots.first + j) as u64);
+        let mut rng = Rng::derive(batch_seed, purpose::SEQUENCE, (slots.first + j) as u64);
         let (task, aug) = match plan {
             Plan::Mixed => {
                 let task = replay.sample_task(length, &mut rng)?;

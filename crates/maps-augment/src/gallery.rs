@@ -36,7 +36,7 @@ pub fn gallery(
     let probe = make();
     let info = TaskInfo::of_env(probe.as_ref());
     let n = info.n_actions;
-    let mut rng = Rng::derive(seed, "gallery-actions", 0);
+    let mut rng = Rng::derive(seed, maps_env::seed::purpose::GALLERY_ACTIONS, 0);
     // MiniGrid: mostly forward so that something happens in a few steps.
     let actions: Vec<usize> = (0..steps.saturating_sub(1))
         .map(|_| {

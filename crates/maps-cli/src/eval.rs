@@ -4,10 +4,10 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Args;
+use maps_env::seed::{derive_seed, purpose};
 use maps_experiment::checkpoint::agent_dir;
 use maps_experiment::eval::EvalEpisode;
 use maps_experiment::{evaluate, Agent, ReturnStats, RunDir};
-use maps_replay::rng::derive_seed;
 use serde_json::json;
 
 use crate::runner::{build_agent, experiment_error, readable_checkpoint};
@@ -44,7 +44,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         .with_context(|| format!("cannot load the agent from {}", dir.display()))?;
 
     let seed = args.seed.unwrap_or(config.seed);
-    let env_seed = derive_seed(seed, "make-cli-eval-env", 0);
+    let env_seed = derive_seed(seed, purpose::CLI_EVAL_ENV, 0);
     let mut env = make_pool(&config.env, &config.env.task, &[env_seed])?;
     eprintln!(
         "evaluating {} on {} for {} episodes (device {device})",
@@ -57,7 +57,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         env.as_mut(),
         args.episodes,
         seed,
-        "cli-eval",
+        purpose::CLI_EVAL,
         0,
     )
     .map_err(experiment_error)?;

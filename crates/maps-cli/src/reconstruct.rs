@@ -10,10 +10,10 @@ use anyhow::Context;
 use clap::Args;
 use maps_augment::gallery::{display, mosaic, GalleryRow};
 use maps_augment::sprites::Painter;
+use maps_env::seed::{derive_seed, purpose};
 use maps_env::{ObsKind, Observation};
 use maps_experiment::checkpoint::{agent_dir, read_state};
 use maps_experiment::{ActMode, Agent, LoopState, RunDir};
-use maps_replay::rng::derive_seed;
 use maps_replay::SequenceBatch;
 use serde_json::json;
 
@@ -86,8 +86,12 @@ pub fn run(args: ReconstructArgs) -> anyhow::Result<()> {
     // One episode of the task (restarting if it ends), the agent's sampled actions.
     let seed = args.seed.unwrap_or(config.seed);
     let steps = args.steps.max(2);
-    let mut env = make_env(&config.env, &task, derive_seed(seed, "reconstruct-env", 0))?;
-    let mut obs = env.reset(Some(derive_seed(seed, "reconstruct-episode", 0)))?;
+    let mut env = make_env(
+        &config.env,
+        &task,
+        derive_seed(seed, purpose::RECONSTRUCT_ENV, 0),
+    )?;
+    let mut obs = env.reset(Some(derive_seed(seed, purpose::RECONSTRUCT_EPISODE, 0)))?;
     let mut batch = SequenceBatch::empty(obs.kind, obs.shape, steps);
     batch.batch = 1;
     batch.task = vec![0];

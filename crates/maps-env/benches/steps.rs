@@ -28,15 +28,9 @@ const CASES: [(usize, GridObs, &str); 3] = [
 fn bench(size: usize, obs: GridObs, seconds: f64) -> f64 {
     let mut env = DoorKey::new(DoorKeyConfig::new(size, obs), 0);
     env.reset(None).unwrap();
-    // SplitMix64 for the actions: cheap and deterministic.
-    let mut state = 0x9e37_79b9_7f4a_7c15u64;
-    let mut next_action = move || {
-        state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        ((z ^ (z >> 31)) % 7) as usize
-    };
+    // The project's generator for the actions: cheap and deterministic.
+    let mut rng = maps_env::seed::Rng::new(0);
+    let mut next_action = move || rng.index(7);
     // Warm up (tile caches, page faults).
     for _ in 0..10_000 {
         if env.step(next_action()).unwrap().done() {

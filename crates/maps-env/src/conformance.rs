@@ -3,16 +3,33 @@
 
 use crate::env::{Env, EnvError};
 use crate::observation::Observation;
+use crate::seed::Rng;
 
 /// A broken promise of the [`Env`] contract.
 #[derive(Debug, thiserror::Error, Clone, PartialEq)]
 pub enum ConformanceError {
     #[error("{id}: {what} observation is outside the observation space (kind {kind:?}, shape {shape:?})")]
-    ObsOutsideSpace { id: String, what: &'static str, kind: crate::ObsKind, shape: [usize; 3] },
+    ObsOutsideSpace {
+        id: String,
+        what: &'static str,
+        kind: crate::ObsKind,
+        shape: [usize; 3],
+    },
     #[error("{id}: reward {reward} at step {step} is not finite")]
-    NonFiniteReward { id: String, step: usize, reward: f64 },
-    #[error("{id}: two environments built with seed {seed} diverged at episode {episode}, step {step}")]
-    NotDeterministic { id: String, seed: u64, episode: usize, step: usize },
+    NonFiniteReward {
+        id: String,
+        step: usize,
+        reward: f64,
+    },
+    #[error(
+        "{id}: two environments built with seed {seed} diverged at episode {episode}, step {step}"
+    )]
+    NotDeterministic {
+        id: String,
+        seed: u64,
+        episode: usize,
+        step: usize,
+    },
     #[error("{id}: reset(Some({seed})) did not reproduce the first episode of an environment built with seed {seed}")]
     ReseedDiffers { id: String, seed: u64 },
     #[error("{id}: out-of-range action {action} was accepted (expected EnvError::InvalidAction)")]
@@ -21,32 +38,24 @@ pub enum ConformanceError {
     NeverEnds { id: String, limit: usize },
     #[error("{id}: the action space is empty")]
     NoActions { id: String },
-    #[error("{id}: a step before the first reset was not refused with EnvError::NotReset (got {got})")]
+    #[error(
+        "{id}: a step before the first reset was not refused with EnvError::NotReset (got {got})"
+    )]
     StepBeforeReset { id: String, got: String },
     #[error("{id}: {what} failed: {error}")]
-    Env { id: String, what: &'static str, error: Box<EnvError> },
-}
-
-/// A tiny deterministic generator for the checks' own random actions (splitmix64).
-pub(crate) struct SplitMix(pub(crate) u64);
-
-impl SplitMix {
-    pub(crate) fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// A value in `0..n` (`n > 0`).
-    pub(crate) fn below(&mut self, n: u64) -> u64 {
-        self.next() % n
-    }
+    Env {
+        id: String,
+        what: &'static str,
+        error: Box<EnvError>,
+    },
 }
 
 fn env_failed(id: &str, what: &'static str, error: EnvError) -> ConformanceError {
-    ConformanceError::Env { id: id.to_string(), what, error: Box::new(error) }
+    ConformanceError::Env {
+        id: id.to_string(),
+        what,
+        error: Box::new(error),
+    }
 }
 
 /// One random-action trajectory: every observation and (reward bits, terminated, truncated).
@@ -62,14 +71,19 @@ fn run_episodes(
     let id = env.id().to_string();
     let space = env.observation_space();
     let n = env.action_space().n;
-    let mut rng = SplitMix(action_seed);
+    let mut rng = Rng::new(action_seed);
     let mut out = Vec::new();
     for episode in 0..episodes {
         let obs = env
             .reset(if episode == 0 { seed } else { None })
             .map_err(|e| env_failed(&id, "reset", e))?;
         if !space.contains(&obs) {
-            return Err(ConformanceError::ObsOutsideSpace { id, what: "reset", kind: obs.kind, shape: obs.shape });
+            return Err(ConformanceError::ObsOutsideSpace {
+                id,
+                what: "reset",
+                kind: obs.kind,
+                shape: obs.shape,
+            });
         }
         let mut traj = vec![(obs, 0, false, false)];
         for step in 0.. {
@@ -77,14 +91,21 @@ fn run_episodes(
                 return Err(ConformanceError::NeverEnds { id, limit });
             }
             let action = rng.below(n as u64) as usize;
-            let s = env
-                .step(action)
-                .map_err(|e| env_failed(&id, "step", e))?;
+            let s = env.step(action).map_err(|e| env_failed(&id, "step", e))?;
             if !space.contains(&s.obs) {
-                return Err(ConformanceError::ObsOutsideSpace { id, what: "step", kind: s.obs.kind, shape: s.obs.shape });
+                return Err(ConformanceError::ObsOutsideSpace {
+                    id,
+                    what: "step",
+                    kind: s.obs.kind,
+                    shape: s.obs.shape,
+                });
             }
             if !s.reward.is_finite() {
-                return Err(ConformanceError::NonFiniteReward { id, step, reward: s.reward });
+                return Err(ConformanceError::NonFiniteReward {
+                    id,
+                    step,
+                    reward: s.reward,
+                });
             }
             let done = s.done();
             traj.push((s.obs, s.reward.to_bits(), s.terminated, s.truncated));
@@ -115,7 +136,11 @@ fn first_divergence(a: &[Trajectory], b: &[Trajectory]) -> Option<(usize, usize)
 /// the same seed give the same episodes (including unseeded resets, which continue the
 /// stream); and `reset(Some(seed))` on a used environment reproduces the first episode of a
 /// fresh one. An environment that fails ([`EnvError::Failed`]) fails the check with its error.
-pub fn check(make: &dyn Fn(u64) -> Box<dyn Env>, seed: u64, limit: usize) -> Result<(), ConformanceError> {
+pub fn check(
+    make: &dyn Fn(u64) -> Box<dyn Env>,
+    seed: u64,
+    limit: usize,
+) -> Result<(), ConformanceError> {
     let mut a = make(seed);
     let id = a.id().to_string();
     let n = a.action_space().n;
@@ -124,13 +149,23 @@ pub fn check(make: &dyn Fn(u64) -> Box<dyn Env>, seed: u64, limit: usize) -> Res
     }
     match a.step(0) {
         Err(EnvError::NotReset) => {}
-        other => return Err(ConformanceError::StepBeforeReset { id, got: format!("{other:?}") }),
+        other => {
+            return Err(ConformanceError::StepBeforeReset {
+                id,
+                got: format!("{other:?}"),
+            })
+        }
     }
     let first = run_episodes(a.as_mut(), None, 3, 7, limit)?;
     let mut b = make(seed);
     let second = run_episodes(b.as_mut(), None, 3, 7, limit)?;
     if let Some((episode, step)) = first_divergence(&first, &second) {
-        return Err(ConformanceError::NotDeterministic { id, seed, episode, step });
+        return Err(ConformanceError::NotDeterministic {
+            id,
+            seed,
+            episode,
+            step,
+        });
     }
     // `a` has run three episodes; reseeding must bring back episode one exactly.
     let again = run_episodes(a.as_mut(), Some(seed), 1, 7, limit)?;

@@ -21,9 +21,9 @@
 //! A panic anywhere is a failure of the caller's test. An environment that fails
 //! ([`EnvError::Failed`]) fails the fuzz with its error.
 
-use crate::conformance::SplitMix;
 use crate::env::{Action, Env, EnvError, Step};
 use crate::observation::Observation;
+use crate::seed::Rng;
 
 /// What one fuzz run did, for the caller's assertions and logs.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -154,7 +154,7 @@ pub fn fuzz(
     if n == 0 {
         return Err(FuzzError::NoActions { id });
     }
-    let mut rng = SplitMix(seed ^ 0x5EED_F022);
+    let mut rng = Rng::new(seed ^ 0x5EED_F022);
     let mut report = FuzzReport::default();
     let mut call = 0u64;
     let in_space = |what, obs: &Observation, call| {
@@ -198,17 +198,20 @@ pub fn fuzz(
     let mut aux_len: Option<usize> = None;
     let mut episode_len = 0u64;
     let mut ended = true; // no episode is running before the first reset
+    let mut tried_past_end = false;
     while report.step_calls() < steps {
         call += 1;
         let roll = rng.below(10_000);
         let reset = if ended {
-            report.resets == 0 || rng.below(10_000) >= STEP_PAST_END
+            // The first episode end is always followed by a step (which may be refused);
+            // later ones at the STEP_PAST_END rate.
+            report.resets == 0 || (tried_past_end && rng.below(10_000) >= STEP_PAST_END)
         } else {
             roll < MID_RESET
         };
         if reset {
             let seed = match rng.below(3) {
-                0 => Some(rng.next()),
+                0 => Some(rng.next_u64()),
                 _ => None,
             };
             let obs = env.reset(seed).map_err(|e| failed("reset", call, e))?;
@@ -248,6 +251,7 @@ pub fn fuzz(
             report.invalid_actions += 1;
         } else {
             let action = rng.below(n as u64) as usize;
+            tried_past_end |= ended && report.resets > 0;
             let (got, twin_got) = (env.step(action), twin.step(action));
             if got != twin_got {
                 return Err(FuzzError::Diverged {

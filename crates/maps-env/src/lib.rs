@@ -14,6 +14,7 @@ pub mod observation;
 pub mod registry;
 pub mod render;
 pub mod rng;
+pub mod seed;
 pub mod space;
 pub mod suggest;
 pub mod wrappers;

@@ -2,6 +2,7 @@
 //! sequences augmented by the MAPS batch builder (MAPS, naive pre-training, Reptile's tasks).
 
 use maps_augment::{AugmentError, MapsBatchBuilder, Plan};
+use maps_env::seed::purpose;
 use maps_replay::{Replay, ReplayError, Rng, SequenceBatch};
 
 use crate::error::ExperimentError;
@@ -38,7 +39,7 @@ impl Batches {
     ) -> Result<Option<Drawn>, ExperimentError> {
         let drawn = match self {
             Batches::Replay { seed } => {
-                let mut rng = Rng::derive(*seed, "replay-sample", index);
+                let mut rng = Rng::derive(*seed, purpose::REPLAY_SAMPLE, index);
                 replay
                     .sample_batch(batch, length, &mut rng)
                     .map(|batch| Drawn {

@@ -13,8 +13,8 @@
 //! environment order, each episode's end followed by the next episode's first step, whatever
 //! the pool does in between.
 
+use maps_env::seed::{derive_seed, fnv1a, purpose};
 use maps_env::{Action, Observation, Step};
-use maps_replay::rng::derive_seed;
 use maps_replay::{StepRecord, StreamKey};
 use serde::{Deserialize, Serialize};
 
@@ -96,21 +96,11 @@ impl std::fmt::Debug for Driver {
 /// The seed of episode `episode` of training environment `worker` of the run's task
 /// `task_index` (the first task's purpose names have no task index, as before multi-task runs).
 pub fn episode_seed(seed: u64, task_index: u16, worker: usize, episode: u64) -> u64 {
-    if task_index == 0 {
-        derive_seed(seed, &format!("train-env-{worker}"), episode)
-    } else {
-        derive_seed(seed, &format!("train-env-{task_index}-{worker}"), episode)
-    }
-}
-
-/// FNV-1a over bytes.
-pub fn hash_bytes(data: &[u8]) -> u64 {
-    let mut h: u64 = 0xCBF2_9CE4_8422_2325;
-    for &b in data {
-        h ^= u64::from(b);
-        h = h.wrapping_mul(0x0000_0100_0000_01B3);
-    }
-    h
+    let purpose = match task_index {
+        0 => format!("{}-{worker}", purpose::TRAIN_ENV),
+        k => format!("{}-{k}-{worker}", purpose::TRAIN_ENV),
+    };
+    derive_seed(seed, &purpose, episode)
 }
 
 type Sink<'a> = dyn FnMut(StreamKey, &StepRecord<'_>) -> Result<(), ExperimentError> + 'a;
@@ -218,7 +208,7 @@ impl Driver {
         let mut is_first = Vec::with_capacity(n);
         let mut restarts = Vec::new();
         for (w, (saved, actions)) in state.slots.iter().zip(actions).enumerate() {
-            if !ended_early[w] && hash_bytes(&obs[w].data) == saved.obs_hash {
+            if !ended_early[w] && fnv1a(&obs[w].data) == saved.obs_hash {
                 slots.push(Slot {
                     episode: saved.episode,
                     actions,
@@ -373,7 +363,7 @@ impl Driver {
                     actions: encode_actions(&s.actions),
                     ret: s.ret,
                     length: s.length,
-                    obs_hash: hash_bytes(&o.data),
+                    obs_hash: fnv1a(&o.data),
                     is_first: first,
                 })
                 .collect(),

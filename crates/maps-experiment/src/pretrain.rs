@@ -18,6 +18,7 @@ use maps_augment::{
 };
 use maps_config::{Config, PretrainCollect, PretrainMethod};
 use maps_env::grid_aux::GridAux;
+use maps_env::seed::purpose;
 use maps_replay::Rng;
 
 use crate::agent::{Agent, UpdateKind};
@@ -151,7 +152,7 @@ pub fn reptile_epsilon(outer: u64, total: u64, start: f64, end: f64) -> f64 {
 /// The (task, augmentation) pair of Reptile's outer step `outer`: a task uniformly, then one
 /// outcome of its augmentation set (the identity included, with the set's weights).
 pub fn reptile_plan(seed: u64, outer: u64, builder: &MapsBatchBuilder) -> Plan {
-    let mut rng = Rng::derive(seed, "reptile-task", outer);
+    let mut rng = Rng::derive(seed, purpose::REPTILE_TASK, outer);
     let task = rng.index(builder.tasks()) as u16;
     let set = builder.set(task).expect("a task of the builder");
     let aug = set.draw(&mut rng).map(|a| {

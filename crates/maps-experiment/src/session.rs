@@ -13,8 +13,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use maps_config::Config;
+use maps_env::seed::{derive_seed, purpose};
 use maps_env::{Action, Observation, ObservationSpace};
-use maps_replay::rng::derive_seed;
 use maps_replay::{Replay, ReplayConfig, Rng, StepRecord, StreamKey, TaskSampling};
 use serde::{Deserialize, Serialize};
 
@@ -271,10 +271,14 @@ impl<'a> Session<'a> {
             };
             train_pools.push(make(
                 task,
-                &format!("make-train-env{suffix}"),
+                &format!("{}{suffix}", purpose::MAKE_TRAIN_ENV),
                 t.envs as u64,
             )?);
-            eval_pools.push(make(task, &format!("make-eval-env{suffix}"), 1)?);
+            eval_pools.push(make(
+                task,
+                &format!("{}{suffix}", purpose::MAKE_EVAL_ENV),
+                1,
+            )?);
         }
         let space = train_pools[0].observation_space();
         let actions = train_pools[0].action_space().n;
@@ -601,9 +605,9 @@ impl<'a> Session<'a> {
         for (k, pool) in self.eval_pools.iter_mut().enumerate() {
             let task = &self.spec.tasks[k];
             let purpose = if k == 0 {
-                "eval-env".to_string()
+                purpose::EVAL_ENV.to_string()
             } else {
-                format!("eval-env-{k}")
+                format!("{}-{k}", purpose::EVAL_ENV)
             };
             let episodes = evaluate(
                 self.agent,
@@ -890,6 +894,6 @@ fn unit_name(unit: Unit) -> &'static str {
 /// One action per environment, uniformly random, derived from (seed, step) so that a resumed
 /// prefill draws the same actions.
 fn random_actions(seed: u64, step: u64, envs: usize, num_actions: usize) -> Vec<Action> {
-    let mut rng = Rng::derive(seed, "prefill-action", step);
+    let mut rng = Rng::derive(seed, purpose::PREFILL_ACTION, step);
     (0..envs).map(|_| rng.index(num_actions)).collect()
 }

@@ -34,10 +34,8 @@ pub struct VecEnv {
 /// The seed of environment `index` of a vector built with `seed` (SplitMix64 of both), so
 /// that environments differ and the whole vector is reproducible.
 pub fn env_seed(seed: u64, index: usize) -> u64 {
-    let mut z = seed ^ (index as u64 + 1).wrapping_mul(0x9e37_79b9_7f4a_7c15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
+    use maps_env::seed::{mix64, GOLDEN};
+    mix64(seed ^ (index as u64 + 1).wrapping_mul(GOLDEN))
 }
 
 impl VecEnv {

@@ -5,7 +5,8 @@
 
 pub mod batch;
 pub mod replay;
-pub mod rng;
+/// The seed and hash module lives at the bottom layer, in maps-env; replay users reach it here.
+pub use maps_env::seed as rng;
 pub mod sequence;
 pub mod step;
 

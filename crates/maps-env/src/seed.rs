@@ -1,4 +1,7 @@
-//! A small, explicit, seedable random generator for replay sampling and augmentations.
+//! The project's one seed and hash module: SplitMix64's mix, FNV-1a, the rule that derives
+//! every generator from (run seed, purpose, index), the list of purposes, and the small
+//! seedable generator that replay sampling, augmentations, the loops and the checks draw from.
+//! (maps-eval keeps a generator of its own: it depends on no other maps crate.)
 //!
 //! SplitMix64 (Steele, Lea and Flood 2014): one 64-bit state, a Weyl increment and a strong
 //! output mix. It passes BigCrush, costs a few cycles a draw, and — the property this project
@@ -6,7 +9,7 @@
 //! every consumer derives its own generator instead of sharing one.
 
 /// The Weyl increment of SplitMix64 (the golden ratio in 64-bit fixed point).
-const GOLDEN: u64 = 0x9E37_79B9_7F4A_7C15;
+pub const GOLDEN: u64 = 0x9E37_79B9_7F4A_7C15;
 
 /// SplitMix64's output function: a bijective 64-bit mix.
 #[inline]
@@ -16,14 +19,52 @@ pub fn mix64(mut z: u64) -> u64 {
     z ^ (z >> 31)
 }
 
-/// FNV-1a of a purpose string, so derived seeds can be named rather than numbered.
-pub fn hash_str(s: &str) -> u64 {
+/// FNV-1a (64-bit) of bytes: purpose names, and the observation fingerprints that check a
+/// replayed episode came back to its saved state.
+pub fn fnv1a(bytes: &[u8]) -> u64 {
     let mut h: u64 = 0xCBF2_9CE4_8422_2325;
-    for b in s.bytes() {
+    for &b in bytes {
         h ^= u64::from(b);
         h = h.wrapping_mul(0x0000_0100_0000_01B3);
     }
     h
+}
+
+/// FNV-1a of a purpose string, so derived seeds can be named rather than numbered.
+pub fn hash_str(s: &str) -> u64 {
+    fnv1a(s.as_bytes())
+}
+
+/// The purposes of the run-level random streams, each derived with [`derive_seed`] from the
+/// run seed and an index. (An augmentation draws its per-step values from its own per-sequence
+/// seed, with purposes local to it.)
+pub mod purpose {
+    /// Seeds of a run's training environments (`-K` appended for the run's task K > 0).
+    pub const MAKE_TRAIN_ENV: &str = "make-train-env";
+    /// Seeds of a run's evaluation environment (`-K` for task K > 0).
+    pub const MAKE_EVAL_ENV: &str = "make-eval-env";
+    /// Episode `e` of training environment `W`: `train-env-W` (`train-env-K-W` for task K > 0).
+    pub const TRAIN_ENV: &str = "train-env";
+    /// Evaluation episode `i` (`eval-env-K` for task K > 0).
+    pub const EVAL_ENV: &str = "eval-env";
+    /// The random policy's actions at step `s` of the prefill.
+    pub const PREFILL_ACTION: &str = "prefill-action";
+    /// Replay batch `k` of DreamerV2 training.
+    pub const REPLAY_SAMPLE: &str = "replay-sample";
+    /// MAPS batch `k`; sequence `b` of a batch draws from (batch seed, [`SEQUENCE`], b).
+    pub const MAPS_BATCH: &str = "maps-batch";
+    /// One sequence of a MAPS batch.
+    pub const SEQUENCE: &str = "sequence";
+    /// Reptile's (task, augmentation) pair of outer step `o`.
+    pub const REPTILE_TASK: &str = "reptile-task";
+    /// `maps eval`'s environment and its episodes.
+    pub const CLI_EVAL_ENV: &str = "make-cli-eval-env";
+    pub const CLI_EVAL: &str = "cli-eval";
+    /// `maps reconstruct`'s environment and its episode.
+    pub const RECONSTRUCT_ENV: &str = "reconstruct-env";
+    pub const RECONSTRUCT_EPISODE: &str = "reconstruct-episode";
+    /// The gallery's actions.
+    pub const GALLERY_ACTIONS: &str = "gallery-actions";
 }
 
 /// A seed derived from a parent seed, a purpose and an index: the project-wide rule
