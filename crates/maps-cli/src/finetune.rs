@@ -309,17 +309,10 @@ mod tests {
     use std::collections::BTreeMap;
     use std::path::Path;
 
-    use clap::{Args, FromArgMatches};
+    use crate::test_support::parse;
     use maps_agent::agent::CHECKPOINT_FILE;
     use tch::Tensor;
 
-    fn parse<T: Args + FromArgMatches>(args: &[&str]) -> T {
-        let cmd = T::augment_args(clap::Command::new("maps"));
-        let matches = cmd
-            .try_get_matches_from(std::iter::once("maps").chain(args.iter().copied()))
-            .unwrap();
-        T::from_arg_matches(&matches).unwrap()
-    }
 
     fn params(run: &Path) -> BTreeMap<String, Tensor> {
         let file = run.join("checkpoint/agent").join(CHECKPOINT_FILE);

@@ -17,6 +17,21 @@ mod tasks;
 mod train;
 mod usage;
 
+/// What the commands' tests share.
+#[cfg(test)]
+mod test_support {
+    use clap::{Args, FromArgMatches};
+
+    /// Parses a subcommand's arguments as the binary would (`args` without the program name).
+    pub fn parse<T: Args + FromArgMatches>(args: &[&str]) -> T {
+        let cmd = T::augment_args(clap::Command::new("maps"));
+        let matches = cmd
+            .try_get_matches_from(std::iter::once("maps").chain(args.iter().copied()))
+            .unwrap();
+        T::from_arg_matches(&matches).unwrap()
+    }
+}
+
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};

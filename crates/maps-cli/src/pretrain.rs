@@ -39,13 +39,7 @@ pub struct PretrainArgs {
 pub fn run(args: PretrainArgs) -> anyhow::Result<()> {
     let mut sets = args.run.sets();
     if !args.tasks.is_empty() {
-        let list = toml::Value::Array(
-            args.tasks
-                .iter()
-                .map(|t| toml::Value::String(t.clone()))
-                .collect(),
-        );
-        sets.push(format!("pretrain.tasks={list}"));
+        sets.push(format!("pretrain.tasks={}", toml_list(&args.tasks)));
     }
     if let Some(method) = &args.method {
         sets.push(format!(
@@ -60,13 +54,7 @@ pub fn run(args: PretrainArgs) -> anyhow::Result<()> {
         ));
     }
     if !args.holdout.is_empty() {
-        let list = toml::Value::Array(
-            args.holdout
-                .iter()
-                .map(|t| toml::Value::String(t.clone()))
-                .collect(),
-        );
-        sets.push(format!("pretrain.holdout={list}"));
+        sets.push(format!("pretrain.holdout={}", toml_list(&args.holdout)));
     }
     if let Some(updates) = args.updates {
         sets.push(format!("pretrain.updates={updates}"));
@@ -112,18 +100,22 @@ fn resolve(presets: &[String], mut sets: Vec<String>) -> anyhow::Result<Config> 
         )
         .into());
     }
-    let list = toml::Value::Array(
-        tasks
-            .iter()
-            .map(|t| toml::Value::String(t.clone()))
-            .collect(),
-    );
-    sets.push(format!("pretrain.tasks={list}"));
+    sets.push(format!("pretrain.tasks={}", toml_list(&tasks)));
     sets.push(format!(
         "env.task={}",
         toml::Value::String(tasks[0].clone())
     ));
     resolve_or_usage(presets, &sets)
+}
+
+/// A list of strings as a TOML array, for a `--set` value.
+fn toml_list(items: &[String]) -> toml::Value {
+    toml::Value::Array(
+        items
+            .iter()
+            .map(|t| toml::Value::String(t.clone()))
+            .collect(),
+    )
 }
 
 fn method_name(method: PretrainMethod) -> &'static str {

@@ -298,15 +298,8 @@ fn tail(path: &Path, n: usize) -> String {
 
 #[cfg(test)]
 mod tests {
-    use clap::{Args, FromArgMatches};
+    use crate::test_support::parse;
 
-    fn parse<T: Args + FromArgMatches>(args: &[&str]) -> T {
-        let cmd = T::augment_args(clap::Command::new("maps"));
-        let matches = cmd
-            .try_get_matches_from(std::iter::once("maps").chain(args.iter().copied()))
-            .unwrap();
-        T::from_arg_matches(&matches).unwrap()
-    }
 
     /// A source and two fine-tuning runs through `--jobs 2`: the source is resumed from where
     /// an earlier, shorter command left it, the fine-tuning runs wait for it, and a second

@@ -68,15 +68,8 @@ pub fn spaces(config: &Config) -> anyhow::Result<(ObservationSpace, ActionSpace)
 
 #[cfg(test)]
 mod tests {
-    use clap::{Args, FromArgMatches};
+    use crate::test_support::parse;
 
-    fn parse<T: Args + FromArgMatches>(args: &[&str]) -> T {
-        let cmd = T::augment_args(clap::Command::new("maps"));
-        let matches = cmd
-            .try_get_matches_from(std::iter::once("maps").chain(args.iter().copied()))
-            .unwrap();
-        T::from_arg_matches(&matches).unwrap()
-    }
 
     /// The whole command with the real agent at smoke-test scale: train, re-run (a finished
     /// run does nothing more), a changed configuration refused as a usage error, then eval.

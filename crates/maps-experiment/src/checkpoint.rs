@@ -124,6 +124,35 @@ fn verify(dir: &Path, run: &Path, replay: bool) -> Result<(), (PathBuf, String)>
     Ok(())
 }
 
+/// The first of `checkpoint/` and `checkpoint.prev/` that verifies (with its replay chunks when
+/// `replay`), with one warning per checkpoint skipped on the way; `Ok(None)` when there is
+/// none at all, the first damage found when none verifies.
+fn first_verified(run: &Path, replay: bool) -> Result<Option<Found>, ExperimentError> {
+    let mut warnings = Vec::new();
+    let mut first_damage = None;
+    for name in [CURRENT, PREVIOUS] {
+        let dir = run.join(name);
+        if !dir.exists() {
+            continue;
+        }
+        match verify(&dir, run, replay) {
+            Ok(()) => return Ok(Some(Found { dir, warnings })),
+            Err((file, reason)) => {
+                warnings.push(format!(
+                    "{} failed verification: {}: {reason}",
+                    dir.display(),
+                    file.display()
+                ));
+                first_damage.get_or_insert((file, reason));
+            }
+        }
+    }
+    match first_damage {
+        None => Ok(None),
+        Some((file, reason)) => Err(ExperimentError::Damaged { file, reason }),
+    }
+}
+
 /// The newest checkpoint of the run directory `run` that verifies, for a writer resuming the
 /// run: the directory layout is repaired on the way (an interrupted rotation finished, a
 /// damaged checkpoint put aside as `checkpoint.damaged/` and the previous one made current).
@@ -141,74 +170,32 @@ pub fn find(run: &Path) -> Result<Option<Found>, ExperimentError> {
     if tmp.exists() {
         fs::remove_dir_all(&tmp).map_err(io_err("cannot remove", &tmp))?;
     }
-    let mut warnings = Vec::new();
-    let mut first_damage = None;
-    for dir in [current.clone(), previous.clone()] {
-        if !dir.exists() {
-            continue;
-        }
-        match verify(&dir, run, true) {
-            Ok(()) => {
-                if dir == previous {
-                    // Falling back: the damaged newest is kept aside, the previous becomes
-                    // the current one (and the next checkpoint's previous).
-                    if current.exists() {
-                        let aside = run.join(DAMAGED);
-                        if aside.exists() {
-                            fs::remove_dir_all(&aside).map_err(io_err("cannot remove", &aside))?;
-                        }
-                        rename(&current, &aside)?;
-                    }
-                    rename(&previous, &current)?;
-                }
-                return Ok(Some(Found {
-                    dir: current,
-                    warnings,
-                }));
+    let Some(found) = first_verified(run, true)? else {
+        return Ok(None);
+    };
+    if found.dir == previous {
+        // Falling back: the damaged newest is kept aside, the previous becomes the current
+        // one (and the next checkpoint's previous).
+        if current.exists() {
+            let aside = run.join(DAMAGED);
+            if aside.exists() {
+                fs::remove_dir_all(&aside).map_err(io_err("cannot remove", &aside))?;
             }
-            Err((file, reason)) => {
-                warnings.push(format!(
-                    "{} failed verification: {}: {reason}",
-                    dir.display(),
-                    file.display()
-                ));
-                first_damage.get_or_insert((file, reason));
-            }
+            rename(&current, &aside)?;
         }
+        rename(&previous, &current)?;
     }
-    match first_damage {
-        None => Ok(None),
-        Some((file, reason)) => Err(ExperimentError::Damaged { file, reason }),
-    }
+    Ok(Some(Found {
+        dir: current,
+        warnings: found.warnings,
+    }))
 }
 
 /// The newest checkpoint that verifies (its agent and state; not the replay), for readers
 /// (`maps eval`, a fine-tuning run's source, `maps reconstruct`): changes nothing, so it is
 /// safe while the run is being written.
 pub fn open_for_reading(run: &Path) -> Result<Option<Found>, ExperimentError> {
-    let mut warnings = Vec::new();
-    let mut first_damage = None;
-    for name in [CURRENT, PREVIOUS] {
-        let dir = run.join(name);
-        if !dir.exists() {
-            continue;
-        }
-        match verify(&dir, run, false) {
-            Ok(()) => return Ok(Some(Found { dir, warnings })),
-            Err((file, reason)) => {
-                warnings.push(format!(
-                    "{} failed verification: {}: {reason}",
-                    dir.display(),
-                    file.display()
-                ));
-                first_damage.get_or_insert((file, reason));
-            }
-        }
-    }
-    match first_damage {
-        None => Ok(None),
-        Some((file, reason)) => Err(ExperimentError::Damaged { file, reason }),
-    }
+    first_verified(run, false)
 }
 
 /// The run's newest checkpoint directory with a state file, unverified and read-only (for

@@ -380,17 +380,7 @@ impl Sweep {
                     None => None,
                 };
                 match command {
-                    Command::Train => {
-                        flag(
-                            "task",
-                            text_of("task")?.ok_or_else(|| {
-                                invalid(format!("run `{name}` has no task"), "task = \"microgrid\"")
-                            })?,
-                        );
-                        if let Some(s) = text_of("steps")? {
-                            flag("steps", s);
-                        }
-                    }
+                    Command::Train => {}
                     Command::Pretrain => {
                         flag(
                             "task",
@@ -428,15 +418,16 @@ impl Sweep {
                         if let Some(v) = text_of("freeze")? {
                             flag("freeze", v);
                         }
-                        flag(
-                            "task",
-                            text_of("task")?.ok_or_else(|| {
-                                invalid(format!("run `{name}` has no task"), "task = \"microgrid\"")
-                            })?,
-                        );
-                        if let Some(s) = text_of("steps")? {
-                            flag("steps", s);
-                        }
+                    }
+                }
+                // Training and fine-tuning runs: the task and the budget in agent steps.
+                if command != Command::Pretrain {
+                    let task = text_of("task")?.ok_or_else(|| {
+                        invalid(format!("run `{name}` has no task"), "task = \"microgrid\"")
+                    })?;
+                    flag("task", task);
+                    if let Some(s) = text_of("steps")? {
+                        flag("steps", s);
                     }
                 }
                 if !sc.presets.is_empty() {
