@@ -293,11 +293,25 @@ impl<'a> Session<'a> {
                 });
             }
         }
-        let aux_len = if spec.aux {
-            aux_len(&mut train_pools[0], &spec.tasks[0])?
-        } else {
-            0
-        };
+        // One replay stores one record length: the tasks' grid records must agree (grids of
+        // one size), or none has one.
+        let mut aux_len = 0;
+        if spec.aux {
+            let lengths = train_pools
+                .iter_mut()
+                .zip(&spec.tasks)
+                .map(|(pool, task)| Ok((task, record_len(pool, task)?)))
+                .collect::<Result<Vec<_>, ExperimentError>>()?;
+            if let Some((task, len)) = lengths.iter().find(|(_, len)| *len != lengths[0].1) {
+                return Err(ExperimentError::Tasks {
+                    reason: format!(
+                        "`{}` has grid records of {} bytes and `{task}` of {len}: augmentations that redraw frames need grid worlds of one size in one run",
+                        lengths[0].0, lengths[0].1
+                    ),
+                });
+            }
+            aux_len = lengths[0].1;
+        }
 
         // The replay, and its copy on disk for resuming.
         let replay_config = ReplayConfig {
@@ -873,9 +887,9 @@ impl Store {
     }
 }
 
-/// The length of the tasks' auxiliary records, read from the first environment after a
-/// reset (a grid world's record has a fixed length for its size).
-fn aux_len(pool: &mut Box<dyn EnvPool>, task: &str) -> Result<usize, ExperimentError> {
+/// The length of a task's auxiliary records, read from its first environment after a reset (a
+/// grid world's record has a fixed length for its size; 0 for environments without one).
+fn record_len(pool: &mut Box<dyn EnvPool>, task: &str) -> Result<usize, ExperimentError> {
     pool.reset(&[(0, 0)])
         .map_err(|source| ExperimentError::Env {
             task: task.to_string(),

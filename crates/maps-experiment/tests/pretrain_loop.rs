@@ -314,3 +314,24 @@ fn a_prefill_too_short_for_a_sequence_is_a_clear_error() {
     assert!(e.to_string().contains("pretrain.prefill"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn grids_of_different_sizes_cannot_share_a_maps_replay() {
+    let dir = temp_dir("pretrain-sizes");
+    // Both give 7×7×3 views, but their grid records (what augmentations redraw from) differ.
+    let c = pretrain_config(&["pretrain.tasks=[\"microgrid\", \"MiniGrid-DoorKey-6x6-v0\"]"]);
+    let e = run_pretrain(&c, &dir, &mut CountingAgent::new()).unwrap_err();
+    assert!(matches!(e, ExperimentError::Tasks { .. }), "{e}");
+    assert!(e.to_string().contains("grid worlds of one size"), "{e}");
+    assert!(e.is_usage());
+    // Naive pre-training stores no records: the two sizes pre-train together.
+    let naive = pretrain_config(&[
+        "pretrain.tasks=[\"microgrid\", \"MiniGrid-DoorKey-6x6-v0\"]",
+        "pretrain.method=\"naive\"",
+        "pretrain.updates=5",
+    ]);
+    let dir2 = temp_dir("pretrain-sizes-naive");
+    run_pretrain(&naive, &dir2, &mut CountingAgent::new()).unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::remove_dir_all(&dir2).unwrap();
+}
