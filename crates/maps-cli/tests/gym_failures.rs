@@ -10,37 +10,11 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-/// True when Python with gymnasium and ale-py is there. Otherwise the calling test is skipped
-/// with a printed reason, unless `MAPS_REQUIRE_ALE=1` (CI) makes it a failure.
-fn ale_available() -> bool {
-    let ok = Command::new(python())
-        .args(["-c", "import gymnasium, ale_py"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !ok && std::env::var("MAPS_REQUIRE_ALE").as_deref() == Ok("1") {
-        panic!(
-            "MAPS_REQUIRE_ALE=1 but `{}` cannot import gymnasium and ale_py",
-            python()
-        );
-    }
-    if !ok {
-        eprintln!("skipped: `{}` cannot import gymnasium and ale_py", python());
-    }
-    ok
-}
-
-fn python() -> String {
-    std::env::var("MAPS_PYTHON")
-        .ok()
-        .filter(|s| !s.is_empty())
-        .unwrap_or_else(|| "python3".into())
-}
+mod common;
+use common::{ale_available, python};
 
 fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("maps-gym-failures-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    common::temp_dir("gym-failures", name)
 }
 
 /// `maps train` on `task` at smoke-test scale (300 steps, a checkpoint every 100), two
