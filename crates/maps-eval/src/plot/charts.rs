@@ -352,13 +352,15 @@ impl LineChart {
                 Some((5.0, 3.0)),
                 None,
             );
+            // At the left end, where learning curves are usually still low (at the right
+            // they tend to reach the threshold and would run through the label).
             f.text(
-                p.r.x + p.r.w - 4.0,
+                p.r.x + 4.0,
                 yv - 4.0,
                 label,
                 TICK,
                 SOFT,
-                Anchor::End,
+                Anchor::Start,
             );
         }
         for s in &self.series {
