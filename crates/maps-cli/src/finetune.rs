@@ -313,7 +313,6 @@ mod tests {
     use maps_agent::agent::CHECKPOINT_FILE;
     use tch::Tensor;
 
-
     fn params(run: &Path) -> BTreeMap<String, Tensor> {
         let file = run.join("checkpoint/agent").join(CHECKPOINT_FILE);
         maps_agent::checkpoint::read(&file)

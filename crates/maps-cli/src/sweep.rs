@@ -300,7 +300,6 @@ fn tail(path: &Path, n: usize) -> String {
 mod tests {
     use crate::test_support::parse;
 
-
     /// A source and two fine-tuning runs through `--jobs 2`: the source is resumed from where
     /// an earlier, shorter command left it, the fine-tuning runs wait for it, and a second
     /// sweep finds everything finished. `--index` runs one run in-process.

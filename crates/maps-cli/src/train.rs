@@ -70,7 +70,6 @@ pub fn spaces(config: &Config) -> anyhow::Result<(ObservationSpace, ActionSpace)
 mod tests {
     use crate::test_support::parse;
 
-
     /// The whole command with the real agent at smoke-test scale: train, re-run (a finished
     /// run does nothing more), a changed configuration refused as a usage error, then eval.
     #[test]

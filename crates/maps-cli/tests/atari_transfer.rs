@@ -97,10 +97,9 @@ fn atari_pretraining_transfers_its_world_model_to_another_game() {
         .filter(|k| k.starts_with("aug/") && k.ends_with("/sequences"))
         .collect();
     assert!(!per_aug.is_empty(), "no per-augmentation rows: {last}");
-    let state: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(pre.join("checkpoint/state.json")).unwrap(),
-    )
-    .unwrap();
+    let state: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(pre.join("checkpoint/state.json")).unwrap())
+            .unwrap();
     assert_eq!(state["phase"], "pretrain", "{state}");
     assert_eq!(state["tasks"].as_array().unwrap().len(), 2, "{state}");
 
@@ -143,7 +142,9 @@ fn atari_pretraining_transfers_its_world_model_to_another_game() {
     let loaded: Vec<String> = serde_json::from_value(transfer["loaded"].clone()).unwrap();
     let (source, target) = (params(&pre), params(&fine));
     assert!(
-        loaded.iter().any(|n| n.starts_with("world_model.encoder.convs.")),
+        loaded
+            .iter()
+            .any(|n| n.starts_with("world_model.encoder.convs.")),
         "the conv encoder is loaded: {loaded:?}"
     );
     for (name, t) in &target {

@@ -16,8 +16,14 @@ pub enum Color {
 
 impl Color {
     /// Every colour in index order.
-    pub const ALL: [Color; 6] =
-        [Color::Red, Color::Green, Color::Blue, Color::Purple, Color::Yellow, Color::Grey];
+    pub const ALL: [Color; 6] = [
+        Color::Red,
+        Color::Green,
+        Color::Blue,
+        Color::Purple,
+        Color::Yellow,
+        Color::Grey,
+    ];
 
     /// MiniGrid's colour index.
     pub fn index(self) -> u8 {
@@ -81,7 +87,10 @@ pub mod code {
 pub enum Object {
     Wall(Color),
     Floor(Color),
-    Door { color: Color, state: DoorState },
+    Door {
+        color: Color,
+        state: DoorState,
+    },
     Key(Color),
     Ball(Color),
     Box(Color),
@@ -109,7 +118,11 @@ impl Object {
     /// The object's colour.
     pub fn color(self) -> Color {
         match self {
-            Object::Wall(c) | Object::Floor(c) | Object::Key(c) | Object::Ball(c) | Object::Box(c) => c,
+            Object::Wall(c)
+            | Object::Floor(c)
+            | Object::Key(c)
+            | Object::Ball(c)
+            | Object::Box(c) => c,
             Object::Door { color, .. } => color,
             Object::Goal => Color::Green,
             Object::Lava => Color::Red,
@@ -156,7 +169,11 @@ pub struct Grid {
 impl Grid {
     /// An empty grid.
     pub fn new(width: usize, height: usize) -> Self {
-        Grid { width, height, cells: vec![None; width * height] }
+        Grid {
+            width,
+            height,
+            cells: vec![None; width * height],
+        }
     }
 
     pub fn width(&self) -> usize {
@@ -170,14 +187,20 @@ impl Grid {
     /// The object at (x, y). Panics outside the grid.
     #[inline]
     pub fn get(&self, x: usize, y: usize) -> Option<Object> {
-        assert!(x < self.width && y < self.height, "cell ({x}, {y}) is outside the grid");
+        assert!(
+            x < self.width && y < self.height,
+            "cell ({x}, {y}) is outside the grid"
+        );
         self.cells[y * self.width + x]
     }
 
     /// Puts `obj` at (x, y). Panics outside the grid.
     #[inline]
     pub fn set(&mut self, x: usize, y: usize, obj: Option<Object>) {
-        assert!(x < self.width && y < self.height, "cell ({x}, {y}) is outside the grid");
+        assert!(
+            x < self.width && y < self.height,
+            "cell ({x}, {y}) is outside the grid"
+        );
         self.cells[y * self.width + x] = obj;
     }
 

@@ -46,7 +46,11 @@ impl Observation {
 
     /// An all-zero observation of the given kind and shape.
     pub fn zeros(kind: ObsKind, shape: [usize; 3]) -> Self {
-        Observation { kind, shape, data: vec![0; shape[0] * shape[1] * shape[2]] }
+        Observation {
+            kind,
+            shape,
+            data: vec![0; shape[0] * shape[1] * shape[2]],
+        }
     }
 
     /// Index of element `(i, j, k)` in `data`.

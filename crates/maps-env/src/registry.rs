@@ -35,7 +35,8 @@ pub const SPECS: &[EnvSpec] = &[
     },
     EnvSpec {
         id: "macrogrid",
-        description: "MacroGrid: DoorKey 8x8, full grid rendered RGB 64x64, highlight on (thesis MacroGrid)",
+        description:
+            "MacroGrid: DoorKey 8x8, full grid rendered RGB 64x64, highlight on (thesis MacroGrid)",
         size: 8,
         obs: GridObs::Rgb,
     },
@@ -82,7 +83,10 @@ pub struct EnvOptions {
 #[derive(Debug, thiserror::Error, Clone, PartialEq, Eq)]
 pub enum RegistryError {
     #[error("unknown environment id `{id}`\nhint: {}", hint_for(.suggestion))]
-    UnknownId { id: String, suggestion: Option<String> },
+    UnknownId {
+        id: String,
+        suggestion: Option<String>,
+    },
     #[error("tile size {0} is invalid\nhint: use a tile size between 1 and 256 pixels, e.g. 8")]
     BadTileSize(usize),
     #[error("max_steps must be at least 1\nhint: leave it unset to use MiniGrid's 10 * size^2")]
@@ -104,10 +108,13 @@ pub fn ids() -> Vec<&'static str> {
 
 /// The spec registered under `id`.
 pub fn spec(id: &str) -> Result<&'static EnvSpec, RegistryError> {
-    SPECS.iter().find(|s| s.id == id).ok_or_else(|| RegistryError::UnknownId {
-        id: id.to_string(),
-        suggestion: closest(id, ids()).map(str::to_string),
-    })
+    SPECS
+        .iter()
+        .find(|s| s.id == id)
+        .ok_or_else(|| RegistryError::UnknownId {
+            id: id.to_string(),
+            suggestion: closest(id, ids()).map(str::to_string),
+        })
 }
 
 /// Builds the environment registered under `id`, seeded with `seed`, with its defaults.
@@ -133,5 +140,7 @@ pub fn make_with(id: &str, seed: u64, options: EnvOptions) -> Result<Box<dyn Env
         highlight: options.highlight.unwrap_or(true),
         agent_view_size: 7,
     };
-    Ok(Box::new(Checked::new(DoorKey::new(config, seed).with_id(spec.id))))
+    Ok(Box::new(Checked::new(
+        DoorKey::new(config, seed).with_id(spec.id),
+    )))
 }

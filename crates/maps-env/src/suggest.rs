@@ -23,12 +23,17 @@ pub fn closest<'a>(name: &str, candidates: impl IntoIterator<Item = &'a str>) ->
     let mut best: Option<(usize, &str)> = None;
     for cand in candidates {
         let cl = cand.to_lowercase();
-        let d = if cl.contains(&lower) || lower.contains(&cl) { 0 } else { edit_distance(&lower, &cl) };
+        let d = if cl.contains(&lower) || lower.contains(&cl) {
+            0
+        } else {
+            edit_distance(&lower, &cl)
+        };
         if best.is_none_or(|(bd, _)| d < bd) {
             best = Some((d, cand));
         }
     }
-    best.filter(|&(d, cand)| d <= name.chars().count().max(cand.chars().count()) / 3).map(|(_, c)| c)
+    best.filter(|&(d, cand)| d <= name.chars().count().max(cand.chars().count()) / 3)
+        .map(|(_, c)| c)
 }
 
 #[cfg(test)]
@@ -44,9 +49,17 @@ mod tests {
 
     #[test]
     fn suggestions() {
-        let ids = ["MiniGrid-DoorKey-5x5-v0", "MiniGrid-DoorKey-8x8-v0", "microgrid", "macrogrid"];
+        let ids = [
+            "MiniGrid-DoorKey-5x5-v0",
+            "MiniGrid-DoorKey-8x8-v0",
+            "microgrid",
+            "macrogrid",
+        ];
         assert_eq!(closest("microgird", ids), Some("microgrid"));
-        assert_eq!(closest("MiniGrid-DoorKey-5x5-v1", ids), Some("MiniGrid-DoorKey-5x5-v0"));
+        assert_eq!(
+            closest("MiniGrid-DoorKey-5x5-v1", ids),
+            Some("MiniGrid-DoorKey-5x5-v0")
+        );
         assert_eq!(closest("doorkey-8x8", ids), Some("MiniGrid-DoorKey-8x8-v0"));
         assert_eq!(closest("cartpole", ids), None);
     }

@@ -14,7 +14,11 @@ pub struct TimeLimit<E> {
 
 impl<E: Env> TimeLimit<E> {
     pub fn new(inner: E, max_steps: usize) -> Self {
-        TimeLimit { inner, max_steps, elapsed: 0 }
+        TimeLimit {
+            inner,
+            max_steps,
+            elapsed: 0,
+        }
     }
 
     /// Steps taken in the current episode.
@@ -73,7 +77,10 @@ pub struct Checked<E> {
 
 impl<E: Env> Checked<E> {
     pub fn new(inner: E) -> Self {
-        Checked { inner, has_reset: false }
+        Checked {
+            inner,
+            has_reset: false,
+        }
     }
 }
 

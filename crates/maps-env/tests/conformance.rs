@@ -8,17 +8,27 @@ use maps_env::registry::{self, EnvOptions};
 fn every_registered_id_conforms() {
     for id in registry::ids() {
         for seed in [0, 1, 12345] {
-            check(&|s| registry::make(id, s).unwrap(), seed, 10_000).unwrap_or_else(|e| panic!("{e}"));
+            check(&|s| registry::make(id, s).unwrap(), seed, 10_000)
+                .unwrap_or_else(|e| panic!("{e}"));
         }
     }
 }
 
 #[test]
 fn every_observation_mode_conforms() {
-    for obs in [GridObs::Symbolic, GridObs::Full, GridObs::Rgb, GridObs::RgbPartial] {
+    for obs in [
+        GridObs::Symbolic,
+        GridObs::Full,
+        GridObs::Rgb,
+        GridObs::RgbPartial,
+    ] {
         for id in ["MiniGrid-DoorKey-5x5-v0", "MiniGrid-DoorKey-8x8-v0"] {
-            let options = EnvOptions { obs: Some(obs), ..Default::default() };
-            check(&|s| registry::make_with(id, s, options).unwrap(), 3, 10_000).unwrap_or_else(|e| panic!("{e}"));
+            let options = EnvOptions {
+                obs: Some(obs),
+                ..Default::default()
+            };
+            check(&|s| registry::make_with(id, s, options).unwrap(), 3, 10_000)
+                .unwrap_or_else(|e| panic!("{e}"));
         }
     }
 }
@@ -56,15 +66,24 @@ fn unknown_ids_suggest_the_closest() {
 
 #[test]
 fn bad_options_are_refused() {
-    let zero_tile = EnvOptions { tile_size: Some(0), ..Default::default() };
+    let zero_tile = EnvOptions {
+        tile_size: Some(0),
+        ..Default::default()
+    };
     assert!(registry::make_with("macrogrid", 0, zero_tile).is_err());
-    let zero_steps = EnvOptions { max_steps: Some(0), ..Default::default() };
+    let zero_steps = EnvOptions {
+        max_steps: Some(0),
+        ..Default::default()
+    };
     assert!(registry::make_with("macrogrid", 0, zero_steps).is_err());
 }
 
 #[test]
 fn max_steps_override_truncates() {
-    let options = EnvOptions { max_steps: Some(3), ..Default::default() };
+    let options = EnvOptions {
+        max_steps: Some(3),
+        ..Default::default()
+    };
     let mut env = registry::make_with("microgrid", 0, options).unwrap();
     env.reset(None).unwrap();
     assert!(!env.step(0).unwrap().truncated);

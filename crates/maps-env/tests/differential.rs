@@ -53,7 +53,10 @@ impl Lockstep {
 
     fn reset(&mut self, seed: Option<u64>) -> Outcome {
         Outcome {
-            obs: self.envs.each_mut().map(|e| e.reset(seed).expect("a native reset cannot fail")),
+            obs: self
+                .envs
+                .each_mut()
+                .map(|e| e.reset(seed).expect("a native reset cannot fail")),
             step: None,
         }
     }

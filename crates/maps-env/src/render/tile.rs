@@ -33,7 +33,11 @@ pub fn draw_tile(
 /// `tile_size × tile_size` RGB tile in `out`: MiniGrid's highlight (when asked) and its
 /// downsampling, with numpy's roundings. Painters of other sprites use it to stay identical.
 pub fn finish_tile(img: &mut Canvas, highlight: bool, tile_size: usize, out: &mut [u8]) {
-    assert_eq!(img.side(), tile_size * SUBDIVS, "canvas side must be tile_size * SUBDIVS");
+    assert_eq!(
+        img.side(),
+        tile_size * SUBDIVS,
+        "canvas side must be tile_size * SUBDIVS"
+    );
     if highlight {
         highlight_in_place(img.data_mut());
     }

@@ -354,14 +354,7 @@ impl LineChart {
             );
             // At the left end, where learning curves are usually still low (at the right
             // they tend to reach the threshold and would run through the label).
-            f.text(
-                p.r.x + 4.0,
-                yv - 4.0,
-                label,
-                TICK,
-                SOFT,
-                Anchor::Start,
-            );
+            f.text(p.r.x + 4.0, yv - 4.0, label, TICK, SOFT, Anchor::Start);
         }
         for s in &self.series {
             let pts: Vec<(f64, f64)> = (0..s.x.len())
