@@ -93,6 +93,18 @@ pub fn read(path: &Path) -> Result<BTreeMap<String, Tensor>, CheckpointError> {
     Ok(tensors.into_iter().collect())
 }
 
+/// The prefix of an agent parameter's name in a checkpoint file (`param.<name>`).
+pub const PARAM_PREFIX: &str = "param.";
+
+/// The parameters of an agent checkpoint file, by their names without [`PARAM_PREFIX`]
+/// (optimizer state and other tensors left out).
+pub fn read_params(path: &Path) -> Result<BTreeMap<String, Tensor>, CheckpointError> {
+    Ok(read(path)?
+        .into_iter()
+        .filter_map(|(k, v)| Some((k.strip_prefix(PARAM_PREFIX)?.to_string(), v)))
+        .collect())
+}
+
 /// Copies `source[prefix + name]` into every `targets[name]`, after checking all of them: a
 /// missing tensor or a shape mismatch fails before anything is changed.
 pub fn copy_checked(
@@ -163,7 +175,7 @@ pub fn load_components(
             report.fresh.push(name.clone());
         }
     }
-    copy_checked(path, &source, "param.", &targets)?;
+    copy_checked(path, &source, PARAM_PREFIX, &targets)?;
     Ok(report)
 }
 

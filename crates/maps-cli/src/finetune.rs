@@ -314,12 +314,8 @@ mod tests {
     use tch::Tensor;
 
     fn params(run: &Path) -> BTreeMap<String, Tensor> {
-        let file = run.join("checkpoint/agent").join(CHECKPOINT_FILE);
-        maps_agent::checkpoint::read(&file)
+        maps_agent::checkpoint::read_params(&run.join("checkpoint/agent").join(CHECKPOINT_FILE))
             .unwrap()
-            .into_iter()
-            .filter_map(|(k, v)| Some((k.strip_prefix("param.")?.to_string(), v)))
-            .collect()
     }
 
     fn same(a: &Tensor, b: &Tensor) -> bool {

@@ -57,12 +57,8 @@ fn pretrain(method: &str, run_dir: &Path) {
 }
 
 fn params(run: &Path) -> BTreeMap<String, Tensor> {
-    let file = run.join("checkpoint/agent").join(CHECKPOINT_FILE);
-    maps_agent::checkpoint::read(&file)
+    maps_agent::checkpoint::read_params(&run.join("checkpoint/agent").join(CHECKPOINT_FILE))
         .unwrap()
-        .into_iter()
-        .filter_map(|(k, v)| Some((k.strip_prefix("param.")?.to_string(), v)))
-        .collect()
 }
 
 fn metrics(run: &Path) -> Vec<serde_json::Value> {
