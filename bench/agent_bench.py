@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Times the same DreamerV2 update in maps (Rust, tch) and in PyTorch, side by side.
 
-For each case (microgrid, release, macrogrid) and precision (f32, bf16) it runs, each in its
+For each case (microgrid-cpu, microgrid, release, macrogrid) and precision (f32, bf16) it runs, each in its
 own process so that peak RSS is per case:
   * the PyTorch implementation of python/dreamer_reference.py with a Keras-style Adam built
     from torch._foreach ops (bf16: torch.autocast on the CPU);
@@ -9,7 +9,7 @@ own process so that peak RSS is per case:
 and prints milliseconds per world-model update, imagination + actor-critic update and full
 training update, the speed-up, and the peak RSS of each process.
 
-  python3 bench/agent_bench.py [--cases microgrid,release,macrogrid] [--precisions f32,bf16]
+  python3 bench/agent_bench.py [--cases microgrid-cpu,microgrid,release,macrogrid] [--precisions f32,bf16]
                                [--threads 2] [--iters 5] [--warmup 2]
 
 Needs the full torch install (python/install_torch.sh) and builds the Rust bench in the
@@ -30,6 +30,9 @@ ROOT = os.path.dirname(HERE)
 
 # Mirrors cases() in crates/maps-agent/benches/update.rs and the presets they name.
 CASES = {
+    "microgrid-cpu": dict(batch=32, length=50, obs_shape=[7, 7, 3], kind="mlp",
+                          rssm=dict(hidden=64, deter=64, stoch=8, classes=8), enc=(1, 50), dec=(1, 100),
+                          heads=(1, 100), clip=(100, 100, 100), horizon=10),
     "microgrid": dict(batch=50, length=50, obs_shape=[7, 7, 3], kind="mlp",
                       rssm=dict(hidden=600, deter=600, stoch=32, classes=32), enc=(1, 50), dec=(1, 100),
                       heads=(1, 100), clip=(100, 100, 100)),
@@ -55,7 +58,7 @@ def reference_config(case):
     c["decoder"] = {"mlp_layers": spec["dec"][0], "mlp_units": spec["dec"][1], "conv_depth": 48,
                     "conv_kernels": [5, 5, 6, 6]}
     c["heads"] = {"layers": spec["heads"][0], "units": spec["heads"][1]}
-    c["behavior"] = {"horizon": 15, "lambda": 0.95, "actor_entropy": 3e-3, "actor_alignment": "release"}
+    c["behavior"] = {"horizon": spec.get("horizon", 15), "lambda": 0.95, "actor_entropy": 3e-3, "actor_alignment": "release"}
     return ref, c, spec
 
 
@@ -97,10 +100,10 @@ class KerasAdam:
             return norm.item()
 
 
-def torch_worker(case, precision, threads, warmup, iters):
+def reference_update(case, precision):
+    """The PyTorch update of `case`: (world-model update → imagination starts, behaviour update)."""
     import numpy as np
     import torch
-    torch.set_num_threads(threads)
     ref, c, spec = reference_config(case)
     gen = torch.Generator().manual_seed(0)
     wm = ref.WorldModel(c, gen)
@@ -109,7 +112,7 @@ def torch_worker(case, precision, threads, warmup, iters):
     model_opt = KerasAdam(wm.parameters(), 2e-4, clip_m)
     actor_opt = KerasAdam(ac.actor.parameters(), 4e-5, clip_a)
     critic_opt = KerasAdam(ac.critic.parameters(), 1e-4, clip_c)
-    b, t, s, h = spec["batch"], spec["length"], c["rssm"]["stoch"], 15
+    b, t, s, h = spec["batch"], spec["length"], c["rssm"]["stoch"], c["behavior"]["horizon"]
     rng = np.random.default_rng(0)
     is_first = torch.zeros(b, t)
     is_first[:, 0] = 1
@@ -146,6 +149,14 @@ def torch_worker(case, precision, threads, warmup, iters):
         actor_opt.step()
         critic_opt.step()
         beh["actor_loss"].item()
+
+    return wm_update, behavior_update
+
+
+def torch_worker(case, precision, threads, warmup, iters):
+    import torch
+    torch.set_num_threads(threads)
+    wm_update, behavior_update = reference_update(case, precision)
 
     def timed(f):
         for _ in range(warmup):
@@ -191,7 +202,7 @@ def best_of(a, b):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--cases", default="microgrid,release,macrogrid")
+    ap.add_argument("--cases", default="microgrid-cpu,microgrid,release,macrogrid")
     ap.add_argument("--precisions", default="f32,bf16")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--iters", type=int, default=5)

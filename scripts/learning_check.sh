@@ -1,70 +1,136 @@
 #!/usr/bin/env bash
-# Learning check (docs/learning-check.md): trains the `microgrid-cpu` preset on MicroGrid
-# (DoorKey-5x5) with a fixed seed, evaluates the final agent greedily on 20 episodes and fails
-# unless their mean return is at least 0.9. Not part of the fast test suite: it takes minutes.
+# Learning check (docs/learning-check.md): trains a CPU preset (default `microgrid-cpu`) on
+# MicroGrid (DoorKey-5x5) for one or more seeds, evaluates each final agent greedily on 20
+# episodes, prints one row per seed (steps and minutes to the first in-training evaluation at
+# the threshold, the final return) and fails unless every final mean return is at least 0.9.
+# Not part of the fast test suite: each run takes minutes.
 #
-#   scripts/learning_check.sh [--seed N] [--run-dir DIR] [--episodes N] [--threshold X]
-#                             [-- extra `maps train` arguments, e.g. --set agent.threads=1]
+#   scripts/learning_check.sh [--seeds N | --seed S[,S…]] [--jobs J] [--preset P]
+#                             [--root DIR] [--episodes N] [--threshold X]
+#                             [--max-median-minutes M] [--max-minutes M]
+#                             [-- extra `maps train` arguments, e.g. --set train.steps=60000]
 #
-# Without --run-dir the run goes to a temporary directory that is removed afterwards. An
-# existing --run-dir is resumed (the same command continues a killed check).
+# --seeds N draws N fresh seeds at random from 100–999,999 (never the ones presets were tuned
+# on, which are below 100); --seed lists them. J runs go at once (default 2: one per core; the
+# presets use one libtorch thread). --max-median-minutes / --max-minutes also fail the check
+# when the median / slowest wall-clock to the threshold exceeds them. Without --root the runs
+# go to a temporary directory that is removed afterwards; an existing --root is resumed (the
+# same command continues a killed check, seed by seed).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-seed=0
-run_dir=""
+seeds=""
+count=1
+jobs=2
+preset=microgrid-cpu
+root=""
 episodes=20
 threshold=0.9
+max_median=""
+max_minutes=""
 extra=()
 while [[ $# -gt 0 ]]; do
   case "$1" in
-    --seed) seed="$2"; shift 2 ;;
-    --run-dir) run_dir="$2"; shift 2 ;;
+    --seeds) count="$2"; shift 2 ;;
+    --seed) seeds="${2//,/ }"; shift 2 ;;
+    --jobs) jobs="$2"; shift 2 ;;
+    --preset) preset="$2"; shift 2 ;;
+    --root|--run-dir) root="$2"; shift 2 ;;
     --episodes) episodes="$2"; shift 2 ;;
     --threshold) threshold="$2"; shift 2 ;;
+    --max-median-minutes) max_median="$2"; shift 2 ;;
+    --max-minutes) max_minutes="$2"; shift 2 ;;
     --) shift; extra=("$@"); break ;;
-    -h|--help) sed -n '2,11p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,18p' "$0"; exit 0 ;;
     *) echo "error: unknown argument $1 (see --help)" >&2; exit 2 ;;
   esac
 done
+if [[ -z "$seeds" ]]; then
+  # Fresh seeds, distinct, from the shell's generator (seeded by the clock).
+  seeds=$(python3 -c "import random, sys; print(*random.sample(range(100, 1_000_000), int(sys.argv[1])))" "$count")
+fi
 
 cargo build --release -q -p maps-cli
 maps=target/release/maps
 
-if [[ -z "$run_dir" ]]; then
-  run_dir=$(mktemp -d /tmp/maps-learning-check.XXXXXX)
-  trap 'rm -rf "$run_dir"' EXIT
-  # mktemp made the directory; `maps train` wants a new or a run directory.
-  rmdir "$run_dir"
+if [[ -z "$root" ]]; then
+  root=$(mktemp -d /tmp/maps-learning-check.XXXXXX)
+  trap 'rm -rf "$root"' EXIT
 fi
+mkdir -p "$root"
 
-echo "learning check: microgrid-cpu on microgrid, seed $seed, run dir $run_dir" >&2
-start=$(date +%s)
-"$maps" train --preset microgrid-cpu --task microgrid --seed "$seed" --run-dir "$run_dir" \
-  ${extra[@]+"${extra[@]}"} >/dev/null
-trained=$(date +%s)
-eval_json=$("$maps" eval --run-dir "$run_dir" --episodes "$episodes" --json)
-
-# Steps, updates and wall-clock of the run, the first in-training evaluation at or above the
-# threshold, and the final greedy evaluation.
-python3 - "$run_dir" "$threshold" "$eval_json" "$((trained - start))" <<'EOF'
+# One seed: train (or resume), evaluate, and write its row as JSON to $root/seed-S.json.
+one() {
+  local seed=$1 dir="$root/seed-$1"
+  local start trained
+  start=$(date +%s)
+  if ! "$maps" train --preset "$preset" --task microgrid --seed "$seed" --run-dir "$dir" \
+    ${extra[@]+"${extra[@]}"} >"$root/seed-$seed.log" 2>&1; then
+    echo "error: seed $seed: maps train failed; its output is in $root/seed-$seed.log" >&2
+    tail -n 5 "$root/seed-$seed.log" >&2
+    return 1
+  fi
+  trained=$(date +%s)
+  "$maps" eval --run-dir "$dir" --episodes "$episodes" --json >"$root/seed-$seed.eval.json"
+  python3 - "$dir" "$seed" "$threshold" "$root/seed-$seed.eval.json" "$((trained - start))" \
+    >"$root/seed-$seed.json" <<'EOF'
 import json, sys
-run_dir, threshold, eval_json, train_s = sys.argv[1], float(sys.argv[2]), sys.argv[3], int(sys.argv[4])
+run_dir, seed, threshold, eval_path, train_s = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), sys.argv[4], int(sys.argv[5])
 lines = [json.loads(l) for l in open(f"{run_dir}/metrics.jsonl")]
 t0 = lines[0]["time"]
-steps = max(l["step"] for l in lines)
-updates = max((l.get("progress/updates", 0) for l in lines), default=0)
 first = next((l for l in lines if l.get("eval/return_mean", -1) >= threshold), None)
-stats = json.loads(eval_json)["stats"]
-print(f"trained {steps} steps ({int(updates)} updates) in {train_s} s")
-if first is None:
-    print(f"no in-training evaluation reached {threshold}")
-else:
-    print(f"first in-training evaluation >= {threshold}: step {first['step']}, "
-          f"{first['time'] - t0:.0f} s after the start, return {first['eval/return_mean']:.3f}")
-print(f"final evaluation: return {stats['mean']:.4f} ± {stats['std']:.4f} (std) over "
-      f"{stats['episodes']} episodes, min {stats['min']:.4f}, mean length {stats['mean_length']:.1f}")
-ok = stats["mean"] >= threshold
-print("PASS" if ok else f"FAIL: mean return {stats['mean']:.4f} < {threshold}")
-sys.exit(0 if ok else 1)
+stats = json.load(open(eval_path))["stats"]
+print(json.dumps({
+    "seed": seed,
+    "steps": max(l["step"] for l in lines),
+    "updates": int(max((l.get("progress/updates", 0) for l in lines), default=0)),
+    "steps_to_threshold": first and first["step"],
+    "minutes_to_threshold": first and (first["time"] - t0) / 60,
+    "train_minutes": train_s / 60,
+    "final": stats["mean"], "final_std": stats["std"], "final_min": stats["min"],
+    "mean_length": stats["mean_length"],
+}))
+EOF
+  echo "learning check: seed $seed done" >&2
+}
+
+echo "learning check: preset $preset on microgrid, seeds $seeds, $jobs at a time, runs in $root" >&2
+running=0
+for seed in $seeds; do
+  one "$seed" &
+  running=$((running + 1))
+  if (( running >= jobs )); then
+    wait -n || true
+    running=$((running - 1))
+  fi
+done
+wait
+
+python3 - "$root" "$threshold" "$preset" "${max_median:-inf}" "${max_minutes:-inf}" $seeds <<'EOF'
+import json, statistics, sys
+root, threshold, preset, max_median, max_minutes = sys.argv[1], float(sys.argv[2]), sys.argv[3], float(sys.argv[4]), float(sys.argv[5])
+import os
+missing = [s for s in sys.argv[6:] if not os.path.exists(f"{root}/seed-{s}.json")]
+rows = [json.load(open(f"{root}/seed-{s}.json")) for s in sys.argv[6:] if s not in missing]
+print(f"preset {preset}, threshold {threshold}: first in-training evaluation at or above it, "
+      "and the final greedy evaluation\n")
+print("| seed | steps to threshold | minutes to threshold | final return (± std, min) | trained | minutes |")
+print("|---:|---:|---:|---|---:|---:|")
+for r in rows:
+    steps = "never" if r["steps_to_threshold"] is None else f"{r['steps_to_threshold']:,}"
+    mins = "—" if r["minutes_to_threshold"] is None else f"{r['minutes_to_threshold']:.1f}"
+    print(f"| {r['seed']} | {steps} | {mins} | {r['final']:.3f} ± {r['final_std']:.3f}, {r['final_min']:.3f} | "
+          f"{r['steps']:,} steps, {r['updates']:,} updates | {r['train_minutes']:.1f} |")
+minutes = [r["minutes_to_threshold"] if r["minutes_to_threshold"] is not None else float("inf") for r in rows]
+minutes += [float("inf")] * len(missing)
+median = statistics.median(minutes)
+print(f"\nminutes to threshold: median {median:.1f}, slowest {max(minutes):.1f}")
+fails = [f"seed {s}: no result (see {root}/seed-{s}.log)" for s in missing]
+fails += [f"seed {r['seed']}: final return {r['final']:.3f} < {threshold}" for r in rows if r["final"] < threshold]
+if median > max_median:
+    fails.append(f"median minutes to threshold {median:.1f} > {max_median}")
+if max(minutes) > max_minutes:
+    fails.append(f"slowest minutes to threshold {max(minutes):.1f} > {max_minutes}")
+print("PASS" if not fails else "FAIL: " + "; ".join(fails))
+sys.exit(1 if fails else 0)
 EOF

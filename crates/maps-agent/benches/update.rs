@@ -3,7 +3,9 @@
 //!
 //! `cargo bench -p maps-agent --bench update` runs every case and prints a table;
 //! `-- --case microgrid --precision bf16 --iters 5 --json` runs one case and prints one JSON
-//! line with its peak RSS (bench/agent_bench.py calls it that way to compare with PyTorch).
+//! line with its peak RSS (bench/agent_bench.py calls it that way to compare with PyTorch);
+//! `--set agent.behavior.starts=512` (repeatable) overrides a key of the case's preset;
+//! `--part wm|behavior|train` times that part alone (bench/kernels.py profiles it so).
 
 use std::time::Instant;
 
@@ -33,6 +35,15 @@ fn cases() -> Vec<Case> {
         high: 255,
     };
     vec![
+        // The CPU preset: RSSM 64/64/8×8, encoder 1×50, decoder 1×100, heads 1×100.
+        Case {
+            name: "microgrid-cpu",
+            preset: "microgrid-cpu",
+            batch: 32,
+            length: 50,
+            obs: symbolic,
+            actions: 7,
+        },
         // Thesis Table C.2 MicroGrid: RSSM 600/600/32×32, FC encoder 1×50, decoder 1×100, heads 1×100.
         Case {
             name: "microgrid",
@@ -117,12 +128,21 @@ fn best(v: Vec<f64>) -> f64 {
     v.into_iter().fold(f64::INFINITY, f64::min)
 }
 
-fn run(case: &Case, precision: &str, threads: usize, warmup: usize, iters: usize) -> Timing {
-    let sets = vec![
+fn run(
+    case: &Case,
+    precision: &str,
+    threads: usize,
+    warmup: usize,
+    iters: usize,
+    extra: &[String],
+    part: Option<&str>,
+) -> Timing {
+    let mut sets = vec![
         "agent.device=\"cpu\"".to_string(),
         format!("agent.precision=\"{precision}\""),
         format!("agent.threads={threads}"),
     ];
+    sets.extend(extra.iter().cloned());
     let config = maps_config::resolve(&[case.preset], &sets)
         .expect("bench config")
         .0
@@ -146,15 +166,28 @@ fn run(case: &Case, precision: &str, threads: usize, warmup: usize, iters: usize
     };
     let model = agent.update_world_model(&data);
     let (start, start_terminal) = (model.start, model.start_terminal);
-    let wm_ms = time(&mut || {
-        let _ = agent.update_world_model(&data);
-    });
-    let behavior_ms = time(&mut || {
-        agent.update_behavior(&start, &start_terminal);
-    });
-    let train_ms = time(&mut || {
-        agent.train_step(&data);
-    });
+    let wanted = |p: &str| part.is_none_or(|q| q == p);
+    let wm_ms = if wanted("wm") {
+        time(&mut || {
+            let _ = agent.update_world_model(&data);
+        })
+    } else {
+        f64::NAN
+    };
+    let behavior_ms = if wanted("behavior") {
+        time(&mut || {
+            agent.update_behavior(&start, &start_terminal);
+        })
+    } else {
+        f64::NAN
+    };
+    let train_ms = if wanted("train") {
+        time(&mut || {
+            agent.train_step(&data);
+        })
+    } else {
+        f64::NAN
+    };
     Timing {
         wm_ms,
         behavior_ms,
@@ -174,7 +207,15 @@ fn main() {
     let iters: usize = value("--iters").map_or(5, |v| v.parse().expect("--iters N"));
     let warmup: usize = value("--warmup").map_or(2, |v| v.parse().expect("--warmup N"));
     let json = args.iter().any(|a| a == "--json");
+    // `--set agent.KEY=VALUE` (repeatable): overrides on top of the case's preset.
+    let sets: Vec<String> = args
+        .windows(2)
+        .filter(|w| w[0] == "--set")
+        .map(|w| w[1].clone())
+        .collect();
     let only = value("--case");
+    // `--part wm|behavior|train`: time only that part (for profiling one part at a time).
+    let part = value("--part");
     let precisions: Vec<String> = match value("--precision") {
         Some(p) => vec![p],
         None => vec!["f32".into(), "bf16".into()],
@@ -190,7 +231,15 @@ fn main() {
         .filter(|c| only.as_deref().is_none_or(|o| o == c.name))
     {
         for precision in &precisions {
-            let t = run(case, precision, threads, warmup, iters);
+            let t = run(
+                case,
+                precision,
+                threads,
+                warmup,
+                iters,
+                &sets,
+                part.as_deref(),
+            );
             if json {
                 println!(
                     "{{\"impl\": \"rust\", \"case\": \"{}\", \"precision\": \"{}\", \"wm_ms\": {:.3}, \"behavior_ms\": {:.3}, \"train_ms\": {:.3}, \"peak_rss_mib\": {:.1}}}",

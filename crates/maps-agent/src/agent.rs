@@ -121,6 +121,24 @@ pub struct ModelUpdate {
     pub start_terminal: Tensor,
 }
 
+/// `k` of the `N` imagination starts, drawn without replacement from libtorch's generator
+/// (`agent.behavior.starts`), with their `is_terminal` flags; `None` when `k` is 0 or at least
+/// `N` (every start is used).
+pub fn pick_starts(start: &State, start_terminal: &Tensor, k: i64) -> Option<(State, Tensor)> {
+    let all = start.deter.size()[0];
+    if k <= 0 || k >= all {
+        return None;
+    }
+    let pick = Tensor::randperm(all, (Kind::Int64, start.deter.device())).narrow(0, 0, k);
+    Some((
+        State {
+            stoch: start.stoch.index_select(0, &pick),
+            deter: start.deter.index_select(0, &pick),
+        },
+        start_terminal.index_select(0, &pick),
+    ))
+}
+
 impl Dreamer {
     /// Builds a freshly initialised agent for the given spaces.
     pub fn new(
@@ -314,6 +332,15 @@ impl Dreamer {
         start: &State,
         start_terminal: &Tensor,
     ) -> Vec<(String, f64)> {
+        let picked;
+        let (start, start_terminal) =
+            match pick_starts(start, start_terminal, self.config.behavior.starts as i64) {
+                Some(p) => {
+                    picked = p;
+                    (&picked.0, &picked.1)
+                }
+                None => (start, start_terminal),
+            };
         let n = start.deter.size()[0];
         let horizon = self.config.behavior.horizon as i64;
         let noise = ImagNoise::rand(horizon, n, self.world_model.rssm.sizes.stoch, self.device);
@@ -692,5 +719,32 @@ mod tests {
         let mut bytes = [0u8, 1, 5, 10, 11, 255];
         scale_symbolic(&mut bytes);
         assert_eq!(bytes, [0, 25, 125, 250, 255, 255]);
+    }
+
+    #[test]
+    fn pick_starts_draws_distinct_rows_with_their_flags() {
+        // Row i of every tensor holds i, so each picked row names where it came from.
+        let n = 20i64;
+        let rows = Tensor::arange(n, (Kind::Float, tch::Device::Cpu));
+        let start = State {
+            deter: rows.unsqueeze(1).repeat([1, 3]),
+            stoch: (rows.unsqueeze(1) * 10.0).repeat([1, 4]),
+        };
+        let terminal = rows.shallow_clone();
+        let (picked, flags) = pick_starts(&start, &terminal, 7).expect("7 of 20");
+        let ids: Vec<f32> = Vec::try_from(picked.deter.select(1, 0)).unwrap();
+        let mut sorted = ids.clone();
+        sorted.sort_by(f32::total_cmp);
+        sorted.dedup();
+        assert_eq!(sorted.len(), 7, "distinct starts: {ids:?}");
+        assert!(ids.iter().all(|&i| (0.0..20.0).contains(&i)));
+        assert_eq!(Vec::<f32>::try_from(&flags).unwrap(), ids);
+        assert_eq!(
+            Vec::<f32>::try_from(picked.stoch.select(1, 3)).unwrap(),
+            ids.iter().map(|i| i * 10.0).collect::<Vec<_>>()
+        );
+        assert!(pick_starts(&start, &terminal, 0).is_none());
+        assert!(pick_starts(&start, &terminal, 20).is_none());
+        assert!(pick_starts(&start, &terminal, 25).is_none());
     }
 }

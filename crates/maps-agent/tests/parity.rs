@@ -115,6 +115,7 @@ fn configs(
         discount: 0.99,
     };
     let behavior = BehaviorConfig {
+        starts: 0,
         horizon: 5,
         discount: 0.99,
         lambda: 0.95,

@@ -320,6 +320,9 @@ pub enum ActorGrad {
 #[serde(deny_unknown_fields)]
 pub struct BehaviorConfig {
     pub horizon: usize,
+    /// Imagination starts per update, drawn without replacement from the batch's posterior
+    /// states; 0 starts from every one (DreamerV2).
+    pub starts: usize,
     pub discount: f64,
     pub lambda: f64,
     pub actor_entropy: f64,

@@ -1,0 +1,178 @@
+#!/usr/bin/env python3
+"""The roofline of one DreamerV2 update: for each part (world model, imagination +
+actor-critic, full update) and size, the FLOPs counted from the shapes of every matrix
+product, the GFLOP/s maps and PyTorch achieve, and the share of the GEMM ceiling measured at
+those same shapes in the same sitting, f32 and bf16.
+
+    python3 bench/roofline.py [--cases microgrid-cpu,release,microgrid] [--precisions f32,bf16]
+                              [--threads 1] [--iters 5] [--warmup 2]
+
+How the figures are made:
+  * FLOPs: the PyTorch update of bench/agent_bench.py (python/dreamer_reference.py, the dense
+    maths as the thesis port writes it) runs once under a dispatch mode that records every
+    `mm`/`addmm`/`bmm` of the forward and backward passes with its shape (2·m·k·n each).
+    Elementwise work is not counted. maps computes the same products except those it skips
+    (the one-hot columns read by an embedding bag in imagination), so its GFLOP/s is "useful
+    GFLOP/s" of the same maths.
+  * GEMM ceiling: every distinct (m, k, n) recorded is timed alone as `torch.mm` at the part's
+    precision and thread count (libtorch of the same wheel, same process); the ceiling time of
+    a part is the sum over its products of count × that time. "share" is ceiling time / the
+    part's measured time: 100 % would be an update that does nothing but its products, each as
+    fast as alone.
+  * Times: the Rust bench (crates/maps-agent/benches/update.rs --json) and the PyTorch worker
+    of agent_bench.py, each case in fresh processes, best of --iters.
+"""
+
+import argparse
+import collections
+import json
+import os
+import subprocess
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+import agent_bench  # noqa: E402
+
+PARTS = (("world model", "wm_ms"), ("imagination + actor-critic", "behavior_ms"), ("full update", "train_ms"))
+
+
+def record_products(case, precision):
+    """{part key: Counter of (m, k, n) → count} for one world-model and one behaviour update."""
+    import torch
+    from torch.utils._python_dispatch import TorchDispatchMode
+
+    aten = torch.ops.aten
+
+    class Products(TorchDispatchMode):
+        def __init__(self):
+            super().__init__()
+            self.shapes = collections.Counter()
+
+        def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+            kwargs = kwargs or {}
+            packet = getattr(func, "overloadpacket", None)
+            if packet in (aten.mm, aten.addmm):
+                a, b = (args[0], args[1]) if packet is aten.mm else (args[1], args[2])
+                self.shapes[(a.shape[0], a.shape[1], b.shape[1])] += 1
+            elif packet is aten.bmm:
+                a, b = args[0], args[1]
+                for _ in range(a.shape[0]):
+                    self.shapes[(a.shape[1], a.shape[2], b.shape[2])] += 1
+            return func(*args, **kwargs)
+
+    wm_update, behavior_update = agent_bench.reference_update(case, precision)
+    start = wm_update()
+    out = {}
+    with Products() as p:
+        start = wm_update()
+    out["wm_ms"] = p.shapes
+    with Products() as p:
+        behavior_update(start)
+    out["behavior_ms"] = p.shapes
+    out["train_ms"] = out["wm_ms"] + out["behavior_ms"]
+    return out
+
+
+def gemm_seconds(shape, precision, reps):
+    """Best time of one `torch.mm` of shape (m, k, n) at the precision."""
+    import torch
+    m, k, n = shape
+    dtype = torch.bfloat16 if precision == "bf16" else torch.float32
+    a = torch.randn(m, k).to(dtype)
+    b = torch.randn(k, n).to(dtype)
+    # Small products are timed in loops long enough for the clock.
+    inner = max(1, int(2e7 / max(1, 2 * m * k * n)))
+    inner = min(inner, 2000)
+    torch.mm(a, b)
+    best = float("inf")
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        for _ in range(inner):
+            torch.mm(a, b)
+        best = min(best, (time.perf_counter() - t0) / inner)
+    return best
+
+
+def flops(shapes):
+    return sum(2 * m * k * n * c for (m, k, n), c in shapes.items())
+
+
+def worker(case, precision, threads, reps):
+    """Prints one JSON line: per part, GFLOP, the GEMM-ceiling ms and the heaviest shapes."""
+    import torch
+    torch.set_num_threads(threads)
+    parts = record_products(case, precision)
+    cache = {}
+    result = {"case": case, "precision": precision}
+    for key, shapes in parts.items():
+        for s in shapes:
+            if s not in cache:
+                cache[s] = gemm_seconds(s, precision, reps)
+        ceiling = sum(cache[s] * c for s, c in shapes.items())
+        heavy = sorted(shapes.items(), key=lambda sc: -cache[sc[0]] * sc[1])[:4]
+        result[key] = {
+            "gflop": flops(shapes) / 1e9,
+            "products": sum(shapes.values()),
+            "ceiling_ms": ceiling * 1e3,
+            "heaviest": [{"shape": list(s), "count": c, "ms": cache[s] * c * 1e3,
+                          "gflops": 2 * s[0] * s[1] * s[2] / cache[s] / 1e9} for s, c in heavy],
+        }
+    print(json.dumps(result))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cases", default="microgrid-cpu,release,microgrid")
+    ap.add_argument("--precisions", default="f32,bf16")
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--iters", type=int, default=5)
+    ap.add_argument("--warmup", type=int, default=2)
+    ap.add_argument("--worker", nargs=2, metavar=("CASE", "PRECISION"), help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.worker:
+        worker(args.worker[0], args.worker[1], args.threads, args.iters)
+        return
+    for case in args.cases.split(","):
+        if case not in agent_bench.CASES or agent_bench.CASES[case]["kind"] != "mlp":
+            raise SystemExit(f"roofline: unknown or convolutional case {case!r}; cases: "
+                             + ", ".join(c for c, s in agent_bench.CASES.items() if s["kind"] == "mlp"))
+    exe = agent_bench.rust_bench_binary()
+    common = ["--threads", str(args.threads), "--iters", str(args.iters), "--warmup", str(args.warmup)]
+    rows = []
+    for case in args.cases.split(","):
+        for precision in args.precisions.split(","):
+            roof = agent_bench.run_json([sys.executable, __file__, "--worker", case, precision,
+                                         "--threads", str(args.threads), "--iters", str(args.iters)])
+            py = agent_bench.run_json([sys.executable, agent_bench.__file__, "--worker", case, precision] + common)
+            rs = agent_bench.run_json([exe, "--case", case, "--precision", precision, "--json"] + common)
+            rows.append((case, precision, roof, py, rs))
+            print(f"roofline: {json.dumps(roof)}\nroofline: {json.dumps(py)}\nroofline: {json.dumps(rs)}",
+                  file=sys.stderr, flush=True)
+    cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), "?")
+    print(f"{cpu}, threads {args.threads}, best of {args.iters} after {args.warmup} warm-up; "
+          f"GEMM ceiling = Σ products timed alone at their shapes\n")
+    print("| case | precision | part | GFLOP / update | GEMM ceiling ms | PyTorch ms | PyTorch GFLOP/s | "
+          "PyTorch share | maps ms | maps GFLOP/s | maps share | maps vs PyTorch |")
+    print("|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for case, precision, roof, py, rs in rows:
+        for part, key in PARTS:
+            r = roof[key]
+            g, ceil = r["gflop"], r["ceiling_ms"]
+            print(f"| {case} | {precision} | {part} | {g:.3f} | {ceil:.1f} | {py[key]:.1f} | {g / py[key] * 1e3:.1f} | "
+                  f"{ceil / py[key]:.0%} | {rs[key]:.1f} | {g / rs[key] * 1e3:.1f} | {ceil / rs[key]:.0%} | "
+                  f"{py[key] / rs[key]:.2f}× |")
+    print("\nThe products that take most of each part's GEMM ceiling (m × k × n, count per update, "
+          "ceiling ms, GFLOP/s alone):\n")
+    print("| case | precision | part | heaviest products |")
+    print("|---|---|---|---|")
+    for case, precision, roof, _, _ in rows:
+        for part, key in PARTS[:2]:
+            heavy = "; ".join(f"{h['shape'][0]}×{h['shape'][1]}×{h['shape'][2]} ×{h['count']}: "
+                              f"{h['ms']:.1f} ms at {h['gflops']:.0f}" for h in roof[key]["heaviest"])
+            print(f"| {case} | {precision} | {part} | {heavy} |")
+
+
+if __name__ == "__main__":
+    main()
