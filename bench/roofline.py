@@ -19,8 +19,9 @@ How the figures are made:
     a part is the sum over its products of count × that time. "share" is ceiling time / the
     part's measured time: 100 % would be an update that does nothing but its products, each as
     fast as alone.
-  * Times: the Rust bench (crates/maps-agent/benches/update.rs --json) and the PyTorch worker
-    of agent_bench.py, each case in fresh processes, best of --iters.
+  * Times: the Rust bench (crates/maps-agent/benches/update.rs --json), the PyTorch worker of
+    agent_bench.py (python/dreamer_reference.py) and, in f32 when --port-dir holds it, the
+    thesis' own port (bench/port_bench.py), each case in fresh processes, best of --iters.
 """
 
 import argparse
@@ -129,6 +130,8 @@ def main():
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--iters", type=int, default=5)
     ap.add_argument("--warmup", type=int, default=2)
+    ap.add_argument("--port-dir", default="/tmp/dreamerv2-port",
+                    help="the thesis' PyTorch port (bench/port_bench.py); its f32 times join the table when it is there")
     ap.add_argument("--worker", nargs=2, metavar=("CASE", "PRECISION"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.worker:
@@ -147,27 +150,32 @@ def main():
                                          "--threads", str(args.threads), "--iters", str(args.iters)])
             py = agent_bench.run_json([sys.executable, agent_bench.__file__, "--worker", case, precision] + common)
             rs = agent_bench.run_json([exe, "--case", case, "--precision", precision, "--json"] + common)
-            rows.append((case, precision, roof, py, rs))
-            print(f"roofline: {json.dumps(roof)}\nroofline: {json.dumps(py)}\nroofline: {json.dumps(rs)}",
-                  file=sys.stderr, flush=True)
+            port = None
+            if precision == "f32" and os.path.isdir(args.port_dir):
+                port = agent_bench.run_json([sys.executable, os.path.join(HERE, "port_bench.py"), "--port-dir",
+                                             args.port_dir, "--case", case, "--json"] + common)
+            rows.append((case, precision, roof, py, rs, port))
+            for r in (roof, py, rs, port):
+                print(f"roofline: {json.dumps(r)}", file=sys.stderr, flush=True)
     cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), "?")
     print(f"{cpu}, threads {args.threads}, best of {args.iters} after {args.warmup} warm-up; "
           f"GEMM ceiling = Σ products timed alone at their shapes\n")
     print("| case | precision | part | GFLOP / update | GEMM ceiling ms | PyTorch ms | PyTorch GFLOP/s | "
-          "PyTorch share | maps ms | maps GFLOP/s | maps share | maps vs PyTorch |")
-    print("|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for case, precision, roof, py, rs in rows:
+          "PyTorch share | maps ms | maps GFLOP/s | maps share | maps vs PyTorch | thesis port ms | maps vs port |")
+    print("|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for case, precision, roof, py, rs, port in rows:
         for part, key in PARTS:
             r = roof[key]
             g, ceil = r["gflop"], r["ceiling_ms"]
+            vs_port = f"{port[key]:.1f} | {port[key] / rs[key]:.2f}×" if port else "— | —"
             print(f"| {case} | {precision} | {part} | {g:.3f} | {ceil:.1f} | {py[key]:.1f} | {g / py[key] * 1e3:.1f} | "
                   f"{ceil / py[key]:.0%} | {rs[key]:.1f} | {g / rs[key] * 1e3:.1f} | {ceil / rs[key]:.0%} | "
-                  f"{py[key] / rs[key]:.2f}× |")
+                  f"{py[key] / rs[key]:.2f}× | {vs_port} |")
     print("\nThe products that take most of each part's GEMM ceiling (m × k × n, count per update, "
           "ceiling ms, GFLOP/s alone):\n")
     print("| case | precision | part | heaviest products |")
     print("|---|---|---|---|")
-    for case, precision, roof, _, _ in rows:
+    for case, precision, roof, *_ in rows:
         for part, key in PARTS[:2]:
             heavy = "; ".join(f"{h['shape'][0]}×{h['shape'][1]}×{h['shape'][2]} ×{h['count']}: "
                               f"{h['ms']:.1f} ms at {h['gflops']:.0f}" for h in roof[key]["heaviest"])
