@@ -16,6 +16,8 @@ use maps_replay::SequenceBatch;
 struct Case {
     name: &'static str,
     preset: &'static str,
+    /// Overrides of the preset that make the case the same maths as bench/agent_bench.py's.
+    sets: &'static [&'static str],
     batch: usize,
     length: usize,
     obs: ObservationSpace,
@@ -39,6 +41,9 @@ fn cases() -> Vec<Case> {
         Case {
             name: "microgrid-cpu",
             preset: "microgrid-cpu",
+            // Every posterior state starts an imagination, as in the PyTorch reference (the
+            // preset draws 392: `--set agent.behavior.starts=392`).
+            sets: &["agent.behavior.starts=0"],
             batch: 32,
             length: 50,
             obs: symbolic,
@@ -47,6 +52,7 @@ fn cases() -> Vec<Case> {
         // Thesis Table C.2 MicroGrid: RSSM 600/600/32×32, FC encoder 1×50, decoder 1×100, heads 1×100.
         Case {
             name: "microgrid",
+            sets: &[],
             preset: "microgrid",
             batch: 50,
             length: 50,
@@ -56,6 +62,7 @@ fn cases() -> Vec<Case> {
         // The release code's MiniGrid sizes: RSSM 200/200/8×8, a single Linear decoder.
         Case {
             name: "release",
+            sets: &[],
             preset: "microgrid-release",
             batch: 25,
             length: 50,
@@ -66,6 +73,7 @@ fn cases() -> Vec<Case> {
         // (a full 50×50 conv update takes minutes on two CPU cores).
         Case {
             name: "macrogrid",
+            sets: &[],
             preset: "macrogrid",
             batch: 4,
             length: 50,
@@ -142,6 +150,7 @@ fn run(
         format!("agent.precision=\"{precision}\""),
         format!("agent.threads={threads}"),
     ];
+    sets.extend(case.sets.iter().map(|s| s.to_string()));
     sets.extend(extra.iter().cloned());
     let config = maps_config::resolve(&[case.preset], &sets)
         .expect("bench config")

@@ -12,7 +12,7 @@ use tch::nn::VarStore;
 use tch::{Kind, Tensor};
 
 use crate::behavior::{ActorCritic, ImagNoise};
-use crate::checkpoint::{self, CheckpointError, LoadReport};
+use crate::checkpoint::{self, CheckpointError, LoadReport, PARAM_PREFIX};
 use crate::device::{select_device, DeviceError, DeviceRequest};
 use crate::dist::{mode_onehot, sample_onehot};
 use crate::nets::Compute;
@@ -457,7 +457,7 @@ impl Dreamer {
             .vs
             .variables()
             .into_iter()
-            .map(|(n, t)| (format!("param.{n}"), t))
+            .map(|(n, t)| (format!("{PARAM_PREFIX}{n}"), t))
             .collect();
         for (group, opt) in [
             ("model", &self.model_opt),
@@ -524,7 +524,7 @@ impl Dreamer {
         let (mut fixed, rest): (Vec<_>, Vec<_>) = expected
             .into_iter()
             .filter(|(n, _)| !n.starts_with("act."))
-            .partition(|(n, _)| n.starts_with("param."));
+            .partition(|(n, _)| n.starts_with(PARAM_PREFIX));
         fixed.extend(rest);
         checkpoint::copy_checked(&path, &source, "", &fixed)?;
         let int = |name: &str| source[name].int64_value(&[0]);
