@@ -133,9 +133,16 @@ def main():
     ap.add_argument("--port-dir", default="/tmp/dreamerv2-port",
                     help="the thesis' PyTorch port (bench/port_bench.py); its f32 times join the table when it is there")
     ap.add_argument("--worker", nargs=2, metavar=("CASE", "PRECISION"), help=argparse.SUPPRESS)
+    ap.add_argument("--from-log", metavar="FILE",
+                    help="print the tables from the `roofline:` lines an earlier run wrote to stderr")
     args = ap.parse_args()
     if args.worker:
         worker(args.worker[0], args.worker[1], args.threads, args.iters)
+        return
+    if args.from_log:
+        lines = [json.loads(l.split("roofline: ", 1)[1]) for l in open(args.from_log) if l.startswith("roofline: ")]
+        rows = [tuple(lines[i:i + 4]) for i in range(0, len(lines) - 3, 4)]
+        print_tables([(r[0]["case"], r[0]["precision"], *r) for r in rows], args.threads, args.iters, args.warmup)
         return
     for case in args.cases.split(","):
         if case not in agent_bench.CASES or agent_bench.CASES[case]["kind"] != "mlp":
@@ -157,8 +164,12 @@ def main():
             rows.append((case, precision, roof, py, rs, port))
             for r in (roof, py, rs, port):
                 print(f"roofline: {json.dumps(r)}", file=sys.stderr, flush=True)
+    print_tables(rows, args.threads, args.iters, args.warmup)
+
+
+def print_tables(rows, threads, iters, warmup):
     cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), "?")
-    print(f"{cpu}, threads {args.threads}, best of {args.iters} after {args.warmup} warm-up; "
+    print(f"{cpu}, threads {threads}, best of {iters} after {warmup} warm-up; "
           f"GEMM ceiling = Σ products timed alone at their shapes\n")
     print("| case | precision | part | GFLOP / update | GEMM ceiling ms | PyTorch ms | PyTorch GFLOP/s | "
           "PyTorch share | maps ms | maps GFLOP/s | maps share | maps vs PyTorch | thesis port ms | maps vs port |")
