@@ -62,20 +62,17 @@ mkdir -p "$root"
 # One seed: train (or resume), evaluate, and write its row as JSON to $root/seed-S.json.
 one() {
   local seed=$1 dir="$root/seed-$1"
-  local start trained
-  start=$(date +%s)
   if ! "$maps" train --preset "$preset" --task microgrid --seed "$seed" --run-dir "$dir" \
     ${extra[@]+"${extra[@]}"} >"$root/seed-$seed.log" 2>&1; then
     echo "error: seed $seed: maps train failed; its output is in $root/seed-$seed.log" >&2
     tail -n 5 "$root/seed-$seed.log" >&2
     return 1
   fi
-  trained=$(date +%s)
   "$maps" eval --run-dir "$dir" --episodes "$episodes" --json >"$root/seed-$seed.eval.json"
-  python3 - "$dir" "$seed" "$threshold" "$root/seed-$seed.eval.json" "$((trained - start))" \
+  python3 - "$dir" "$seed" "$threshold" "$root/seed-$seed.eval.json" \
     >"$root/seed-$seed.json" <<'EOF'
 import json, sys
-run_dir, seed, threshold, eval_path, train_s = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), sys.argv[4], int(sys.argv[5])
+run_dir, seed, threshold, eval_path = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), sys.argv[4]
 lines = [json.loads(l) for l in open(f"{run_dir}/metrics.jsonl")]
 t0 = lines[0]["time"]
 first = next((l for l in lines if l.get("eval/return_mean", -1) >= threshold), None)
@@ -86,7 +83,8 @@ print(json.dumps({
     "updates": int(max((l.get("progress/updates", 0) for l in lines), default=0)),
     "steps_to_threshold": first and first["step"],
     "minutes_to_threshold": first and (first["time"] - t0) / 60,
-    "train_minutes": train_s / 60,
+    # From the run's own clock, so that a resumed check reports the whole run.
+    "train_minutes": (lines[-1]["time"] - t0) / 60,
     "final": stats["mean"], "final_std": stats["std"], "final_min": stats["min"],
     "mean_length": stats["mean_length"],
 }))
