@@ -175,28 +175,23 @@ fn run(
     };
     let model = agent.update_world_model(&data);
     let (start, start_terminal) = (model.start, model.start_terminal);
-    let wanted = |p: &str| part.is_none_or(|q| q == p);
-    let wm_ms = if wanted("wm") {
-        time(&mut || {
-            let _ = agent.update_world_model(&data);
-        })
-    } else {
-        f64::NAN
+    // A part left out by `--part` reads NaN.
+    let part_ms = |name: &str, f: &mut dyn FnMut()| {
+        if part.is_none_or(|q| q == name) {
+            time(f)
+        } else {
+            f64::NAN
+        }
     };
-    let behavior_ms = if wanted("behavior") {
-        time(&mut || {
-            agent.update_behavior(&start, &start_terminal);
-        })
-    } else {
-        f64::NAN
-    };
-    let train_ms = if wanted("train") {
-        time(&mut || {
-            agent.train_step(&data);
-        })
-    } else {
-        f64::NAN
-    };
+    let wm_ms = part_ms("wm", &mut || {
+        let _ = agent.update_world_model(&data);
+    });
+    let behavior_ms = part_ms("behavior", &mut || {
+        agent.update_behavior(&start, &start_terminal);
+    });
+    let train_ms = part_ms("train", &mut || {
+        agent.train_step(&data);
+    });
     Timing {
         wm_ms,
         behavior_ms,
