@@ -26,6 +26,30 @@ impl Kind {
     }
 }
 
+/// A family of augmentations ([`AugId::family`]): one change at different draw schedules.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Family {
+    /// The outer walls' colour: `exterior-color-swap` (once per sequence) and
+    /// `exterior-noisy-color-swap` (every step).
+    Exterior,
+    /// The permutation of object colours: `color-static` (once) and `color-every-step`.
+    ObjectColors,
+    /// An augmentation that is a family of its own.
+    Only(AugId),
+}
+
+impl Family {
+    /// The family's name in messages and docs: `exterior`, `object-colors`, or the id of a
+    /// one-member family.
+    pub fn name(self) -> &'static str {
+        match self {
+            Family::Exterior => "exterior",
+            Family::ObjectColors => "object-colors",
+            Family::Only(id) => id.name(),
+        }
+    }
+}
+
 /// Every augmentation of spec §4, by stable id.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum AugId {
@@ -183,6 +207,51 @@ impl AugId {
         )
     }
 
+    /// Whether the groups (`P`, `D`, `S`, `P+D+S`, …) draw this augmentation on `target`;
+    /// it can always be named by id. Left out of groups:
+    ///
+    /// - on grid worlds, the image family (thesis Fig. B.3 used it on Atari only);
+    /// - on grid worlds, `black-flicker`: a downstream task of the thesis (§5.1), not one of its
+    ///   pre-training augmentations (App. B.1 lists image occlusion as the semantic one);
+    /// - on symbolic grid views (MicroGrid), `sprite-swap` and `sprite-set`: the thesis uses
+    ///   sprite augmentations "only in MacroGrid" (§5.1, App. B.1), whose rendered frames draw
+    ///   sprites; a symbolic view has object codes, not sprites.
+    ///
+    /// So MicroGrid's `S` group is `occlusion` alone and MacroGrid's is `occlusion`,
+    /// `sprite-swap` and `sprite-set` (spec §4).
+    pub fn in_groups(self, target: Target) -> bool {
+        match self {
+            _ if self.image_family() => !target.grid_aux,
+            AugId::BlackFlicker => !target.grid_aux,
+            AugId::SpriteSwap | AugId::SpriteSet => target.kind != ObsKind::Symbolic,
+            _ => true,
+        }
+    }
+
+    /// The augmentation's family: the augmentations that make the same change to the same
+    /// part of the observation (or to the actions) and differ only in how often it is drawn —
+    /// once per sequence or every step. `holdout` removes a named augmentation's whole family
+    /// (spec §5), so that pre-training never sees the downstream change under another draw
+    /// schedule. docs/augmentations.md gives each family and why the near neighbours
+    /// (colour permutations and exterior walls, random no-op and random action, occlusion and
+    /// black flicker, sprite swap and sprite set) are kept apart.
+    pub fn family(self) -> Family {
+        match self {
+            AugId::ExteriorColorSwap | AugId::ExteriorNoisyColorSwap => Family::Exterior,
+            AugId::ColorStatic | AugId::ColorEveryStep => Family::ObjectColors,
+            other => Family::Only(other),
+        }
+    }
+
+    /// The members of this augmentation's family, in catalog order (itself included).
+    pub fn family_members(self) -> Vec<AugId> {
+        AugId::ALL
+            .iter()
+            .copied()
+            .filter(|a| a.family() == self.family())
+            .collect()
+    }
+
     /// True when the augmentation changes actions (the dynamical ones), false when it only
     /// changes observations.
     pub fn changes_actions(self) -> bool {
@@ -301,6 +370,86 @@ mod tests {
             ),
             (10, 3, 4)
         );
+    }
+
+    /// The families of docs/augmentations.md: the two exterior-wall recolourings, the two
+    /// object-colour permutations, every other augmentation alone.
+    #[test]
+    fn families_pair_the_once_and_every_step_forms_of_one_change() {
+        use AugId::*;
+        assert_eq!(
+            ExteriorNoisyColorSwap.family_members(),
+            [ExteriorColorSwap, ExteriorNoisyColorSwap]
+        );
+        assert_eq!(ExteriorColorSwap.family(), Family::Exterior);
+        assert_eq!(
+            ColorEveryStep.family_members(),
+            [ColorStatic, ColorEveryStep]
+        );
+        assert_eq!(ColorStatic.family().name(), "object-colors");
+        assert_eq!(Family::Exterior.name(), "exterior");
+        for alone in [
+            FloorNoise,
+            HFlip,
+            RandomNoop,
+            SwapActions,
+            RandomAction,
+            BlackFlicker,
+            Occlusion,
+            SpriteSwap,
+            SpriteSet,
+            Invert,
+            ChannelShuffle,
+            ColorJitter,
+            GaussianNoise,
+        ] {
+            assert_eq!(alone.family_members(), [alone], "{alone}");
+            assert_eq!(alone.family().name(), alone.name());
+        }
+    }
+
+    /// Groups on MicroGrid (symbolic view), MacroGrid (rendered frames) and Atari-like images.
+    #[test]
+    fn groups_leave_out_what_the_thesis_does_not_pre_train_with() {
+        let micro = Target {
+            kind: ObsKind::Symbolic,
+            grid_aux: true,
+        };
+        let macro_ = Target {
+            kind: ObsKind::Rgb,
+            grid_aux: true,
+        };
+        let atari = Target {
+            kind: ObsKind::Rgb,
+            grid_aux: false,
+        };
+        let out = |t: Target| -> Vec<AugId> {
+            AugId::ALL.into_iter().filter(|a| !a.in_groups(t)).collect()
+        };
+        use AugId::*;
+        assert_eq!(
+            out(micro),
+            [
+                BlackFlicker,
+                SpriteSwap,
+                SpriteSet,
+                Invert,
+                ChannelShuffle,
+                ColorJitter,
+                GaussianNoise
+            ]
+        );
+        assert_eq!(
+            out(macro_),
+            [
+                BlackFlicker,
+                Invert,
+                ChannelShuffle,
+                ColorJitter,
+                GaussianNoise
+            ]
+        );
+        assert_eq!(out(atari), [] as [AugId; 0]);
     }
 
     #[test]

@@ -30,7 +30,7 @@ pub mod wrapper;
 
 pub use augmentation::{apply_obs_chain, Augmentation, Draw, Drawn, TaskInfo, Workspace};
 pub use builder::{AugmentCounts, MapsBatchBuilder, Plan, IDENTITY};
-pub use catalog::{AugId, Kind, Target};
+pub use catalog::{AugId, Family, Kind, Target};
 pub use error::AugmentError;
 pub use params::AugmentParams;
 pub use seqform::{apply_to_sequence, SequenceWorkspace};

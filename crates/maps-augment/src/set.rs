@@ -18,15 +18,16 @@ pub struct AugmentationSet {
     pub identity_weight: f64,
 }
 
-/// The members of a group name such as `P+D`, for a task (augmentations that do not fit the
-/// task are left out, and the image-only ones — invert, channel-shuffle, color-jitter,
-/// gaussian-noise — are left out on grid worlds, as the thesis used them on Atari only).
+/// The members of a group name such as `P+D`, for a task: the augmentations of those kinds
+/// that fit the task and that groups draw on its observations ([`AugId::in_groups`]: on grid
+/// worlds not the image-only four nor `black-flicker`, a downstream task; on MicroGrid's
+/// symbolic view no sprite augmentation, so its `S` is `occlusion` alone, spec §4).
 pub fn group_members(kinds: &[Kind], task: &TaskInfo, params: &AugmentParams) -> Vec<AugId> {
     AugId::ALL
         .iter()
         .copied()
         .filter(|a| kinds.contains(&a.kind()))
-        .filter(|a| !(a.image_family() && task.target.grid_aux))
+        .filter(|a| a.in_groups(task.target))
         .filter(|a| Augmentation::new(*a, params).check(task).is_ok())
         .collect()
 }
@@ -126,10 +127,12 @@ impl AugmentationSet {
         })
     }
 
-    /// The set without the held-out augmentations (spec §5 `holdout`: keep the downstream
-    /// task's own augmentation out of pre-training).
+    /// The set without the held-out augmentations and their families (spec §5 `holdout`: keep
+    /// the downstream task's change out of pre-training under any draw schedule, so holding
+    /// out `exterior-noisy-color-swap` removes `exterior-color-swap` too; [`AugId::family`]).
     pub fn holdout(mut self, ids: &[AugId]) -> Self {
-        self.entries.retain(|(a, _)| !ids.contains(&a.id));
+        self.entries
+            .retain(|(a, _)| !ids.iter().any(|h| h.family() == a.id.family()));
         self
     }
 

@@ -65,17 +65,7 @@ fn groups_select_by_kind_and_fit_the_task() {
         ids("D", &micro),
         vec![AugId::RandomNoop, AugId::SwapActions, AugId::RandomAction]
     );
-    assert_eq!(
-        ids("S", &macro_info()),
-        vec![
-            AugId::BlackFlicker,
-            AugId::Occlusion,
-            AugId::SpriteSwap,
-            AugId::SpriteSet
-        ]
-    );
     assert_eq!(ids("P+D", &micro).len(), 9);
-    assert_eq!(ids("P+D+S", &macro_info()).len(), 13);
     assert_eq!(ids("all", &macro_info()), ids("P+D+S", &macro_info()));
     // On images without aux, P is the image family plus the flip.
     let atari = TaskInfo {
@@ -98,6 +88,106 @@ fn groups_select_by_kind_and_fit_the_task() {
         ]
     );
     assert!(ids("none", &atari).is_empty());
+    // Atari-like images keep black flicker in S (the grid worlds' exclusions are theirs).
+    assert_eq!(
+        ids("S", &atari),
+        vec![AugId::BlackFlicker, AugId::Occlusion]
+    );
+}
+
+/// Spec §4 / thesis App. B.1: MicroGrid's semantic group is image occlusion only (sprite
+/// augmentations are "only in MacroGrid"); MacroGrid's is occlusion, sprite swap and sprite
+/// set; black flicker, a downstream task, is in no group on either (still nameable by id).
+#[test]
+fn the_semantic_group_is_the_thesis_one_on_each_grid_world() {
+    use AugId::*;
+    let p = AugmentParams::default();
+    let micro = TaskInfo::of_env(common::microgrid(0).as_ref());
+    let macro_ = macro_info();
+    let ids = |spec: &str, info: &TaskInfo| AugmentationSet::parse(spec, info, &p).unwrap().ids();
+    assert_eq!(ids("S", &micro), vec![Occlusion]);
+    assert_eq!(ids("S", &macro_), vec![Occlusion, SpriteSwap, SpriteSet]);
+    let p_and_d = [
+        ColorStatic,
+        ColorEveryStep,
+        ExteriorColorSwap,
+        ExteriorNoisyColorSwap,
+        FloorNoise,
+        HFlip,
+        RandomNoop,
+        SwapActions,
+        RandomAction,
+    ];
+    let with = |extra: &[maps_augment::AugId]| [&p_and_d[..], extra].concat();
+    assert_eq!(ids("P+D+S", &micro), with(&[Occlusion]));
+    assert_eq!(
+        ids("P+D+S", &macro_),
+        with(&[Occlusion, SpriteSwap, SpriteSet])
+    );
+    // By id they are still there: black flicker on both, the sprites on MicroGrid too.
+    assert_eq!(ids("black-flicker", &micro), vec![BlackFlicker]);
+    assert_eq!(
+        ids("sprite-swap,sprite-set", &micro),
+        vec![SpriteSwap, SpriteSet]
+    );
+    assert_eq!(
+        ids("S,black-flicker", &macro_),
+        vec![Occlusion, SpriteSwap, SpriteSet, BlackFlicker]
+    );
+}
+
+/// Spec §5: a holdout removes the named augmentation's whole family, so holding out the
+/// downstream `exterior-noisy-color-swap` does not leave its once-per-sequence form in.
+#[test]
+fn holdout_removes_the_whole_family() {
+    use AugId::*;
+    let p = AugmentParams::default();
+    let micro = TaskInfo::of_env(common::microgrid(0).as_ref());
+    let set = AugmentationSet::parse("P+D", &micro, &p).unwrap();
+    let held = set.clone().holdout(&[ExteriorNoisyColorSwap]);
+    assert_eq!(
+        held.ids(),
+        vec![
+            ColorStatic,
+            ColorEveryStep,
+            FloorNoise,
+            HFlip,
+            RandomNoop,
+            SwapActions,
+            RandomAction
+        ]
+    );
+    // The identity keeps the weight it had: 1/(7+1) now.
+    assert!((held.probabilities()[0] - 1.0 / 8.0).abs() < 1e-12);
+    // Either member names the family; a one-member family removes just itself.
+    assert_eq!(set.clone().holdout(&[ExteriorColorSwap]).ids(), held.ids());
+    assert_eq!(
+        set.clone().holdout(&[ColorStatic]).ids(),
+        vec![
+            ExteriorColorSwap,
+            ExteriorNoisyColorSwap,
+            FloorNoise,
+            HFlip,
+            RandomNoop,
+            SwapActions,
+            RandomAction
+        ]
+    );
+    assert_eq!(
+        set.clone().holdout(&[RandomNoop]).ids(),
+        vec![
+            ColorStatic,
+            ColorEveryStep,
+            ExteriorColorSwap,
+            ExteriorNoisyColorSwap,
+            FloorNoise,
+            HFlip,
+            SwapActions,
+            RandomAction
+        ]
+    );
+    // Holding out what the set lacks changes nothing.
+    assert_eq!(set.clone().holdout(&[BlackFlicker]), set);
 }
 
 #[test]
