@@ -15,7 +15,10 @@
 # presets use one libtorch thread). --max-median-minutes / --max-minutes also fail the check
 # when the median / slowest wall-clock to the threshold exceeds them. Without --root the runs
 # go to a temporary directory that is removed afterwards; an existing --root is resumed (the
-# same command continues a killed check, seed by seed).
+# same command continues a killed check, seed by seed). A seed passes when its final mean
+# return and its last three in-training evaluations are all at least the threshold.
+# MAPS_BIN=PATH uses that binary instead of building target/release/maps (run a check from a
+# copy, so that a rebuild never changes a running check).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -50,8 +53,12 @@ if [[ -z "$seeds" ]]; then
   seeds=$(python3 -c "import random, sys; print(*random.sample(range(100, 1_000_000), int(sys.argv[1])))" "$count")
 fi
 
-cargo build --release -q -p maps-cli
-maps=target/release/maps
+if [[ -n "${MAPS_BIN:-}" ]]; then
+  maps=$MAPS_BIN
+else
+  cargo build --release -q -p maps-cli
+  maps=target/release/maps
+fi
 
 if [[ -z "$root" ]]; then
   root=$(mktemp -d /tmp/maps-learning-check.XXXXXX)
@@ -76,6 +83,7 @@ run_dir, seed, threshold, eval_path = sys.argv[1], int(sys.argv[2]), float(sys.a
 lines = [json.loads(l) for l in open(f"{run_dir}/metrics.jsonl")]
 t0 = lines[0]["time"]
 first = next((l for l in lines if l.get("eval/return_mean", -1) >= threshold), None)
+evals = [l["eval/return_mean"] for l in lines if "eval/return_mean" in l]
 stats = json.load(open(eval_path))["stats"]
 print(json.dumps({
     "seed": seed,
@@ -87,6 +95,7 @@ print(json.dumps({
     "train_minutes": (lines[-1]["time"] - t0) / 60,
     "final": stats["mean"], "final_std": stats["std"], "final_min": stats["min"],
     "mean_length": stats["mean_length"],
+    "last_evals": evals[-3:],
 }))
 EOF
   echo "learning check: seed $seed done" >&2
@@ -112,12 +121,13 @@ missing = [s for s in sys.argv[6:] if not os.path.exists(f"{root}/seed-{s}.json"
 rows = [json.load(open(f"{root}/seed-{s}.json")) for s in sys.argv[6:] if s not in missing]
 print(f"preset {preset}, threshold {threshold}: first in-training evaluation at or above it, "
       "and the final greedy evaluation\n")
-print("| seed | steps to threshold | minutes to threshold | final return (± std, min) | trained | minutes |")
-print("|---:|---:|---:|---|---:|---:|")
+print("| seed | steps to threshold | minutes to threshold | final return (± std, min) | last 3 evaluations | trained | minutes |")
+print("|---:|---:|---:|---|---|---:|---:|")
 for r in rows:
     steps = "never" if r["steps_to_threshold"] is None else f"{r['steps_to_threshold']:,}"
     mins = "—" if r["minutes_to_threshold"] is None else f"{r['minutes_to_threshold']:.1f}"
-    print(f"| {r['seed']} | {steps} | {mins} | {r['final']:.3f} ± {r['final_std']:.3f}, {r['final_min']:.3f} | "
+    last = ", ".join(f"{v:.3f}" for v in r.get("last_evals", []))
+    print(f"| {r['seed']} | {steps} | {mins} | {r['final']:.3f} ± {r['final_std']:.3f}, {r['final_min']:.3f} | {last} | "
           f"{r['steps']:,} steps, {r['updates']:,} updates | {r['train_minutes']:.1f} |")
 minutes = [r["minutes_to_threshold"] if r["minutes_to_threshold"] is not None else float("inf") for r in rows]
 minutes += [float("inf")] * len(missing)
@@ -125,6 +135,8 @@ median = statistics.median(minutes)
 print(f"\nminutes to threshold: median {median:.1f}, slowest {max(minutes):.1f}")
 fails = [f"seed {s}: no result (see {root}/seed-{s}.log)" for s in missing]
 fails += [f"seed {r['seed']}: final return {r['final']:.3f} < {threshold}" for r in rows if r["final"] < threshold]
+fails += [f"seed {r['seed']}: an evaluation of the last three below {threshold}" for r in rows
+          if len(r.get("last_evals", [])) < 3 or min(r["last_evals"]) < threshold]
 if median > max_median:
     fails.append(f"median minutes to threshold {median:.1f} > {max_median}")
 if max(minutes) > max_minutes:

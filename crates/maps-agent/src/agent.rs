@@ -12,6 +12,7 @@ use tch::nn::VarStore;
 use tch::{Kind, Tensor};
 
 use crate::behavior::{ActorCritic, ImagNoise};
+use crate::beliefs;
 use crate::checkpoint::{self, CheckpointError, LoadReport, PARAM_PREFIX};
 use crate::device::{select_device, DeviceError, DeviceRequest};
 use crate::dist::{mode_onehot, sample_onehot};
@@ -248,6 +249,7 @@ impl Dreamer {
         let model = self.update_world_model(batch);
         let mut scalars = model.metrics;
         if kind == UpdateKind::Full {
+            scalars.extend(self.value_beliefs(batch, &model.start));
             scalars.extend(self.update_behavior(&model.start, &model.start_terminal));
         }
         self.updates += 1;
@@ -298,7 +300,7 @@ impl Dreamer {
         };
         let start_terminal = data.is_terminal.narrow(1, 0, t - 1).reshape([n]);
         let scalar = |t: &Tensor| t.double_value(&[]);
-        let metrics = vec![
+        let metrics: Vec<(String, f64)> = vec![
             ("model_loss".into(), scalar(&out.loss)),
             ("kl_loss".into(), scalar(&out.kl_loss)),
             ("model_kl".into(), scalar(&out.kl_value)),
@@ -306,7 +308,15 @@ impl Dreamer {
             ("reward_loss".into(), scalar(&out.reward_loss)),
             ("discount_loss".into(), scalar(&out.discount_loss)),
             ("model_grad_norm".into(), stats.grad_norm),
-        ];
+        ]
+        .into_iter()
+        .chain(beliefs::model_beliefs(
+            batch,
+            &out.reward_pred,
+            &out.discount_prob,
+            self.loss_config.loss.reward_transform,
+        ))
+        .collect();
         let per_sequence = out
             .per_sequence()
             .into_iter()
@@ -323,6 +333,22 @@ impl Dreamer {
             start,
             start_terminal,
         }
+    }
+
+    /// What the critic and the actor believe of the batch's real states before their step
+    /// (`crate::beliefs::value_beliefs`); no gradients, no random draws.
+    fn value_beliefs(&self, batch: &SequenceBatch, start: &State) -> Vec<(String, f64)> {
+        let outcomes = beliefs::outcomes(
+            batch,
+            self.loss_config.discount,
+            self.loss_config.loss.reward_transform,
+        );
+        tch::no_grad(|| {
+            let feat = start.feat();
+            let value = self.actor_critic.critic.forward(&feat).squeeze_dim(-1);
+            let entropy = crate::dist::entropy(&self.actor_critic.actor.forward(&feat));
+            beliefs::value_beliefs(&outcomes, batch.length, &value, &entropy)
+        })
     }
 
     /// The behaviour half of [`Self::train_step`]: imagination from `start` `[N]` with the

@@ -5,6 +5,7 @@
 pub mod agent;
 pub mod alloc;
 pub mod behavior;
+pub mod beliefs;
 pub mod checkpoint;
 pub mod device;
 pub mod dist;

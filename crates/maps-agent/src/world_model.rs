@@ -135,6 +135,10 @@ pub struct WorldModelOutput {
     nll: [Tensor; 3],
     /// The posterior states.
     pub post: Observed,
+    /// The reward head's mean (in the transformed scale) and the discount head's Bernoulli
+    /// mean, `[T, B]`, detached: what the model believes of the batch (`crate::beliefs`).
+    pub reward_pred: Tensor,
+    pub discount_prob: Tensor,
 }
 
 impl WorldModelOutput {
@@ -333,7 +337,8 @@ impl WorldModel {
             maps_config::RewardTransform::Tanh => reward.tanh(),
             maps_config::RewardTransform::None => reward,
         };
-        let reward_nll = -normal_log_prob(&self.reward.forward(&feat).squeeze_dim(-1), &reward);
+        let reward_pred = self.reward.forward(&feat).squeeze_dim(-1);
+        let reward_nll = -normal_log_prob(&reward_pred, &reward);
         let reward_loss = reward_nll.mean(Kind::Float);
 
         let disc_target = (tm(&batch.is_terminal).neg() + 1.0) * cfg.discount;
@@ -354,6 +359,8 @@ impl WorldModel {
             discount_loss,
             nll: [image_nll, reward_nll, discount_nll],
             post,
+            reward_pred: reward_pred.detach(),
+            discount_prob: disc_logits.detach().sigmoid(),
         }
     }
 }
