@@ -100,32 +100,12 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
 /// The dry run: every run with its status and command (stops quietly when stdout closes, as
 /// under `| head`).
 fn print_plan(sweep: &Sweep) {
-    let mut text = format!(
-        "# {} at scale {}: {} runs under {}\n",
-        sweep.name,
-        sweep.scale,
-        sweep.runs.len(),
-        sweep.dir.display()
-    );
-    if !sweep.description.is_empty() {
-        text.push_str(&format!("# {}\n", sweep.description));
-    }
-    for run in &sweep.runs {
-        let after = run
-            .depends_on
-            .map(|d| format!(" (after {})", sweep.runs[d].id))
-            .unwrap_or_default();
-        text.push_str(&format!(
-            "[{}] {} {}{after}\n    maps {}\n",
-            run.index,
-            run.id,
-            match maps_experiment::lock::holder(&run.run_dir) {
-                Some(holder) => format!("running ({holder})"),
-                None => status_name(run.status()).to_string(),
-            },
-            shell_words(&run.args)
-        ));
-    }
+    let text = sweep.listing(&|run| {
+        Some(match maps_experiment::lock::holder(&run.run_dir) {
+            Some(holder) => format!("running ({holder})"),
+            None => status_name(run.status()).to_string(),
+        })
+    });
     let _ = std::io::stdout().write_all(text.as_bytes());
 }
 
@@ -137,21 +117,8 @@ fn status_name(s: RunStatus) -> &'static str {
     }
 }
 
-/// The arguments quoted for a shell where needed.
-pub fn shell_words(args: &[String]) -> String {
-    args.iter()
-        .map(|a| {
-            if a.chars()
-                .all(|c| c.is_ascii_alphanumeric() || "-_./=:,+".contains(c))
-            {
-                a.clone()
-            } else {
-                format!("'{}'", a.replace('\'', "'\\''"))
-            }
-        })
-        .collect::<Vec<_>>()
-        .join(" ")
-}
+/// The arguments quoted for a shell where needed (the Slurm scripts use it too).
+pub use maps_experiment::sweep::shell_words;
 
 /// Runs every unfinished run as a child process of this program, `jobs` at a time, each after
 /// the run it depends on; a failed run's dependents are not started. Output of run R goes to

@@ -177,6 +177,10 @@ const FIELDS: &[(&str, &[Command])] = &[
         "label",
         &[Command::Train, Command::Pretrain, Command::Finetune],
     ),
+    (
+        "scales",
+        &[Command::Train, Command::Pretrain, Command::Finetune],
+    ),
     ("task", &[Command::Train, Command::Finetune]),
     ("steps", &[Command::Train, Command::Finetune]),
     ("tasks", &[Command::Pretrain]),
@@ -223,6 +227,8 @@ impl Sweep {
         let mut runs: Vec<SweepRun> = Vec::new();
         // Entry name → indices of its runs, in seed order, with their seeds.
         let mut by_name: BTreeMap<String, Vec<(u64, usize)>> = BTreeMap::new();
+        // Entries left out at this scale (their `scales` lacks it).
+        let mut skipped: std::collections::BTreeSet<String> = Default::default();
         let entries = expand_each(&spec.runs).map_err(|(reason, hint)| invalid(reason, hint))?;
         for entry in &entries {
             let field = |key: &str| -> Result<Option<Value>, SweepError> {
@@ -282,11 +288,11 @@ impl Sweep {
                 if !allowed {
                     return Err(invalid(
                         format!("run `{name}` ({}) has field `{key}`", command.name()),
-                        "fields: name, label, command, seeds, sets; train: task, steps; pretrain: tasks, method, augment, holdout, updates; finetune: from, components, freeze, task, steps",
+                        "fields: name, label, command, scales, seeds, sets; train: task, steps; pretrain: tasks, method, augment, holdout, updates; finetune: from, components, freeze, task, steps",
                     ));
                 }
             }
-            if by_name.contains_key(&name) {
+            if by_name.contains_key(&name) || skipped.contains(&name) {
                 return Err(invalid(
                     format!("two runs are named `{name}`"),
                     "give every run its own name (with `each`, put its variables in the name: name = \"{task}-S+P\")",
@@ -297,6 +303,32 @@ impl Sweep {
                     format!("run name `{name}` cannot name a directory"),
                     "use letters, digits and - _ + . (no slashes)",
                 ));
+            }
+            // `scales`: the scales the entry runs at (default: all of the file's).
+            if let Some(v) = entry.get("scales") {
+                let names: Option<Vec<&str>> = match v {
+                    Value::Array(items) => items.iter().map(Value::as_str).collect(),
+                    _ => None,
+                };
+                let Some(names) = names else {
+                    return Err(invalid(
+                        format!("run `{name}` has scales = {v}, not a list of scale names"),
+                        "scales = [\"smoke\", \"paper\"]",
+                    ));
+                };
+                if let Some(unknown) = names.iter().find(|n| !spec.scales.contains_key(**n)) {
+                    let known: Vec<&str> = spec.scales.keys().map(String::as_str).collect();
+                    return Err(invalid(
+                        format!(
+                            "run `{name}` names scale `{unknown}`, which the file does not have"
+                        ),
+                        &format!("its scales are: {}", known.join(", ")),
+                    ));
+                }
+                if !names.contains(&scale) {
+                    skipped.insert(name);
+                    continue;
+                }
             }
             let label = text_of("label")?.unwrap_or_else(|| name.clone());
             let seeds: Vec<u64> = match field("seeds")? {
@@ -330,6 +362,12 @@ impl Sweep {
                             "name the run it transfers from, declared above it",
                         )
                     })?;
+                    if skipped.contains(&from) {
+                        return Err(invalid(
+                            format!("run `{name}` transfers from `{from}`, which does not run at scale `{scale}`"),
+                            "give both runs the same `scales`",
+                        ));
+                    }
                     let Some(list) = by_name.get(&from) else {
                         return Err(invalid(
                             format!("run `{name}` transfers from `{from}`, which is not declared above it"),
@@ -663,6 +701,56 @@ impl SweepRun {
     }
 }
 
+impl Sweep {
+    /// The expanded list as the dry run of `maps sweep` prints it: a header, then per run its
+    /// index, id, `status(run)` when that gives one, the run it waits for, and its command.
+    /// Without statuses it is the expansion alone (the golden files of the shipped
+    /// experiments, `crates/maps-experiment/tests/golden/experiments/`).
+    pub fn listing(&self, status: &dyn Fn(&SweepRun) -> Option<String>) -> String {
+        let mut text = format!(
+            "# {} at scale {}: {} runs under {}\n",
+            self.name,
+            self.scale,
+            self.runs.len(),
+            self.dir.display()
+        );
+        if !self.description.is_empty() {
+            text.push_str(&format!("# {}\n", self.description));
+        }
+        for run in &self.runs {
+            let status = status(run).map(|s| format!(" {s}")).unwrap_or_default();
+            let after = run
+                .depends_on
+                .map(|d| format!(" (after {})", self.runs[d].id))
+                .unwrap_or_default();
+            text.push_str(&format!(
+                "[{}] {}{status}{after}\n    maps {}\n",
+                run.index,
+                run.id,
+                shell_words(&run.args)
+            ));
+        }
+        text
+    }
+}
+
+/// The arguments quoted for a shell where needed.
+pub fn shell_words(args: &[String]) -> String {
+    args.iter()
+        .map(|a| {
+            if !a.is_empty()
+                && a.chars()
+                    .all(|c| c.is_ascii_alphanumeric() || "-_./=:,+".contains(c))
+            {
+                a.clone()
+            } else {
+                format!("'{}'", a.replace('\'', "'\\''"))
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -886,6 +974,349 @@ sets = { cpu = ["label_of={aug}"] }
         let bad = file.replace("name = \"pre-{aug}\"", "name = \"pre/{aug}\"");
         let e = parse(&bad, "cpu").unwrap_err().to_string();
         assert!(e.contains("cannot name a directory"), "{e}");
+    }
+
+    /// Paired sources (spec §5): a source with several seeds serves each fine-tuning seed from
+    /// the run of that seed (`--from` names it, the run waits for it); a one-seed source
+    /// serves every seed; a seed the source lacks is an error.
+    #[test]
+    fn fine_tuning_seeds_pair_with_the_source_of_their_own_seed() {
+        let file = r#"
+name = "paired"
+[scales.cpu]
+presets = []
+seeds = [3, 5, 7]
+[[runs]]
+name = "pre"
+command = "pretrain"
+tasks = ["microgrid"]
+[[runs]]
+name = "shared"
+command = "train"
+task = "microgrid"
+seeds = [3]
+[[runs]]
+name = "ft"
+command = "finetune"
+from = "pre"
+components = "world-model"
+task = "microgrid+hflip"
+[[runs]]
+name = "ft-shared"
+command = "finetune"
+from = "shared"
+task = "microgrid"
+"#;
+        let s = parse(file, "cpu").unwrap();
+        let row = |r: &SweepRun| {
+            let arg = |flag: &str| {
+                let at = r.args.iter().position(|a| a == flag).unwrap();
+                r.args[at + 1].clone()
+            };
+            (
+                r.id.clone(),
+                r.depends_on.map(|d| s.runs[d].id.clone()),
+                arg("--from"),
+                arg("--seed"),
+            )
+        };
+        let rows: Vec<_> = s.runs[4..].iter().map(row).collect();
+        let want = |id: &str, src: &str, seed: &str| {
+            (
+                id.to_string(),
+                Some(src.to_string()),
+                format!("/r/paired/{src}"),
+                seed.to_string(),
+            )
+        };
+        assert_eq!(
+            rows,
+            [
+                want("ft-seed3", "pre-seed3", "3"),
+                want("ft-seed5", "pre-seed5", "5"),
+                want("ft-seed7", "pre-seed7", "7"),
+                want("ft-shared-seed3", "shared-seed3", "3"),
+                want("ft-shared-seed5", "shared-seed3", "5"),
+                want("ft-shared-seed7", "shared-seed3", "7"),
+            ]
+        );
+        let bad = file.replace(
+            "components = \"world-model\"",
+            "components = \"world-model\"\nseeds = [3, 9]",
+        );
+        let e = parse(&bad, "cpu").unwrap_err().to_string();
+        assert!(
+            e.contains("run `ft` seed 9 has no source run of that seed"),
+            "{e}"
+        );
+    }
+
+    /// `scales` leaves an entry out at the scales it does not name; what transfers from it
+    /// must be left out too; a scale the file lacks is an error.
+    #[test]
+    fn scales_leave_an_entry_out_at_the_other_scales() {
+        let bad_scales = FILE.replace("updates = 10", "updates = 10\nscales = [\"paper\"]");
+        let e = parse(&bad_scales, "cpu").unwrap_err().to_string();
+        assert!(
+            e.contains("run `wm` transfers from `pre`, which does not run at scale `cpu`"),
+            "{e}"
+        );
+        let file = bad_scales.replace(
+            "components = \"world-model\"",
+            "components = \"world-model\"\nscales = [\"paper\"]",
+        );
+        let cpu = parse(&file, "cpu").unwrap();
+        let ids: Vec<&str> = cpu.runs.iter().map(|r| r.id.as_str()).collect();
+        assert_eq!(ids, ["source-seed0", "S+P-seed0", "S+P-seed1"]);
+        let indices: Vec<usize> = cpu.runs.iter().map(|r| r.index).collect();
+        assert_eq!(indices, [0, 1, 2]);
+        assert_eq!(parse(&file, "paper").unwrap().runs.len(), 10);
+        let e = parse(&file.replace("[\"paper\"]", "[\"gpu\"]"), "cpu")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("run `pre` names scale `gpu`, which the file does not have")
+                && e.contains("cpu, paper"),
+            "{e}"
+        );
+        let e = parse(&file.replace("[\"paper\"]", "\"paper\""), "cpu")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("not a list of scale names"), "{e}");
+    }
+
+    fn shipped_files() -> Vec<(PathBuf, FileSpec)> {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/experiments");
+        let mut files: Vec<(PathBuf, FileSpec)> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+            .map(|p| {
+                let spec = toml::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+                (p, spec)
+            })
+            .collect();
+        files.sort_by(|a, b| a.0.cmp(&b.0));
+        files
+    }
+
+    /// The value after `flag` in a run's arguments, every one if repeated.
+    fn flag_values(run: &SweepRun, flag: &str) -> Vec<String> {
+        run.args
+            .windows(2)
+            .filter(|w| w[0] == flag)
+            .map(|w| w[1].clone())
+            .collect()
+    }
+
+    /// The thesis' protocol in every shipped file at every scale (docs/experiments.md): paired
+    /// sources, no holdout but in an arm named for it, the same fine-tuning settings for
+    /// every arm of a file (scratch too), and the Ŝ+P̂+R̂ arm is the complete world model.
+    #[test]
+    fn the_shipped_experiment_files_follow_the_thesis_protocol() {
+        for (path, spec) in shipped_files() {
+            for scale in spec.scales.keys() {
+                let s = Sweep::load(&path, scale, Path::new("runs")).unwrap();
+                let at = format!("{} at {scale}", spec.name);
+                let sources: std::collections::BTreeSet<usize> =
+                    s.runs.iter().filter_map(|r| r.depends_on).collect();
+                let mut settings = BTreeMap::new();
+                for run in &s.runs {
+                    if let Some(d) = run.depends_on {
+                        assert_eq!(s.runs[d].seed, run.seed, "{at}: {} is not paired", run.id);
+                    }
+                    if !flag_values(run, "--holdout").is_empty() {
+                        assert!(
+                            run.label.contains("holdout"),
+                            "{at}: {} holds out by default",
+                            run.id
+                        );
+                    }
+                    if run.label == "S+P+R" {
+                        assert_eq!(flag_values(run, "--components"), ["world-model"], "{at}");
+                    }
+                    // An arm: a fine-tuning run, or a training run nothing transfers from.
+                    let arm = run.command == Command::Finetune
+                        || (run.command == Command::Train && !sources.contains(&run.index));
+                    if arm {
+                        let these = (flag_values(run, "--steps"), flag_values(run, "--set"));
+                        settings
+                            .entry(these)
+                            .or_insert_with(Vec::new)
+                            .push(run.id.clone());
+                    }
+                }
+                assert_eq!(
+                    settings.len(),
+                    1,
+                    "{at}: arms differ in settings: {settings:?}"
+                );
+            }
+        }
+    }
+
+    /// Issue 16's evidence run, the cpu scales of ablation-same-task and microgrid-maps: five
+    /// paired seeds, 80k-step sources (pre-training matched to them), 80k fine-tuning steps with
+    /// a 5k prefill for every arm, the preset's evaluations every 2.5k.
+    #[test]
+    fn the_cpu_scale_is_the_evidence_run() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/experiments");
+        let load = |name: &str| {
+            Sweep::load(&dir.join(format!("{name}.toml")), "cpu", Path::new("runs")).unwrap()
+        };
+        let labels = |s: &Sweep| {
+            let mut l: Vec<String> = Vec::new();
+            for r in &s.runs {
+                if !l.contains(&r.label) {
+                    l.push(r.label.clone());
+                }
+            }
+            l
+        };
+        for s in [load("ablation-same-task"), load("microgrid-maps")] {
+            for run in &s.runs {
+                assert_eq!(flag_values(run, "--preset"), ["microgrid-cpu"]);
+                let set = flag_values(run, "--set");
+                match run.command {
+                    Command::Pretrain => {
+                        assert_eq!(flag_values(run, "--updates"), ["12000"], "{}", run.id);
+                        assert_eq!(set, ["pretrain.prefill=80000"], "{}", run.id);
+                    }
+                    _ if run.name == "source" => {
+                        assert_eq!(flag_values(run, "--steps"), ["80000"]);
+                        assert!(set.is_empty(), "{}", run.id);
+                    }
+                    _ => {
+                        assert_eq!(flag_values(run, "--steps"), ["80000"], "{}", run.id);
+                        assert_eq!(set, ["train.prefill=5000"], "{}", run.id);
+                    }
+                }
+            }
+            let seeds: std::collections::BTreeSet<u64> = s.runs.iter().map(|r| r.seed).collect();
+            assert_eq!(seeds.into_iter().collect::<Vec<_>>(), [0, 1, 2, 3, 4]);
+        }
+        let ablation = load("ablation-same-task");
+        assert_eq!(
+            labels(&ablation),
+            [
+                "source",
+                "none",
+                "S",
+                "P",
+                "R",
+                "S+P",
+                "S+P+R",
+                "S+P+R-fresh-decoder-discount"
+            ]
+        );
+        assert_eq!(ablation.runs.len(), 5 + 7 * 5);
+        assert_eq!(
+            flag_values(ablation.runs.last().unwrap(), "--components"),
+            ["S+P+R"]
+        );
+        let maps = load("microgrid-maps");
+        assert_eq!(
+            labels(&maps),
+            [
+                "scratch",
+                "pre-naive",
+                "pre-maps",
+                "pre-reptile",
+                "naive",
+                "maps",
+                "reptile",
+                "pre-maps-P",
+                "maps-P",
+                "pre-maps-holdout",
+                "maps-holdout"
+            ]
+        );
+        assert_eq!(maps.runs.len(), 11 * 5);
+        for run in &maps.runs {
+            let holdout = flag_values(run, "--holdout");
+            let want: &[&str] = if run.name == "pre-maps-holdout" {
+                &["exterior-noisy-color-swap"]
+            } else {
+                &[]
+            };
+            assert_eq!(holdout, want, "{}", run.id);
+            if run.command == Command::Pretrain && run.name != "pre-naive" {
+                let aug = if run.name == "pre-maps-P" { "P" } else { "P+D" };
+                assert_eq!(flag_values(run, "--augment"), [aug], "{}", run.id);
+            }
+            if run.command != Command::Pretrain {
+                assert_eq!(
+                    flag_values(run, "--task"),
+                    ["microgrid+exterior-noisy-color-swap"]
+                );
+            }
+        }
+    }
+
+    /// Every shipped file at every scale expands to its golden listing (the dry run of `maps
+    /// sweep FILE --scale S` without statuses), so that a changed expansion is a visible diff.
+    /// After an intended change: `MAPS_BLESS=1 cargo test -p maps-experiment golden`.
+    #[test]
+    fn the_shipped_experiment_files_expand_as_their_golden_listings() {
+        let golden = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/experiments");
+        let bless = std::env::var_os("MAPS_BLESS").is_some();
+        let mut expected = Vec::new();
+        for (path, spec) in shipped_files() {
+            for scale in spec.scales.keys() {
+                let s = Sweep::load(&path, scale, Path::new("runs")).unwrap();
+                let text = s.listing(&|_| None);
+                let name = format!("{}.{scale}.txt", spec.name);
+                let file = golden.join(&name);
+                expected.push(name.clone());
+                if bless {
+                    std::fs::create_dir_all(&golden).unwrap();
+                    std::fs::write(&file, &text).unwrap();
+                    continue;
+                }
+                let want = std::fs::read_to_string(&file)
+                    .unwrap_or_else(|e| panic!("{}: {e} (MAPS_BLESS=1 writes it)", file.display()));
+                assert!(
+                    text == want,
+                    "{} expands differently from {} (MAPS_BLESS=1 rewrites the golden files):\n{}",
+                    path.display(),
+                    file.display(),
+                    first_difference(&want, &text)
+                );
+            }
+        }
+        let mut present: Vec<String> = std::fs::read_dir(&golden)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        present.sort();
+        expected.sort();
+        if bless {
+            for stale in present.iter().filter(|p| !expected.contains(p)) {
+                std::fs::remove_file(golden.join(stale)).unwrap();
+            }
+        } else {
+            assert_eq!(
+                present, expected,
+                "golden files without an experiment scale"
+            );
+        }
+    }
+
+    /// The first line where two listings differ, for a readable failure.
+    fn first_difference(want: &str, got: &str) -> String {
+        let (w, g): (Vec<&str>, Vec<&str>) = (want.lines().collect(), got.lines().collect());
+        let n = w.len().max(g.len());
+        (0..n)
+            .find(|&i| w.get(i) != g.get(i))
+            .map(|i| {
+                format!(
+                    "line {}:\n  golden: {}\n  now:    {}",
+                    i + 1,
+                    w.get(i).unwrap_or(&"(none)"),
+                    g.get(i).unwrap_or(&"(none)")
+                )
+            })
+            .unwrap_or_default()
     }
 
     #[test]
