@@ -17,8 +17,9 @@
 //! name = "source"                 # run directory <root>/<name>/<run name>-seed<seed>
 //! command = "train"               # train | pretrain | finetune
 //! task = "microgrid"
-//! steps = { cpu = 100000, paper = 225000 }   # any field may be a table keyed by scale
-//! seeds = "first"                 # "all" (default), "first", or a list
+//! steps = { cpu = 80000, paper = 225000 }    # any field may be a table keyed by scale
+//! seeds = "all"                   # "all" (default), "first", or a list
+//! scales = ["cpu", "paper"]       # the scales the entry runs at (default: all)
 //! [[runs]]
 //! name = "S+P"
 //! command = "finetune"
@@ -35,7 +36,8 @@
 //! components = "S+P"
 //! task = "microgrid+{aug}"
 //! ```
-//! A fine-tuning run takes its source's seed when the source has one seed, else its own.
+//! A fine-tuning run transfers from the source run of its own seed (paired, spec §5), or from
+//! the one run of a source with a single seed.
 //! `each` with several variables expands to every combination, the variable used first in the
 //! name outermost.
 //! configs/experiments/README.md describes every field.
