@@ -1,7 +1,9 @@
 //! Every number of a report, computed from grouped runs: per (task, method) the aligned
-//! learning curve and the transfer metrics with Student-t and bootstrap intervals; per method
-//! the rliable aggregates over tasks, the probability of improvement over the baseline and the
-//! performance profile; the Table 5.1 rows of Space Invaders. Pure: no IO.
+//! learning curve, the training settings and the transfer metrics with Student-t and bootstrap
+//! intervals; per method the rliable aggregates over tasks, the probability of improvement over
+//! the baseline and the performance profile; per task P(A > B) for every pair of methods; the
+//! Table 5.1 rows of Space Invaders; and the warnings a reader needs (settings that differ
+//! within a task, groups too small to bootstrap, early windows not complete). Pure: no IO.
 
 use std::collections::BTreeMap;
 
@@ -10,9 +12,12 @@ use crate::bootstrap::{self, BootstrapConfig};
 use crate::curve::{align, Band, Curve};
 use crate::discover::Groups;
 use crate::error::EvalError;
+use crate::pairwise::{self, Pairwise};
+use crate::run::Run;
 use crate::scores::{self, Normalizer};
+use crate::settings::{self, Settings};
 use crate::stats::{self, Interval};
-use crate::transfer::{self, RunMetrics};
+use crate::transfer::{self, EarlyWindow, RunMetrics};
 
 /// Thresholds of time to threshold: one for every task, per-task overrides, and the
 /// defaults of [`scores::default_threshold`] otherwise.
@@ -55,6 +60,11 @@ impl Default for AnalysisOptions {
     }
 }
 
+/// Groups with fewer runs than this are warned about: their bootstrap intervals and
+/// probabilities of improvement are degenerate (n runs have only C(2n−1, n) distinct
+/// resamples: 3 for 2 runs, 35 for 4).
+pub const FEW_RUNS: usize = 5;
+
 /// A metric over the seeds of one (task, method).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Summary {
@@ -62,21 +72,31 @@ pub struct Summary {
     pub mean: f64,
     /// Sample standard deviation (NaN for one seed).
     pub std: f64,
-    /// `mean ± t(0.975, n−1)·s/√n`.
+    /// `mean ± t(0.975, n−1)·s/√n`, clipped to the score's range when it is bounded.
     pub t: Interval,
+    /// Whether `t` was clipped.
+    pub t_clipped: bool,
     /// Percentile bootstrap interval of the mean over seeds.
     pub boot: Interval,
 }
 
 impl Summary {
-    fn of(values: Vec<f64>, opts: &AnalysisOptions, purpose: &str) -> Option<Self> {
+    /// The summary of `values` (none: `None`); `bounds` is the score's range, if bounded.
+    fn of(
+        values: Vec<f64>,
+        opts: &AnalysisOptions,
+        purpose: &str,
+        bounds: Option<(f64, f64)>,
+    ) -> Option<Self> {
         if values.is_empty() {
             return None;
         }
+        let (t, t_clipped) = stats::clip(stats::t_interval(&values, opts.level), bounds);
         Some(Summary {
             mean: stats::mean(&values),
             std: stats::std(&values),
-            t: stats::t_interval(&values, opts.level),
+            t,
+            t_clipped,
             boot: bootstrap::mean_interval(&values, &opts.bootstrap, purpose),
             values,
         })
@@ -88,13 +108,42 @@ impl Summary {
     }
 }
 
-/// Jump-start of a method over the baseline on one task.
+/// A jump-start of a method over the baseline on one task: the difference of the means of a
+/// metric (zero-shot return or early return).
 #[derive(Clone, Debug, PartialEq)]
 pub struct JumpStart {
-    /// Welch interval of `mean(start) − mean(baseline start)`.
+    /// Welch interval of `mean(method) − mean(baseline)`, clipped to the difference's range
+    /// when the score is bounded ([−1, 1] for scores in [0, 1]).
     pub t: Interval,
+    /// Whether `t` was clipped.
+    pub t_clipped: bool,
     /// Bootstrap interval, both sides resampled independently.
     pub boot: Interval,
+}
+
+impl JumpStart {
+    fn of(
+        x: &Summary,
+        base: &Summary,
+        bounds: Option<(f64, f64)>,
+        opts: &AnalysisOptions,
+        purpose: &str,
+    ) -> Self {
+        let (t, t_clipped) = stats::clip(
+            stats::welch_interval(&x.values, &base.values, opts.level),
+            bounds.map(scores::difference_bounds),
+        );
+        JumpStart {
+            t,
+            t_clipped,
+            boot: bootstrap::mean_difference_interval(
+                &x.values,
+                &base.values,
+                &opts.bootstrap,
+                purpose,
+            ),
+        }
+    }
 }
 
 /// Time to threshold of one (task, method).
@@ -114,16 +163,23 @@ pub struct Cell {
     pub method: String,
     /// Runs with at least one evaluation, by seed.
     pub runs: Vec<RunMetrics>,
+    /// The same runs' training settings.
+    pub settings: Vec<Settings>,
     /// The seeds' curves, by seed.
     pub curves: Vec<Curve>,
     pub band: Band,
-    /// Return at step 0 (seeds with a step-0 evaluation).
+    /// Zero-shot return: the return at step 0 (seeds with a step-0 evaluation).
     pub start: Option<Summary>,
+    /// Early return: the mean return over steps ≤ budget/4 (seeds whose window is complete).
+    pub early: Option<Summary>,
     pub asymptote: Summary,
     pub auc: Option<Summary>,
     pub final_return: Summary,
-    /// `None` for the baseline itself, or when either side lacks step-0 evaluations.
+    /// Jump-start of the zero-shot return; `None` for the baseline itself, or when either
+    /// side lacks step-0 evaluations.
     pub jump_start: Option<JumpStart>,
+    /// Early jump-start: of the early return, likewise.
+    pub early_jump_start: Option<JumpStart>,
     pub threshold: Option<TimeToThreshold>,
 }
 
@@ -134,25 +190,46 @@ impl Cell {
         let steps = self.runs.iter().map(|r| r.final_step);
         (steps.clone().min().unwrap_or(0), steps.max().unwrap_or(0))
     }
+
+    /// The normalised per-run scores of one kind (runs without it left out).
+    pub fn scores(&self, kind: ScoreKind, norm: &Normalizer) -> Vec<f64> {
+        match kind {
+            ScoreKind::Asymptote => self.runs.iter().map(|r| norm.score(r.asymptote)).collect(),
+            // Normalised already.
+            ScoreKind::Auc => self.runs.iter().filter_map(|r| r.auc).collect(),
+            ScoreKind::Early => self
+                .runs
+                .iter()
+                .filter_map(|r| Some(norm.score(r.early?)))
+                .collect(),
+        }
+    }
 }
 
-/// Which per-run score an aggregate is of.
+/// Which per-run score an aggregate or a comparison is of.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 pub enum ScoreKind {
     /// Normalised asymptotic performance.
     Asymptote,
     /// Normalised area under the curve.
     Auc,
+    /// Normalised early return.
+    Early,
 }
 
 impl ScoreKind {
-    pub const ALL: [ScoreKind; 2] = [ScoreKind::Asymptote, ScoreKind::Auc];
+    /// The scores aggregated over tasks, in the report's order.
+    pub const ALL: [ScoreKind; 3] = [ScoreKind::Asymptote, ScoreKind::Auc, ScoreKind::Early];
+
+    /// The scores of the pairwise comparisons, in the report's order.
+    pub const PAIRWISE: [ScoreKind; 3] = [ScoreKind::Auc, ScoreKind::Early, ScoreKind::Asymptote];
 
     /// Short name, as in tables and file names.
     pub fn name(self) -> &'static str {
         match self {
             ScoreKind::Asymptote => "asymptote",
             ScoreKind::Auc => "auc",
+            ScoreKind::Early => "early",
         }
     }
 
@@ -161,6 +238,16 @@ impl ScoreKind {
         match self {
             ScoreKind::Asymptote => "normalised asymptotic score",
             ScoreKind::Auc => "normalised area under the curve",
+            ScoreKind::Early => "normalised early return",
+        }
+    }
+
+    /// Column heading in tables.
+    pub fn heading(self) -> &'static str {
+        match self {
+            ScoreKind::Asymptote => "asymptote",
+            ScoreKind::Auc => "AUC",
+            ScoreKind::Early => "early return",
         }
     }
 }
@@ -215,7 +302,11 @@ pub struct Analysis {
     pub aggregates: Vec<Aggregate>,
     pub improvements: Vec<Improvement>,
     pub profiles: Vec<Profile>,
+    /// Per task, every pair of methods (see [`crate::pairwise`]).
+    pub pairwise: Vec<Pairwise>,
     pub atari: Vec<AtariTable>,
+    /// What a reader must know before reading the numbers, one line each.
+    pub warnings: Vec<String>,
     pub options: AnalysisOptions,
 }
 
@@ -225,6 +316,14 @@ impl Analysis {
         self.cells
             .iter()
             .find(|c| c.task == task && c.method == method)
+    }
+
+    /// The cells of one task, in method order.
+    pub fn task_cells(&self, task: &str) -> Vec<&Cell> {
+        self.methods
+            .iter()
+            .filter_map(|m| self.cell(task, m))
+            .collect()
     }
 
     /// Computes everything. The baseline must be one of the methods found, unless it is the
@@ -242,83 +341,18 @@ impl Analysis {
             .iter()
             .map(|t| (t.clone(), scores::normalizer(t)))
             .collect();
-        let mut cells = Vec::new();
-        for ((task, method), runs) in &groups.runs {
-            let norm = &normalizers[task];
-            let mut curves = Vec::new();
-            let mut metrics = Vec::new();
-            for run in runs {
-                let curve = Curve::from_evals(&run.evals());
-                if let Some(m) = transfer::run_metrics(run.seed, &curve, norm) {
-                    metrics.push(m);
-                    curves.push(curve);
-                }
-            }
-            if metrics.is_empty() {
-                continue;
-            }
-            let key = format!("{task}/{method}");
-            let band = align(&curves, opts.level);
-            let threshold = opts.thresholds.for_task(task).map(|th| TimeToThreshold {
-                threshold: th,
-                step: transfer::time_to_threshold(&band, th, curves.len()),
-                seeds_reaching: curves
-                    .iter()
-                    .filter(|c| c.values.iter().any(|&v| v >= th))
-                    .count(),
-            });
-            let starts: Vec<f64> = metrics.iter().filter_map(|m| m.start).collect();
-            let aucs: Vec<f64> = metrics.iter().filter_map(|m| m.auc).collect();
-            cells.push(Cell {
-                task: task.clone(),
-                method: method.clone(),
-                start: Summary::of(starts, opts, &format!("start/{key}")),
-                asymptote: Summary::of(
-                    metrics.iter().map(|m| m.asymptote).collect(),
-                    opts,
-                    &format!("asymptote/{key}"),
-                )
-                .expect("at least one run"),
-                auc: Summary::of(aucs, opts, &format!("auc/{key}")),
-                final_return: Summary::of(
-                    metrics.iter().map(|m| m.final_return).collect(),
-                    opts,
-                    &format!("final/{key}"),
-                )
-                .expect("at least one run"),
-                jump_start: None,
-                threshold,
-                runs: metrics,
-                curves,
-                band,
-            });
-        }
+        let mut warnings = Vec::new();
+        let mut cells: Vec<Cell> = groups
+            .runs
+            .iter()
+            .filter_map(|((task, method), runs)| {
+                build_cell(task, method, runs, &normalizers[task], opts, &mut warnings)
+            })
+            .collect();
         // Tasks in order, methods in colour order within each.
         let position = |m: &str| groups.methods.iter().position(|x| x == m);
         cells.sort_by_key(|c| (c.task.clone(), position(&c.method)));
-        // Jump-start against the baseline of the same task.
-        let baseline_starts: BTreeMap<String, Vec<f64>> = cells
-            .iter()
-            .filter(|c| c.method == opts.baseline)
-            .filter_map(|c| Some((c.task.clone(), c.start.as_ref()?.values.clone())))
-            .collect();
-        for cell in &mut cells {
-            if cell.method == opts.baseline {
-                continue;
-            }
-            let (Some(base), Some(start)) = (baseline_starts.get(&cell.task), &cell.start) else {
-                continue;
-            };
-            cell.jump_start = Some(JumpStart {
-                t: stats::welch_interval(&start.values, base, opts.level),
-                boot: bootstrap::mean_difference_interval(
-                    &start.values,
-                    base,
-                    &opts.bootstrap,
-                    &format!("jump-start/{}/{}", cell.task, cell.method),
-                ),
-            });
-        }
+        add_jump_starts(&mut cells, opts);
 
         let all_known = normalizers.values().all(|n| n.known) || groups.tasks.len() == 1;
         let aggregate_tasks: Vec<&String> = groups
@@ -332,137 +366,29 @@ impl Analysis {
             .filter(|t| !aggregate_tasks.contains(t))
             .cloned()
             .collect();
-        let matrix = |method: &str, kind: ScoreKind, tasks: &[&String]| -> ScoreMatrix {
-            ScoreMatrix {
-                tasks: tasks
-                    .iter()
-                    .filter_map(|t| {
-                        let cell = cells.iter().find(|c| &c.task == *t && c.method == method)?;
-                        let norm = &normalizers[*t];
-                        let v: Vec<f64> = match kind {
-                            ScoreKind::Asymptote => {
-                                cell.runs.iter().map(|r| norm.score(r.asymptote)).collect()
-                            }
-                            ScoreKind::Auc => cell.runs.iter().filter_map(|r| r.auc).collect(),
-                        };
-                        (!v.is_empty()).then_some(v)
-                    })
-                    .collect(),
-            }
+        let sm = ScoreMatrices {
+            cells: &cells,
+            normalizers: &normalizers,
         };
-        let mut aggregates = Vec::new();
-        let mut improvements = Vec::new();
-        let mut profiles = Vec::new();
-        for kind in ScoreKind::ALL {
-            for method in &groups.methods {
-                let m = matrix(method, kind, &aggregate_tasks);
-                if m.is_empty() {
-                    continue;
-                }
-                aggregates.push(Aggregate {
-                    method: method.clone(),
-                    score: kind,
-                    tasks: m.tasks.len(),
-                    runs: m.len(),
-                    values: bootstrap::stratified(
-                        &m,
-                        aggregate::aggregates,
-                        &opts.bootstrap,
-                        &format!("aggregates/{}/{method}", kind.name()),
-                    ),
-                });
-                if *method == opts.baseline {
-                    continue;
-                }
-                // Tasks both were run on, in one order.
-                let common: Vec<&String> = aggregate_tasks
-                    .iter()
-                    .copied()
-                    .filter(|t| {
-                        let has = |meth: &str| matrix(meth, kind, &[*t]).tasks.len() == 1;
-                        has(method) && has(&opts.baseline)
-                    })
-                    .collect();
-                if common.is_empty() {
-                    continue;
-                }
-                let (x, y) = (
-                    matrix(method, kind, &common),
-                    matrix(&opts.baseline, kind, &common),
-                );
-                improvements.push(Improvement {
-                    method: method.clone(),
-                    score: kind,
-                    tasks: common.len(),
-                    value: bootstrap::stratified_pair(
-                        &x,
-                        &y,
-                        |a, b| vec![aggregate::probability_of_improvement(a, b)],
-                        &opts.bootstrap,
-                        &format!("improvement/{}/{method}", kind.name()),
-                    )[0],
-                });
-            }
-        }
-        // Performance profiles of the normalised asymptote on one τ grid for every method.
-        let matrices: Vec<(String, ScoreMatrix)> = groups
-            .methods
-            .iter()
-            .map(|m| (m.clone(), matrix(m, ScoreKind::Asymptote, &aggregate_tasks)))
-            .filter(|(_, s)| !s.is_empty())
-            .collect();
-        let top = matrices
-            .iter()
-            .flat_map(|(_, s)| s.pooled())
-            .fold(1.0f64, f64::max);
-        let bottom = matrices
-            .iter()
-            .flat_map(|(_, s)| s.pooled())
-            .fold(0.0f64, f64::min);
-        let taus: Vec<f64> = (0..=100)
-            .map(|i| bottom + (top - bottom) * f64::from(i) / 100.0)
-            .collect();
-        for (method, m) in &matrices {
-            profiles.push(Profile {
-                method: method.clone(),
-                values: bootstrap::stratified(
-                    m,
-                    |s| aggregate::score_distribution(s, &taus),
-                    &opts.bootstrap,
-                    &format!("profile/{method}"),
-                ),
-                taus: taus.clone(),
-            });
-        }
-
-        let atari = groups
-            .tasks
-            .iter()
-            .filter(|t| scores::atari_game(t).as_deref() == Some("SpaceInvaders"))
-            .map(|task| AtariTable {
-                task: task.clone(),
-                rows: cells
-                    .iter()
-                    .filter(|c| &c.task == task)
-                    .map(|c| (c.method.clone(), c.final_return.clone(), c.final_steps()))
-                    .collect(),
-            })
-            .collect();
+        let (aggregates, improvements) =
+            aggregates_and_improvements(&sm, &groups.methods, &aggregate_tasks, opts);
+        let profiles = profiles(&sm, &groups.methods, &aggregate_tasks, opts);
+        let atari = atari_tables(&groups.tasks, &cells);
 
         // Only tasks and methods with an evaluated run appear.
-        let tasks = groups
+        let tasks: Vec<String> = groups
             .tasks
             .iter()
             .filter(|t| cells.iter().any(|c| &c.task == *t))
             .cloned()
             .collect();
-        let methods = groups
+        let methods: Vec<String> = groups
             .methods
             .iter()
             .filter(|m| cells.iter().any(|c| &c.method == *m))
             .cloned()
             .collect();
-        Ok(Analysis {
+        let mut analysis = Analysis {
             tasks,
             methods,
             baseline: options.baseline.clone(),
@@ -472,8 +398,318 @@ impl Analysis {
             aggregates,
             improvements,
             profiles,
+            pairwise: Vec::new(),
             atari,
+            warnings,
             options,
-        })
+        };
+        analysis.pairwise = pairwise_comparisons(&analysis);
+        let task_warnings = task_warnings(&analysis);
+        analysis.warnings.extend(task_warnings);
+        Ok(analysis)
     }
+}
+
+/// The cell of one (task, method) from its runs; `None` when none has evaluated yet. Notes
+/// runs whose early window had to fall back on the last evaluation or is not complete.
+fn build_cell(
+    task: &str,
+    method: &str,
+    runs: &[Run],
+    norm: &Normalizer,
+    opts: &AnalysisOptions,
+    warnings: &mut Vec<String>,
+) -> Option<Cell> {
+    let mut curves = Vec::new();
+    let mut metrics = Vec::new();
+    let mut run_settings = Vec::new();
+    let (mut no_budget, mut incomplete) = (Vec::new(), Vec::new());
+    for run in runs {
+        let curve = Curve::from_evals(&run.evals());
+        let window = transfer::early_window(run.budget, run.eval_every, &curve);
+        match window {
+            Some(EarlyWindow::LastEvaluation(_)) => no_budget.push(run.seed.to_string()),
+            Some(EarlyWindow::Incomplete { budget, last }) => incomplete.push(format!(
+                "seed {} (evaluated to step {last}, window steps ≤ {})",
+                run.seed,
+                budget as f64 / 4.0
+            )),
+            _ => {}
+        }
+        let early_budget = window.and_then(EarlyWindow::budget);
+        if let Some(m) = transfer::run_metrics(run.seed, &curve, norm, early_budget) {
+            metrics.push(m);
+            curves.push(curve);
+            run_settings.push(run.settings());
+        }
+    }
+    if metrics.is_empty() {
+        return None;
+    }
+    if !no_budget.is_empty() {
+        warnings.push(format!(
+            "{task}/{method}: seed(s) {} have no `train.steps` in config.toml: their early window is the first quarter of their last evaluation step",
+            no_budget.join(", ")
+        ));
+    }
+    if !incomplete.is_empty() {
+        warnings.push(format!(
+            "{task}/{method}: no early return yet for {}: the early window is not complete",
+            incomplete.join(", ")
+        ));
+    }
+    let key = format!("{task}/{method}");
+    let bounds = scores::return_bounds(task);
+    let summary = |values: Vec<f64>, metric: &str| {
+        Summary::of(values, opts, &format!("{metric}/{key}"), bounds)
+    };
+    let band = align(&curves, opts.level);
+    let threshold = opts.thresholds.for_task(task).map(|th| TimeToThreshold {
+        threshold: th,
+        step: transfer::time_to_threshold(&band, th, curves.len()),
+        seeds_reaching: curves
+            .iter()
+            .filter(|c| c.values.iter().any(|&v| v >= th))
+            .count(),
+    });
+    Some(Cell {
+        task: task.to_string(),
+        method: method.to_string(),
+        start: summary(metrics.iter().filter_map(|m| m.start).collect(), "start"),
+        early: summary(metrics.iter().filter_map(|m| m.early).collect(), "early"),
+        asymptote: summary(metrics.iter().map(|m| m.asymptote).collect(), "asymptote")
+            .expect("at least one run"),
+        auc: summary(metrics.iter().filter_map(|m| m.auc).collect(), "auc"),
+        final_return: summary(metrics.iter().map(|m| m.final_return).collect(), "final")
+            .expect("at least one run"),
+        jump_start: None,
+        early_jump_start: None,
+        threshold,
+        runs: metrics,
+        settings: run_settings,
+        curves,
+        band,
+    })
+}
+
+/// Zero-shot and early jump-starts of every method against the baseline of the same task.
+fn add_jump_starts(cells: &mut [Cell], opts: &AnalysisOptions) {
+    let baseline: BTreeMap<String, (Option<Summary>, Option<Summary>)> = cells
+        .iter()
+        .filter(|c| c.method == opts.baseline)
+        .map(|c| (c.task.clone(), (c.start.clone(), c.early.clone())))
+        .collect();
+    for cell in cells.iter_mut() {
+        if cell.method == opts.baseline {
+            continue;
+        }
+        let Some((base_start, base_early)) = baseline.get(&cell.task) else {
+            continue;
+        };
+        let bounds = scores::return_bounds(&cell.task);
+        let key = format!("{}/{}", cell.task, cell.method);
+        let jump = |x: &Option<Summary>, base: &Option<Summary>, what: &str| {
+            Some(JumpStart::of(
+                x.as_ref()?,
+                base.as_ref()?,
+                bounds,
+                opts,
+                &format!("{what}/{key}"),
+            ))
+        };
+        cell.jump_start = jump(&cell.start, base_start, "jump-start");
+        cell.early_jump_start = jump(&cell.early, base_early, "early-jump-start");
+    }
+}
+
+/// Score matrices (runs × tasks) of methods, from the cells.
+struct ScoreMatrices<'a> {
+    cells: &'a [Cell],
+    normalizers: &'a BTreeMap<String, Normalizer>,
+}
+
+impl ScoreMatrices<'_> {
+    /// The normalised scores of `method` of one kind on those of `tasks` it has them on.
+    fn of(&self, method: &str, kind: ScoreKind, tasks: &[&String]) -> ScoreMatrix {
+        ScoreMatrix {
+            tasks: tasks
+                .iter()
+                .filter_map(|t| {
+                    let cell = self
+                        .cells
+                        .iter()
+                        .find(|c| &c.task == *t && c.method == method)?;
+                    let v = cell.scores(kind, &self.normalizers[*t]);
+                    (!v.is_empty()).then_some(v)
+                })
+                .collect(),
+        }
+    }
+}
+
+/// rliable's aggregates of every method and score over `tasks`, and each method's probability
+/// of improvement over the baseline on the tasks both have.
+fn aggregates_and_improvements(
+    sm: &ScoreMatrices,
+    methods: &[String],
+    tasks: &[&String],
+    opts: &AnalysisOptions,
+) -> (Vec<Aggregate>, Vec<Improvement>) {
+    let mut aggregates = Vec::new();
+    let mut improvements = Vec::new();
+    for kind in ScoreKind::ALL {
+        for method in methods {
+            let m = sm.of(method, kind, tasks);
+            if m.is_empty() {
+                continue;
+            }
+            aggregates.push(Aggregate {
+                method: method.clone(),
+                score: kind,
+                tasks: m.tasks.len(),
+                runs: m.len(),
+                values: bootstrap::stratified(
+                    &m,
+                    aggregate::aggregates,
+                    &opts.bootstrap,
+                    &format!("aggregates/{}/{method}", kind.name()),
+                ),
+            });
+            if *method == opts.baseline {
+                continue;
+            }
+            // Tasks both were run on, in one order.
+            let common: Vec<&String> = tasks
+                .iter()
+                .copied()
+                .filter(|t| {
+                    let has = |meth: &str| sm.of(meth, kind, &[*t]).tasks.len() == 1;
+                    has(method) && has(&opts.baseline)
+                })
+                .collect();
+            if common.is_empty() {
+                continue;
+            }
+            let (x, y) = (
+                sm.of(method, kind, &common),
+                sm.of(&opts.baseline, kind, &common),
+            );
+            improvements.push(Improvement {
+                method: method.clone(),
+                score: kind,
+                tasks: common.len(),
+                value: bootstrap::stratified_pair(
+                    &x,
+                    &y,
+                    |a, b| vec![aggregate::probability_of_improvement(a, b)],
+                    &opts.bootstrap,
+                    &format!("improvement/{}/{method}", kind.name()),
+                )[0],
+            });
+        }
+    }
+    (aggregates, improvements)
+}
+
+/// Performance profiles of the normalised asymptote on one τ grid for every method.
+fn profiles(
+    sm: &ScoreMatrices,
+    methods: &[String],
+    tasks: &[&String],
+    opts: &AnalysisOptions,
+) -> Vec<Profile> {
+    let matrices: Vec<(String, ScoreMatrix)> = methods
+        .iter()
+        .map(|m| (m.clone(), sm.of(m, ScoreKind::Asymptote, tasks)))
+        .filter(|(_, s)| !s.is_empty())
+        .collect();
+    let top = matrices
+        .iter()
+        .flat_map(|(_, s)| s.pooled())
+        .fold(1.0f64, f64::max);
+    let bottom = matrices
+        .iter()
+        .flat_map(|(_, s)| s.pooled())
+        .fold(0.0f64, f64::min);
+    let taus: Vec<f64> = (0..=100)
+        .map(|i| bottom + (top - bottom) * f64::from(i) / 100.0)
+        .collect();
+    matrices
+        .iter()
+        .map(|(method, m)| Profile {
+            method: method.clone(),
+            values: bootstrap::stratified(
+                m,
+                |s| aggregate::score_distribution(s, &taus),
+                &opts.bootstrap,
+                &format!("profile/{method}"),
+            ),
+            taus: taus.clone(),
+        })
+        .collect()
+}
+
+/// The Table 5.1 rows of every Space Invaders task.
+fn atari_tables(tasks: &[String], cells: &[Cell]) -> Vec<AtariTable> {
+    tasks
+        .iter()
+        .filter(|t| scores::atari_game(t).as_deref() == Some("SpaceInvaders"))
+        .map(|task| AtariTable {
+            task: task.clone(),
+            rows: cells
+                .iter()
+                .filter(|c| &c.task == task)
+                .map(|c| (c.method.clone(), c.final_return.clone(), c.final_steps()))
+                .collect(),
+        })
+        .collect()
+}
+
+/// P(A > B) for every pair of methods on every task.
+fn pairwise_comparisons(a: &Analysis) -> Vec<Pairwise> {
+    let mut out = Vec::new();
+    for task in &a.tasks {
+        let cells = a.task_cells(task);
+        let names: Vec<&str> = cells.iter().map(|c| c.method.as_str()).collect();
+        let norm = &a.normalizers[task];
+        let scores = |m: &str, kind: ScoreKind| {
+            cells
+                .iter()
+                .find(|c| c.method == m)
+                .map_or_else(Vec::new, |c| c.scores(kind, norm))
+        };
+        out.extend(pairwise::all_pairs(
+            task,
+            &names,
+            &scores,
+            &a.options.bootstrap,
+        ));
+    }
+    out
+}
+
+/// Per task: the settings in which its methods differ, and the groups with fewer than
+/// [`FEW_RUNS`] runs.
+fn task_warnings(a: &Analysis) -> Vec<String> {
+    let mut out = Vec::new();
+    for task in &a.tasks {
+        let cells = a.task_cells(task);
+        let methods: Vec<(&str, &[Settings])> = cells
+            .iter()
+            .map(|c| (c.method.as_str(), c.settings.as_slice()))
+            .collect();
+        out.extend(settings::differences(task, &methods));
+        let few: Vec<String> = cells
+            .iter()
+            .filter(|c| c.runs.len() < FEW_RUNS)
+            .map(|c| format!("{} ({})", c.method, c.runs.len()))
+            .collect();
+        if !few.is_empty() {
+            out.push(format!(
+                "{task}: fewer than {FEW_RUNS} runs in {}: their bootstrap intervals and probabilities of improvement are degenerate (n runs have only C(2n−1, n) distinct resamples: 3 for 2, 35 for 4)",
+                few.join(", ")
+            ));
+        }
+    }
+    out
 }

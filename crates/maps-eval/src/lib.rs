@@ -2,7 +2,8 @@
 //! files the training loop writes, run discovery and grouping by (task, method, seed),
 //! learning curves aligned across seeds, the Taylor & Stone transfer metrics, Student-t and
 //! stratified-bootstrap intervals, rliable's aggregates (IQM, mean, median, optimality gap,
-//! probability of improvement, performance profiles), and the report's tables and figures.
+//! probability of improvement, performance profiles), pairwise P(A > B) per task, the training
+//! settings of each method, and the report's tables and figures.
 //! docs/report.md defines every number.
 
 pub mod aggregate;
@@ -11,11 +12,13 @@ pub mod bootstrap;
 pub mod curve;
 pub mod discover;
 pub mod error;
+pub mod pairwise;
 pub mod plot;
 pub mod report;
 pub mod rng;
 pub mod run;
 pub mod scores;
+pub mod settings;
 pub mod stats;
 pub mod transfer;
 

@@ -6,10 +6,11 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use crate::aggregate::AGGREGATE_NAMES;
-use crate::analysis::{Analysis, Cell, ScoreKind, Summary};
+use crate::analysis::{Analysis, AtariTable, Cell, JumpStart, ScoreKind, Summary};
 use crate::plot::charts::{IntervalChart, IntervalPanel, IntervalRow, LineChart, Series};
 use crate::plot::{method_color, Figure, Rgb};
 use crate::scores::{self, PUBLISHED_SPACE_INVADERS_5M};
+use crate::settings;
 use crate::stats::Interval;
 
 /// One output file: its path relative to the report folder and its contents.
@@ -41,6 +42,7 @@ pub fn render(analysis: &Analysis, context: &Context, figures: bool) -> Vec<Repo
         text_file("threshold.csv", threshold_csv(analysis)),
         text_file("aggregates.csv", aggregates_csv(analysis)),
         text_file("improvement.csv", improvement_csv(analysis)),
+        text_file("pairwise.csv", pairwise_csv(analysis)),
         text_file("curves.csv", curves_csv(analysis)),
         text_file("profiles.csv", profiles_csv(analysis)),
     ];
@@ -178,56 +180,15 @@ fn markdown(a: &Analysis, ctx: &Context, figures: bool) -> String {
         o.bootstrap.reps,
         o.bootstrap.seed
     );
+    if !a.warnings.is_empty() {
+        let _ = writeln!(s, "## Warnings\n");
+        for w in &a.warnings {
+            let _ = writeln!(s, "- {w}");
+        }
+        let _ = writeln!(s);
+    }
     for task in &a.tasks {
-        let norm = &a.normalizers[task];
-        let _ = writeln!(s, "## {task}\n");
-        let threshold = o.thresholds.for_task(task);
-        let _ = writeln!(
-            s,
-            "Normalisation: {}. Time to threshold: {}.\n",
-            norm.source,
-            threshold.map_or("no threshold (pass --threshold)".to_string(), |t| format!(
-                "first step where the mean over seeds reaches {t}"
-            ))
-        );
-        let _ = writeln!(
-            s,
-            "| method | seeds | final step | return at step 0 | jump-start | asymptote | normalised AUC | time to threshold |"
-        );
-        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
-        for method in &a.methods {
-            let Some(c) = a.cell(task, method) else {
-                continue;
-            };
-            let jump = if *method == a.baseline {
-                "baseline".to_string()
-            } else {
-                c.jump_start
-                    .as_ref()
-                    .map_or("—".into(), |j| with_interval(&j.t))
-            };
-            let _ = writeln!(
-                s,
-                "| {method} | {} | {} | {} | {jump} | {} | {} | {} |",
-                c.runs.len(),
-                steps_text(c),
-                c.start.as_ref().map_or("—".into(), |x| with_interval(&x.t)),
-                with_interval(&c.asymptote.t),
-                c.auc.as_ref().map_or("—".into(), |x| with_interval(&x.t)),
-                threshold_text(c)
-            );
-        }
-        let _ = writeln!(
-            s,
-            "\nMean [95% Student-t interval] over seeds; jump-start with Welch's interval. Bootstrap intervals: transfer.csv.\n"
-        );
-        if figures {
-            let slug = slug(task);
-            let _ = writeln!(
-                s,
-                "![learning curves: {task}](figures/curves-{slug}.png)\n\n![intervals: {task}](figures/intervals-{slug}.png)\n"
-            );
-        }
+        task_section(&mut s, a, task, figures);
     }
     if !a.aggregates.is_empty() {
         let _ = writeln!(s, "## Aggregates over tasks\n");
@@ -283,24 +244,23 @@ fn markdown(a: &Analysis, ctx: &Context, figures: bool) -> String {
             "P(X > {}) as rliable's Mann–Whitney form, averaged over the tasks both were run on. [95% stratified-bootstrap interval]\n",
             a.baseline
         );
-        let _ = writeln!(s, "| method | tasks | asymptote | AUC |");
-        let _ = writeln!(s, "|---|---|---|---|");
+        let headings: Vec<&str> = ScoreKind::ALL.iter().map(|k| k.heading()).collect();
+        let _ = writeln!(s, "| method | tasks | {} |", headings.join(" | "));
+        let _ = writeln!(s, "|---|---|{}", "---|".repeat(headings.len()));
         for method in &a.methods {
             let get = |k: ScoreKind| {
                 a.improvements
                     .iter()
                     .find(|i| &i.method == method && i.score == k)
             };
-            let (Some(x), y) = (get(ScoreKind::Asymptote), get(ScoreKind::Auc)) else {
+            let Some(first) = ScoreKind::ALL.iter().find_map(|&k| get(k)) else {
                 continue;
             };
-            let _ = writeln!(
-                s,
-                "| {method} | {} | {} | {} |",
-                x.tasks,
-                with_interval(&x.value),
-                y.map_or("—".into(), |y| with_interval(&y.value))
-            );
+            let cells: Vec<String> = ScoreKind::ALL
+                .iter()
+                .map(|&k| get(k).map_or("—".into(), |i| with_interval(&i.value)))
+                .collect();
+            let _ = writeln!(s, "| {method} | {} | {} |", first.tasks, cells.join(" | "));
         }
         let _ = writeln!(s);
         if figures {
@@ -310,6 +270,7 @@ fn markdown(a: &Analysis, ctx: &Context, figures: bool) -> String {
             );
         }
     }
+    pairwise_section(&mut s, a);
     if figures && !a.profiles.is_empty() {
         let _ = writeln!(s, "## Performance profile\n");
         let _ = writeln!(
@@ -374,11 +335,182 @@ fn markdown(a: &Analysis, ctx: &Context, figures: bool) -> String {
     s
 }
 
+/// One task's section: its settings, its table of transfer metrics, its figures.
+fn task_section(s: &mut String, a: &Analysis, task: &str, figures: bool) {
+    let o = &a.options;
+    let norm = &a.normalizers[task];
+    let _ = writeln!(s, "## {task}\n");
+    let threshold = o.thresholds.for_task(task);
+    let _ = writeln!(
+        s,
+        "Normalisation: {}. Time to threshold: {}.\n",
+        norm.source,
+        threshold.map_or("no threshold (pass --threshold)".to_string(), |t| format!(
+            "first step where the mean over seeds reaches {t}"
+        ))
+    );
+    settings_table(s, a, task);
+    let _ = writeln!(
+        s,
+        "| method | seeds | final step | zero-shot return | jump-start | early return | early jump-start | asymptote | normalised AUC | time to threshold |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
+    let mut clipped = 0;
+    for c in a.task_cells(task) {
+        let mut summary = |x: Option<&Summary>| {
+            x.map_or("—".into(), |x| {
+                clipped += usize::from(x.t_clipped);
+                with_interval(&x.t)
+            })
+        };
+        let cols = [
+            summary(c.start.as_ref()),
+            summary(c.early.as_ref()),
+            summary(Some(&c.asymptote)),
+            summary(c.auc.as_ref()),
+        ];
+        let mut jump = |j: Option<&JumpStart>| {
+            if c.method == a.baseline {
+                return "baseline".to_string();
+            }
+            j.map_or("—".into(), |j| {
+                clipped += usize::from(j.t_clipped);
+                with_interval(&j.t)
+            })
+        };
+        let jumps = [
+            jump(c.jump_start.as_ref()),
+            jump(c.early_jump_start.as_ref()),
+        ];
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            c.method,
+            c.runs.len(),
+            steps_text(c),
+            cols[0],
+            jumps[0],
+            cols[1],
+            jumps[1],
+            cols[2],
+            cols[3],
+            threshold_text(c)
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\nMean [95% Student-t interval] over seeds. Zero-shot return: the evaluation at step 0, before any update; early return: the mean of the evaluations at steps ≤ budget/4 (step 0 included). Jump-starts: a method's mean minus the baseline's, with Welch's interval. Bootstrap intervals: transfer.csv."
+    );
+    if let Some((lo, hi)) = scores::return_bounds(task) {
+        let (dlo, dhi) = scores::difference_bounds((lo, hi));
+        let _ = writeln!(
+            s,
+            "\nThese scores lie in [{lo}, {hi}], so their t-intervals are clipped to [{lo}, {hi}] and the jump-starts' to [{}, {dhi}]; intervals clipped in this table: {clipped}.",
+            num_with(dlo, 0).replace('-', "−")
+        );
+    }
+    let _ = writeln!(s);
+    if figures {
+        let slug = slug(task);
+        let _ = writeln!(
+            s,
+            "![learning curves: {task}](figures/curves-{slug}.png)\n\n![intervals: {task}](figures/intervals-{slug}.png)\n"
+        );
+    }
+}
+
+/// The settings each method of a task fine-tuned with, from the runs' config.toml.
+fn settings_table(s: &mut String, a: &Analysis, task: &str) {
+    let _ = writeln!(
+        s,
+        "Training settings (config.toml `{}`):\n",
+        settings::KEYS.join("`, `")
+    );
+    let _ = writeln!(
+        s,
+        "| method | runs | {} | early window |",
+        settings::NAMES.join(" | ")
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|");
+    for c in a.task_cells(task) {
+        let cols: Vec<String> = (0..settings::NAMES.len())
+            .map(|k| settings::describe(&c.settings, k))
+            .collect();
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} |",
+            c.method,
+            c.settings.len(),
+            cols.join(" | "),
+            early_window_text(c)
+        );
+    }
+    let _ = writeln!(s);
+}
+
+/// The early windows of a cell's runs: `steps ≤ 20000`, the last evaluation for runs without
+/// a budget.
+fn early_window_text(c: &Cell) -> String {
+    let (budgets, unknown) = settings::values(&c.settings, 1);
+    let mut parts: Vec<String> = budgets
+        .iter()
+        .map(|&b| (b as f64 / 4.0).to_string())
+        .collect();
+    if unknown {
+        parts.push("last evaluation/4".into());
+    }
+    format!("steps ≤ {}", parts.join(", "))
+}
+
+/// P(A > B) for every pair of methods, per task.
+fn pairwise_section(s: &mut String, a: &Analysis) {
+    if a.pairwise.is_empty() {
+        return;
+    }
+    let _ = writeln!(s, "## Pairwise comparisons\n");
+    let _ = writeln!(
+        s,
+        "P(A > B) on one task: rliable's Mann–Whitney form (the fraction of run pairs where A scores higher, ties ½) [95% bootstrap interval, both methods' runs resampled independently]. Each pair appears once, A before B in method order; P(B > A) = 1 − P(A > B), interval [1 − hi, 1 − lo]. Per-score run counts: pairwise.csv.\n"
+    );
+    let headings: Vec<&str> = ScoreKind::PAIRWISE.iter().map(|k| k.heading()).collect();
+    for task in &a.tasks {
+        let rows: Vec<_> = a.pairwise.iter().filter(|p| &p.task == task).collect();
+        if rows.is_empty() {
+            continue;
+        }
+        let _ = writeln!(s, "### {task}\n");
+        let _ = writeln!(s, "| A | B | runs | {} |", headings.join(" | "));
+        let _ = writeln!(s, "|---|---|---|{}", "---|".repeat(headings.len()));
+        let mut pairs: Vec<(&str, &str)> =
+            rows.iter().map(|p| (p.a.as_str(), p.b.as_str())).collect();
+        pairs.dedup();
+        for (x, y) in pairs {
+            let cols: Vec<String> = ScoreKind::PAIRWISE
+                .iter()
+                .map(|&k| {
+                    rows.iter()
+                        .find(|p| p.a == x && p.b == y && p.score == k)
+                        .map_or("—".into(), |p| with_interval(&p.value))
+                })
+                .collect();
+            let n = |m: &str| a.cell(task, m).map_or(0, |c| c.runs.len());
+            let _ = writeln!(
+                s,
+                "| {x} | {y} | {}, {} | {} |",
+                n(x),
+                n(y),
+                cols.join(" | ")
+            );
+        }
+        let _ = writeln!(s);
+    }
+}
+
 fn summary_row(s: &mut String, task: &str, c: &Cell, metric: &str, sum: &Summary) {
     let (lo, hi) = c.final_steps();
     let _ = writeln!(
         s,
-        "{},{},{metric},{},{lo},{hi},{},{},{},{},{},{}",
+        "{},{},{metric},{},{lo},{hi},{},{},{},{},{},{},{}",
         csv_field(task),
         csv_field(&c.method),
         sum.n(),
@@ -387,30 +519,41 @@ fn summary_row(s: &mut String, task: &str, c: &Cell, metric: &str, sum: &Summary
         csv_num(sum.t.lo),
         csv_num(sum.t.hi),
         csv_num(sum.boot.lo),
-        csv_num(sum.boot.hi)
+        csv_num(sum.boot.hi),
+        sum.t_clipped
+    );
+}
+
+fn jump_row(s: &mut String, c: &Cell, metric: &str, j: &JumpStart, n: usize) {
+    let (lo, hi) = c.final_steps();
+    let _ = writeln!(
+        s,
+        "{},{},{metric},{n},{lo},{hi},{},,{},{},{},{},{}",
+        csv_field(&c.task),
+        csv_field(&c.method),
+        csv_num(j.t.point),
+        csv_num(j.t.lo),
+        csv_num(j.t.hi),
+        csv_num(j.boot.lo),
+        csv_num(j.boot.hi),
+        j.t_clipped
     );
 }
 
 fn transfer_csv(a: &Analysis) -> String {
-    let mut s = String::from("task,method,metric,seeds,final_step_min,final_step_max,mean,std,t_lo,t_hi,boot_lo,boot_hi\n");
+    let mut s = String::from("task,method,metric,seeds,final_step_min,final_step_max,mean,std,t_lo,t_hi,boot_lo,boot_hi,t_clipped\n");
     for c in &a.cells {
         if let Some(x) = &c.start {
             summary_row(&mut s, &c.task, c, "start", x);
         }
-        if let (Some(j), Some(start)) = (&c.jump_start, &c.start) {
-            let (lo, hi) = c.final_steps();
-            let _ = writeln!(
-                s,
-                "{},{},jump_start,{},{lo},{hi},{},,{},{},{},{}",
-                csv_field(&c.task),
-                csv_field(&c.method),
-                start.n(),
-                csv_num(j.t.point),
-                csv_num(j.t.lo),
-                csv_num(j.t.hi),
-                csv_num(j.boot.lo),
-                csv_num(j.boot.hi)
-            );
+        if let (Some(j), Some(x)) = (&c.jump_start, &c.start) {
+            jump_row(&mut s, c, "jump_start", j, x.n());
+        }
+        if let Some(x) = &c.early {
+            summary_row(&mut s, &c.task, c, "early", x);
+        }
+        if let (Some(j), Some(x)) = (&c.early_jump_start, &c.early) {
+            jump_row(&mut s, c, "early_jump_start", j, x.n());
         }
         summary_row(&mut s, &c.task, c, "asymptote", &c.asymptote);
         if let Some(x) = &c.auc {
@@ -473,6 +616,26 @@ fn improvement_csv(a: &Analysis) -> String {
             csv_num(i.value.point),
             csv_num(i.value.lo),
             csv_num(i.value.hi)
+        );
+    }
+    s
+}
+
+fn pairwise_csv(a: &Analysis) -> String {
+    let mut s = String::from("task,metric,a,b,n_a,n_b,p,lo,hi\n");
+    for p in &a.pairwise {
+        let _ = writeln!(
+            s,
+            "{},{},{},{},{},{},{},{},{}",
+            csv_field(&p.task),
+            p.score.name(),
+            csv_field(&p.a),
+            csv_field(&p.b),
+            p.n_a,
+            p.n_b,
+            csv_num(p.value.point),
+            csv_num(p.value.lo),
+            csv_num(p.value.hi)
         );
     }
     s
@@ -553,156 +716,198 @@ fn color_of(a: &Analysis, method: &str) -> Rgb {
     method_color(i, method)
 }
 
+/// A figure of the report before it is drawn, so that tests can check its layout.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Chart {
+    Line(LineChart),
+    Intervals(IntervalChart),
+}
+
+impl Chart {
+    /// Draws it.
+    pub fn figure(&self) -> Figure {
+        match self {
+            Chart::Line(c) => c.figure(),
+            Chart::Intervals(c) => c.figure(),
+        }
+    }
+}
+
 /// Every figure of the report by file stem.
 pub fn all_figures(a: &Analysis) -> Vec<(String, Figure)> {
+    all_charts(a)
+        .into_iter()
+        .map(|(name, chart)| (name, chart.figure()))
+        .collect()
+}
+
+/// Every chart of the report by file stem.
+pub fn all_charts(a: &Analysis) -> Vec<(String, Chart)> {
     let mut out = Vec::new();
     for task in &a.tasks {
         let slug = slug(task);
-        out.push((format!("curves-{slug}"), curves_figure(a, task)));
-        out.push((format!("intervals-{slug}"), intervals_figure(a, task)));
+        out.push((format!("curves-{slug}"), Chart::Line(curves_chart(a, task))));
+        out.push((
+            format!("intervals-{slug}"),
+            Chart::Intervals(intervals_chart(a, task)),
+        ));
     }
     for kind in ScoreKind::ALL {
-        let rows: Vec<_> = a.aggregates.iter().filter(|g| g.score == kind).collect();
-        if rows.is_empty() {
-            continue;
+        if let Some(c) = aggregates_chart(a, kind) {
+            out.push((format!("aggregates-{}", kind.name()), Chart::Intervals(c)));
         }
-        let panels = AGGREGATE_NAMES
-            .iter()
-            .enumerate()
-            .map(|(k, name)| IntervalPanel {
-                title: name.to_string(),
-                xlabel: if k == 3 {
-                    "gap to 1 (lower is better)"
-                } else {
-                    "normalised score"
-                }
-                .into(),
-                rows: rows
-                    .iter()
-                    .map(|g| interval_row(&g.method, color_of(a, &g.method), &g.values[k], vec![]))
-                    .collect(),
-                reference: None,
-                x_range: None,
-            })
-            .collect();
-        out.push((
-            format!("aggregates-{}", kind.name()),
-            IntervalChart {
-                title: format!("Aggregate {}", kind.label()),
-                subtitle: format!(
-                    "over tasks; 95% stratified-bootstrap intervals ({} resamples)",
-                    a.options.bootstrap.reps
-                ),
-                panels,
-            }
-            .figure(),
-        ));
     }
     if !a.improvements.is_empty() {
-        let methods: Vec<&String> = a
-            .methods
-            .iter()
-            .filter(|m| a.improvements.iter().any(|i| &i.method == *m))
-            .collect();
-        let panels = ScoreKind::ALL
-            .iter()
-            .map(|&kind| IntervalPanel {
-                title: kind.label().to_string(),
-                xlabel: format!("P(method > {})", a.baseline),
-                rows: methods
-                    .iter()
-                    .map(|m| {
-                        let iv = a
-                            .improvements
-                            .iter()
-                            .find(|i| &i.method == *m && i.score == kind)
-                            .map_or(Interval::point_only(f64::NAN), |i| i.value);
-                        interval_row(m, color_of(a, m), &iv, vec![])
-                    })
-                    .collect(),
-                reference: Some(0.5),
-                x_range: Some((0.0, 1.0)),
-            })
-            .collect();
-        out.push((
-            "improvement".into(),
-            IntervalChart {
-                title: format!("Probability of improvement over {}", a.baseline),
-                subtitle:
-                    "Mann–Whitney form averaged over tasks; 95% stratified-bootstrap intervals"
-                        .into(),
-                panels,
-            }
-            .figure(),
-        ));
+        out.push(("improvement".into(), Chart::Intervals(improvement_chart(a))));
     }
     if !a.profiles.is_empty() {
-        out.push((
-            "profile".into(),
-            LineChart {
-                title: "Performance profile".into(),
-                subtitle: "score distribution of the normalised asymptote; 95% bootstrap bands"
-                    .into(),
-                xlabel: "normalised score τ".into(),
-                ylabel: "fraction of runs with score > τ".into(),
-                series: a
-                    .profiles
-                    .iter()
-                    .map(|p| Series {
-                        label: p.method.clone(),
-                        color: color_of(a, &p.method),
-                        x: p.taus.clone(),
-                        y: p.values.iter().map(|v| v.point).collect(),
-                        lo: p.values.iter().map(|v| v.lo).collect(),
-                        hi: p.values.iter().map(|v| v.hi).collect(),
-                    })
-                    .collect(),
-                hline: None,
-                y_range: Some((0.0, 1.0)),
-                x_range: p_range(a),
-                x_steps: false,
-            }
-            .figure(),
-        ));
+        out.push(("profile".into(), Chart::Line(profile_chart(a))));
     }
     for t in &a.atari {
-        let mut rows: Vec<IntervalRow> = PUBLISHED_SPACE_INVADERS_5M
-            .iter()
-            .map(|(name, mean, pm)| IntervalRow {
-                label: format!("{name} (published)"),
-                color: Rgb(175, 175, 175),
-                point: *mean,
-                lo: mean - pm,
-                hi: mean + pm,
-                seeds: vec![],
-            })
-            .collect();
-        for (method, sum, _) in &t.rows {
-            rows.push(interval_row(
-                method,
-                color_of(a, method),
-                &sum.t,
-                sum.values.clone(),
-            ));
-        }
         out.push((
             format!("final-{}", slug(&t.task)),
-            IntervalChart {
-                title: format!("{}: final score", t.task),
-                subtitle: "ours: mean, 95% t-interval and seeds; published: mean ± as printed in Table 5.1"
-                    .into(),
-                panels: vec![IntervalPanel {
-                    title: "final evaluation return".into(),
-                    xlabel: "evaluation return".into(),
-                    rows,
-                    reference: None,
-                    x_range: None,
-                }],
-            }
-            .figure(),
+            Chart::Intervals(final_chart(a, t)),
         ));
     }
     out
+}
+
+/// rliable's aggregates of one score per method; `None` when no method has that score. The
+/// axes are [0, 1] when every aggregated task is a grid task (scores in [0, 1], and so their
+/// IQM, median, mean and optimality gap).
+pub fn aggregates_chart(a: &Analysis, kind: ScoreKind) -> Option<IntervalChart> {
+    let rows: Vec<_> = a.aggregates.iter().filter(|g| g.score == kind).collect();
+    if rows.is_empty() {
+        return None;
+    }
+    let bounded = a
+        .tasks
+        .iter()
+        .filter(|t| !a.aggregate_tasks_left_out.contains(t))
+        .all(|t| scores::return_bounds(t) == Some((0.0, 1.0)));
+    let panels = AGGREGATE_NAMES
+        .iter()
+        .enumerate()
+        .map(|(k, name)| IntervalPanel {
+            title: name.to_string(),
+            xlabel: if k == 3 {
+                "gap to 1 (lower is better)"
+            } else {
+                "normalised score"
+            }
+            .into(),
+            rows: rows
+                .iter()
+                .map(|g| interval_row(&g.method, color_of(a, &g.method), &g.values[k], vec![]))
+                .collect(),
+            reference: None,
+            x_range: bounded.then_some((0.0, 1.0)),
+        })
+        .collect();
+    Some(IntervalChart {
+        title: format!("Aggregate {}", kind.label()),
+        subtitle: format!(
+            "over tasks; 95% stratified-bootstrap intervals ({} resamples)",
+            a.options.bootstrap.reps
+        ),
+        panels,
+    })
+}
+
+/// P(method > baseline) per score, on [0, 1] with 0.5 dashed.
+pub fn improvement_chart(a: &Analysis) -> IntervalChart {
+    let methods: Vec<&String> = a
+        .methods
+        .iter()
+        .filter(|m| a.improvements.iter().any(|i| &i.method == *m))
+        .collect();
+    let panels = ScoreKind::ALL
+        .iter()
+        .map(|&kind| IntervalPanel {
+            title: kind.label().to_string(),
+            xlabel: format!("P(method > {})", a.baseline),
+            rows: methods
+                .iter()
+                .map(|m| {
+                    let iv = a
+                        .improvements
+                        .iter()
+                        .find(|i| &i.method == *m && i.score == kind)
+                        .map_or(Interval::point_only(f64::NAN), |i| i.value);
+                    interval_row(m, color_of(a, m), &iv, vec![])
+                })
+                .collect(),
+            reference: Some(0.5),
+            x_range: Some((0.0, 1.0)),
+        })
+        .collect();
+    IntervalChart {
+        title: format!("Probability of improvement over {}", a.baseline),
+        subtitle: "Mann–Whitney form averaged over tasks; 95% stratified-bootstrap intervals"
+            .into(),
+        panels,
+    }
+}
+
+/// The performance profile of the normalised asymptote, fractions on [0, 1].
+pub fn profile_chart(a: &Analysis) -> LineChart {
+    LineChart {
+        title: "Performance profile".into(),
+        subtitle: "score distribution of the normalised asymptote; 95% bootstrap bands".into(),
+        xlabel: "normalised score τ".into(),
+        ylabel: "fraction of runs with score > τ".into(),
+        series: a
+            .profiles
+            .iter()
+            .map(|p| Series {
+                label: p.method.clone(),
+                color: color_of(a, &p.method),
+                x: p.taus.clone(),
+                y: p.values.iter().map(|v| v.point).collect(),
+                lo: p.values.iter().map(|v| v.lo).collect(),
+                hi: p.values.iter().map(|v| v.hi).collect(),
+            })
+            .collect(),
+        hline: None,
+        y_range: Some((0.0, 1.0)),
+        x_range: p_range(a),
+        x_steps: false,
+    }
+}
+
+/// Space Invaders' final scores beside the published comparators of Table 5.1.
+pub fn final_chart(a: &Analysis, t: &AtariTable) -> IntervalChart {
+    let mut rows: Vec<IntervalRow> = PUBLISHED_SPACE_INVADERS_5M
+        .iter()
+        .map(|(name, mean, pm)| IntervalRow {
+            label: format!("{name} (published)"),
+            color: Rgb(175, 175, 175),
+            point: *mean,
+            lo: mean - pm,
+            hi: mean + pm,
+            seeds: vec![],
+        })
+        .collect();
+    for (method, sum, _) in &t.rows {
+        rows.push(interval_row(
+            method,
+            color_of(a, method),
+            &sum.t,
+            sum.values.clone(),
+        ));
+    }
+    IntervalChart {
+        title: format!("{}: final score", t.task),
+        subtitle: "ours: mean, 95% t-interval and seeds; published: mean ± as printed in Table 5.1"
+            .into(),
+        panels: vec![IntervalPanel {
+            title: "final evaluation return".into(),
+            xlabel: "evaluation return".into(),
+            rows,
+            reference: None,
+            x_range: None,
+        }],
+    }
 }
 
 fn p_range(a: &Analysis) -> Option<(f64, f64)> {
@@ -723,6 +928,11 @@ fn interval_row(label: &str, color: Rgb, iv: &Interval, seeds: Vec<f64>) -> Inte
 
 /// Learning curves of one task: each method's mean over seeds with its 95% t band.
 pub fn curves_figure(a: &Analysis, task: &str) -> Figure {
+    curves_chart(a, task).figure()
+}
+
+/// The chart of [`curves_figure`]: grid tasks on a y axis of [0, 1].
+pub fn curves_chart(a: &Analysis, task: &str) -> LineChart {
     let cells: Vec<&Cell> = a.methods.iter().filter_map(|m| a.cell(task, m)).collect();
     let seeds: Vec<usize> = cells.iter().map(|c| c.runs.len()).collect();
     let seeds_text = match (seeds.iter().min(), seeds.iter().max()) {
@@ -766,59 +976,73 @@ pub fn curves_figure(a: &Analysis, task: &str) -> Figure {
         x_range: None,
         x_steps: true,
     }
-    .figure()
 }
 
-/// Interval plot of one task (thesis Figs. 5.3b, A.2): per method the return at step 0, the
-/// asymptote and the normalised AUC, each as mean (dark line), 95% t-interval (bar) and the
-/// seeds (grey ticks).
+/// Interval plot of one task (thesis Figs. 5.3b, A.2): per method the zero-shot return, the
+/// early return, the asymptote and the normalised AUC, each as mean (dark line), 95%
+/// t-interval (bar) and the seeds (grey ticks).
 pub fn intervals_figure(a: &Analysis, task: &str) -> Figure {
-    let cells: Vec<&Cell> = a.methods.iter().filter_map(|m| a.cell(task, m)).collect();
+    intervals_chart(a, task).figure()
+}
+
+/// The chart of [`intervals_figure`]. Scores of a bounded task (grid returns and AUC in
+/// [0, 1]) get that range as their axis, whatever the width of a few seeds' t-intervals (which
+/// the analysis clips to it); other tasks' axes cover their values.
+pub fn intervals_chart(a: &Analysis, task: &str) -> IntervalChart {
+    let cells = a.task_cells(task);
+    let bounds = scores::return_bounds(task);
     let panel =
         |title: &str, xlabel: &str, get: &dyn Fn(&Cell) -> Option<&Summary>| IntervalPanel {
             title: title.to_string(),
             xlabel: xlabel.to_string(),
             rows: cells
                 .iter()
-                .map(|c| match get(c) {
-                    Some(s) => {
-                        interval_row(&c.method, color_of(a, &c.method), &s.t, s.values.clone())
+                .map(|c| {
+                    let color = color_of(a, &c.method);
+                    match get(c) {
+                        Some(s) => interval_row(&c.method, color, &s.t, s.values.clone()),
+                        None => {
+                            interval_row(&c.method, color, &Interval::point_only(f64::NAN), vec![])
+                        }
                     }
-                    None => interval_row(
-                        &c.method,
-                        color_of(a, &c.method),
-                        &Interval::point_only(f64::NAN),
-                        vec![],
-                    ),
                 })
                 .collect(),
             reference: None,
-            x_range: None,
+            x_range: bounds,
         };
     let mut panels = Vec::new();
     if cells.iter().any(|c| c.start.is_some()) {
-        panels.push(panel("return at step 0", "evaluation return", &|c| {
+        panels.push(panel("zero-shot return", "return at step 0", &|c| {
             c.start.as_ref()
         }));
+    }
+    if cells.iter().any(|c| c.early.is_some()) {
+        panels.push(panel(
+            "early return",
+            "mean return, steps ≤ budget/4",
+            &|c| c.early.as_ref(),
+        ));
     }
     panels.push(panel("asymptotic performance", "evaluation return", &|c| {
         Some(&c.asymptote)
     }));
     if cells.iter().any(|c| c.auc.is_some()) {
-        let mut p = panel("area under the curve", "normalised AUC", &|c| {
+        panels.push(panel("area under the curve", "normalised AUC", &|c| {
             c.auc.as_ref()
-        });
-        if scores::is_grid(task) {
-            p.x_range = Some((0.0, 1.0));
-        }
-        panels.push(p);
+        }));
     }
     IntervalChart {
         title: task.to_string(),
-        subtitle: "mean (dark line), 95% t-interval over seeds (bar), seeds (grey)".into(),
+        subtitle: format!(
+            "mean (dark line), 95% t-interval over seeds (bar{}), seeds (grey)",
+            if bounds.is_some() {
+                ", clipped to the score's range"
+            } else {
+                ""
+            }
+        ),
         panels,
     }
-    .figure()
 }
 
 /// Writes the report's files under `out` (creating folders).

@@ -20,6 +20,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 use crate::error::{io_err, EvalError};
+use crate::settings::Settings;
 
 /// The header `episodes.csv` starts with.
 pub const EPISODES_HEADER: &str = "step,mode,return,length,task";
@@ -108,6 +109,10 @@ pub struct Run {
     pub label: String,
     /// `train.steps`, the budget, when the config has it.
     pub budget: Option<u64>,
+    /// `train.prefill`, `train.eval_every`, `train.eval_episodes`, when the config has them.
+    pub prefill: Option<u64>,
+    pub eval_every: Option<u64>,
+    pub eval_episodes: Option<u64>,
     /// `kind` of run.json (absent: `None`).
     pub kind: Option<RunKind>,
     pub transfer: Option<Transfer>,
@@ -146,11 +151,13 @@ impl Run {
             .and_then(toml::Value::as_str)
             .unwrap_or("")
             .to_string();
-        let budget = config
-            .get("train")
-            .and_then(|t| t.get("steps"))
-            .and_then(toml::Value::as_integer)
-            .and_then(|s| u64::try_from(s).ok());
+        let train_key = |key: &str| {
+            config
+                .get("train")
+                .and_then(|t| t.get(key))
+                .and_then(toml::Value::as_integer)
+                .and_then(|s| u64::try_from(s).ok())
+        };
 
         let kind = read_json::<serde_json::Value>(&dir.join("run.json"))?.and_then(|v| {
             v.get("kind")
@@ -178,7 +185,10 @@ impl Run {
             seed,
             task,
             label,
-            budget,
+            budget: train_key("steps"),
+            prefill: train_key("prefill"),
+            eval_every: train_key("eval_every"),
+            eval_episodes: train_key("eval_episodes"),
             kind,
             transfer,
             metrics,
@@ -201,6 +211,16 @@ impl Run {
             return "pretrain".into();
         }
         "scratch".into()
+    }
+
+    /// The settings its curve was made with (config.toml's `train.*`).
+    pub fn settings(&self) -> Settings {
+        Settings {
+            prefill: self.prefill,
+            budget: self.budget,
+            eval_every: self.eval_every,
+            eval_episodes: self.eval_episodes,
+        }
     }
 
     /// The evaluations of the run, in step order (lines with `eval/return_mean`).

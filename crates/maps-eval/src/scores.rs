@@ -63,6 +63,18 @@ pub fn is_grid(task: &str) -> bool {
     matches!(base, "microgrid" | "macrogrid") || base.starts_with("MiniGrid-DoorKey-")
 }
 
+/// The range a task's returns, and so its normalised AUC, lie in when it is bounded: [0, 1]
+/// on grid tasks; `None` elsewhere (Atari returns and human-normalised scores are not).
+pub fn return_bounds(task: &str) -> Option<(f64, f64)> {
+    is_grid(task).then_some((0.0, 1.0))
+}
+
+/// The range of a difference of two values in `[lo, hi]`: `[lo − hi, hi − lo]` ([−1, 1] for
+/// scores in [0, 1]).
+pub fn difference_bounds((lo, hi): (f64, f64)) -> (f64, f64) {
+    (lo - hi, hi - lo)
+}
+
 /// The Atari game of a Gymnasium task id, e.g. `gym:ALE/SpaceInvaders-v5+invert` →
 /// `SpaceInvaders`.
 pub fn atari_game(task: &str) -> Option<String> {

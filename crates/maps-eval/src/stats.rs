@@ -57,6 +57,20 @@ impl Interval {
     }
 }
 
+/// The interval with its bounds clipped to `[lo, hi]` (the range of a bounded score), and
+/// whether a bound moved. NaN bounds stay NaN.
+pub fn clip(iv: Interval, bounds: Option<(f64, f64)>) -> (Interval, bool) {
+    let Some((lo, hi)) = bounds else {
+        return (iv, false);
+    };
+    let c = Interval {
+        point: iv.point,
+        lo: if iv.lo < lo { lo } else { iv.lo },
+        hi: if iv.hi > hi { hi } else { iv.hi },
+    };
+    (c, iv.lo < lo || iv.hi > hi)
+}
+
 /// `mean ± t(1 − (1−level)/2, n−1) · s/√n` over the values (the bounds are NaN for n < 2).
 pub fn t_interval(xs: &[f64], level: f64) -> Interval {
     let m = mean(xs);
@@ -239,6 +253,27 @@ pub fn t_quantile(p: f64, df: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn clip_to_a_bounded_range() {
+        let iv = Interval {
+            point: 0.35,
+            lo: -4.08,
+            hi: 4.78,
+        };
+        let (c, moved) = clip(iv, Some((0.0, 1.0)));
+        assert_eq!((c.point, c.lo, c.hi, moved), (0.35, 0.0, 1.0, true));
+        let inside = Interval {
+            point: 0.5,
+            lo: 0.4,
+            hi: 0.6,
+        };
+        assert_eq!(clip(inside, Some((0.0, 1.0))), (inside, false));
+        assert_eq!(clip(iv, None), (iv, false));
+        // One seed: no bounds to clip, nothing moved.
+        let (c, moved) = clip(Interval::point_only(0.2), Some((0.0, 1.0)));
+        assert!(c.lo.is_nan() && c.hi.is_nan() && !moved);
+    }
 
     /// `scipy.stats.t.ppf(p, df)` (SciPy 1.17.1), printed with repr.
     const SCIPY: &[(f64, f64, f64)] = &[

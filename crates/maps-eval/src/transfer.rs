@@ -1,7 +1,12 @@
 //! The transfer metrics of Taylor & Stone (2009) with spec §8's definitions:
 //!
-//! - **jump-start**: the mean greedy return of the evaluation at step 0 (before any update)
-//!   minus the same for the baseline (computed per (task, method) in [`crate::analysis`]);
+//! - **zero-shot return**: the greedy return of the evaluation at step 0, before any update;
+//!   its **jump-start** is a method's mean minus the baseline's (computed per (task, method) in
+//!   [`crate::analysis`]);
+//! - **early return**: the mean of a run's evaluations at steps ≤ budget/4 (step 0 included),
+//!   the budget being the run's `train.steps`; the **early jump-start** is a method's mean
+//!   minus the baseline's. With a fresh actor the zero-shot return is ≈ 0 for every arm; the
+//!   early return is the jump-start the thesis' figures show (spec §8);
 //! - **asymptotic performance**: the mean over the last 10% of a run's evaluation points
 //!   (`⌈n/10⌉` points, at least one);
 //! - **normalised area under the curve**: the trapezoid integral of the normalised score over
@@ -18,8 +23,11 @@ use crate::scores::Normalizer;
 #[derive(Clone, Debug, PartialEq)]
 pub struct RunMetrics {
     pub seed: u64,
-    /// Return of the evaluation at step 0 (`None` when the run has none).
+    /// Return of the evaluation at step 0, the zero-shot return (`None` when the run has none).
     pub start: Option<f64>,
+    /// Mean return of the evaluations in the early window (`None` when the window is not
+    /// complete yet or holds no evaluation).
+    pub early: Option<f64>,
     /// Mean return over the last 10% of evaluation points.
     pub asymptote: f64,
     /// Normalised area under the curve (`None` with fewer than two evaluation points).
@@ -35,6 +43,66 @@ pub struct RunMetrics {
 pub fn asymptote(values: &[f64]) -> f64 {
     let k = values.len().div_ceil(10).max(1).min(values.len());
     crate::stats::mean(&values[values.len() - k..])
+}
+
+/// Mean of the curve's values at steps ≤ `budget`/4 (step 0 included); `None` when there is
+/// none.
+pub fn early_return(curve: &Curve, budget: u64) -> Option<f64> {
+    let v: Vec<f64> = curve
+        .steps
+        .iter()
+        .zip(&curve.values)
+        .filter(|(&s, _)| s.saturating_mul(4) <= budget)
+        .map(|(_, &v)| v)
+        .collect();
+    (!v.is_empty()).then(|| crate::stats::mean(&v))
+}
+
+/// The early window of one run: the budget whose first quarter it is, and where that budget
+/// comes from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EarlyWindow {
+    /// The run's own budget (`train.steps`).
+    Budget(u64),
+    /// The run's config has no budget: its last evaluation step stands in for it.
+    LastEvaluation(u64),
+    /// The run has not evaluated to the end of its window yet (a run still going, or one
+    /// killed early): it has no early return, which would be biased towards its first
+    /// evaluations.
+    Incomplete { budget: u64, last: u64 },
+}
+
+impl EarlyWindow {
+    /// The budget whose first quarter is averaged, when the window is complete.
+    pub fn budget(self) -> Option<u64> {
+        match self {
+            EarlyWindow::Budget(b) | EarlyWindow::LastEvaluation(b) => Some(b),
+            EarlyWindow::Incomplete { .. } => None,
+        }
+    }
+}
+
+/// The early window of a run with this budget and evaluation cadence (from its config) and
+/// curve; `None` for a curve without points. The window is complete once the run has
+/// evaluated at or past budget/4, or when its next evaluation (`eval_every` on) would fall
+/// past it.
+pub fn early_window(
+    budget: Option<u64>,
+    eval_every: Option<u64>,
+    curve: &Curve,
+) -> Option<EarlyWindow> {
+    let last = *curve.steps.last()?;
+    let Some(budget) = budget else {
+        return Some(EarlyWindow::LastEvaluation(last));
+    };
+    let past = |step: u64| step.saturating_mul(4) >= budget;
+    let next_past =
+        eval_every.is_some_and(|e| e > 0 && last.saturating_add(e).saturating_mul(4) > budget);
+    Some(if past(last) || next_past {
+        EarlyWindow::Budget(budget)
+    } else {
+        EarlyWindow::Incomplete { budget, last }
+    })
 }
 
 /// Trapezoid integral of the normalised curve divided by its step span; `None` with fewer
@@ -61,12 +129,19 @@ pub fn time_to_threshold(band: &Band, threshold: f64, seeds: usize) -> Option<u6
         .map(|i| band.steps[i])
 }
 
-/// The metrics of one run's curve; `None` for a run without evaluations yet.
-pub fn run_metrics(seed: u64, curve: &Curve, norm: &Normalizer) -> Option<RunMetrics> {
+/// The metrics of one run's curve, its early return over the first quarter of
+/// `early_budget` (none: no early return); `None` for a run without evaluations yet.
+pub fn run_metrics(
+    seed: u64,
+    curve: &Curve,
+    norm: &Normalizer,
+    early_budget: Option<u64>,
+) -> Option<RunMetrics> {
     let last = curve.len().checked_sub(1)?;
     Some(RunMetrics {
         seed,
         start: (curve.steps[0] == 0).then(|| curve.values[0]),
+        early: early_budget.and_then(|b| early_return(curve, b)),
         asymptote: asymptote(&curve.values),
         auc: normalized_auc(curve, norm),
         final_return: curve.values[last],
@@ -89,8 +164,10 @@ mod tests {
     fn hand_computed_curve() {
         // 0 → 0.2 → 0.6 → 1.0 → 1.0 at steps 0, 10, 20, 40, 50.
         let c = curve(&[(0, 0.2), (10, 0.6), (20, 1.0), (40, 1.0), (50, 1.0)]);
-        let m = run_metrics(3, &c, &normalizer("microgrid")).unwrap();
+        let m = run_metrics(3, &c, &normalizer("microgrid"), Some(40)).unwrap();
         assert_eq!(m.start, Some(0.2));
+        // Budget 40: steps ≤ 10, i.e. 0 and 10.
+        assert_eq!(m.early, Some((0.2 + 0.6) / 2.0));
         // ⌈5/10⌉ = 1 point.
         assert_eq!(m.asymptote, 1.0);
         // area: 10·0.4 + 10·0.8 + 20·1 + 10·1 = 42 over 50 steps.
@@ -99,6 +176,55 @@ mod tests {
         // 11 points: the last ⌈1.1⌉ = 2.
         let v: Vec<f64> = (0..11).map(f64::from).collect();
         assert_eq!(asymptote(&v), 9.5);
+    }
+
+    #[test]
+    fn early_return_by_hand() {
+        // Evaluations every 2500 steps to 80k: the window is steps ≤ 20k, nine points.
+        let pts: Vec<(u64, f64)> = (0..=32)
+            .map(|i| (i * 2500, f64::from(i as u32) / 32.0))
+            .collect();
+        let c = curve(&pts);
+        let want = (0..=8).map(|i| f64::from(i) / 32.0).sum::<f64>() / 9.0;
+        assert!((early_return(&c, 80_000).unwrap() - want).abs() < 1e-15);
+        // A budget that is not a multiple of 4: steps ≤ 6250 of 25k are 0, 2500, 5000.
+        assert_eq!(
+            early_return(&c, 25_000),
+            Some((0.0 + 1.0 / 32.0 + 2.0 / 32.0) / 3.0)
+        );
+        // Step 0 alone when budget/4 falls before the second evaluation; none without step 0.
+        assert_eq!(early_return(&c, 9_999), Some(0.0));
+        assert_eq!(early_return(&curve(&[(5000, 0.5)]), 4_000), None);
+    }
+
+    #[test]
+    fn early_window_waits_for_its_end() {
+        let c = curve(&[(0, 0.0), (2500, 0.1), (5000, 0.2)]);
+        // Budget 40k: the window ends at 10k, and the next evaluation (7500) still falls in it.
+        assert_eq!(
+            early_window(Some(40_000), Some(2500), &c),
+            Some(EarlyWindow::Incomplete {
+                budget: 40_000,
+                last: 5000
+            })
+        );
+        // The last evaluation is at the window's end, 20000/4: complete.
+        assert_eq!(
+            early_window(Some(20_000), None, &c),
+            Some(EarlyWindow::Budget(20_000))
+        );
+        // Budget 25k: the window ends at 6250 and the next evaluation (7500) is past it.
+        assert_eq!(
+            early_window(Some(25_000), Some(2500), &c),
+            Some(EarlyWindow::Budget(25_000))
+        );
+        assert_eq!(early_window(Some(25_000), None, &c).unwrap().budget(), None);
+        // No budget in the config: the last evaluation stands in.
+        assert_eq!(
+            early_window(None, Some(2500), &c),
+            Some(EarlyWindow::LastEvaluation(5000))
+        );
+        assert_eq!(early_window(None, None, &Curve::default()), None);
     }
 
     #[test]
@@ -119,7 +245,7 @@ mod tests {
         // No step-0 evaluation: no start.
         let late = curve(&[(5, 0.1), (10, 0.2)]);
         assert_eq!(
-            run_metrics(0, &late, &normalizer("microgrid"))
+            run_metrics(0, &late, &normalizer("microgrid"), None)
                 .unwrap()
                 .start,
             None

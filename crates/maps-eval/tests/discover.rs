@@ -28,6 +28,7 @@ fn run<'a>(
         label,
         kind,
         components,
+        prefill: 0,
         evals: (0..n).map(|i| (i * 10, i as f64 / 10.0)).collect(),
     }
 }

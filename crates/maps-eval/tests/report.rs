@@ -85,10 +85,10 @@ fn figures_are_valid_png_and_svg() {
     }
     let pngs: Vec<_> = files.iter().filter(|f| f.name.ends_with(".png")).collect();
     let svgs: Vec<_> = files.iter().filter(|f| f.name.ends_with(".svg")).collect();
-    // Per task (3): curves and intervals; aggregates ×2, improvement, profile, Table 5.1.
+    // Per task (3): curves and intervals; aggregates ×3, improvement, profile, Table 5.1.
     assert_eq!(
         pngs.len(),
-        3 * 2 + 2 + 1 + 1 + 1,
+        3 * 2 + 3 + 1 + 1 + 1,
         "{:?}",
         pngs.iter().map(|f| &f.name).collect::<Vec<_>>()
     );

@@ -343,7 +343,12 @@ impl LineChart {
                 f.fill(poly, s.color, 0.18, clip);
             }
         }
-        if let Some((v, label)) = &self.hline {
+        // A reference line outside a fixed range is left out rather than drawn off the panel.
+        let hline = self
+            .hline
+            .as_ref()
+            .filter(|(v, _)| *v >= p.y.lo && *v <= p.y.hi);
+        if let Some((v, label)) = hline {
             let yv = p.py(*v);
             f.stroke(
                 vec![(p.r.x, yv), (p.r.x + p.r.w, yv)],
@@ -361,7 +366,10 @@ impl LineChart {
                 .filter(|&i| s.y[i].is_finite())
                 .map(|i| (p.px(s.x[i]), p.py(s.y[i])))
                 .collect();
-            if pts.len() == 1 {
+            let in_panel = |(x, y): (f64, f64)| {
+                x >= p.r.x && x <= p.r.x + p.r.w && y >= p.r.y && y <= p.r.y + p.r.h
+            };
+            if pts.len() == 1 && in_panel(pts[0]) {
                 f.circle(pts[0].0, pts[0].1, 2.5, s.color, 1.0);
             }
             f.stroke(pts, s.color, 1.9, None, clip);
@@ -425,9 +433,54 @@ pub struct IntervalChart {
     pub panels: Vec<IntervalPanel>,
 }
 
+/// A data mark of an interval chart, in figure coordinates (points, y down).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Mark {
+    /// The bar of an interval.
+    Bar(Rect),
+    /// A vertical segment from `y0` to `y1` at `x`.
+    Line {
+        x: f64,
+        y0: f64,
+        y1: f64,
+        what: LineMark,
+    },
+}
+
+/// What a [`Mark::Line`] shows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LineMark {
+    /// A point estimate (dark).
+    Point,
+    /// One seed's value (grey).
+    Seed,
+    /// The panel's reference value (dashed).
+    Reference,
+}
+
+/// One panel of an interval chart as drawn: its plot area, its x axis and the marks inside.
+/// Every mark lies inside `rect`: intervals are clipped to the axis range, and points, seeds
+/// and the reference line outside it are not drawn.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PanelLayout {
+    pub rect: Rect,
+    pub axis: Axis,
+    /// Each mark with the colour of its row (the reference line: `None`).
+    pub marks: Vec<(Mark, Option<Rgb>)>,
+}
+
+/// Where everything of an interval chart goes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct IntervalLayout {
+    pub width: f64,
+    pub height: f64,
+    pub row_h: f64,
+    pub panels: Vec<PanelLayout>,
+}
+
 impl IntervalChart {
-    /// Draws the chart.
-    pub fn figure(&self) -> Figure {
+    /// The panels' plot areas, axes and data marks.
+    pub fn layout(&self) -> IntervalLayout {
         let labels: Vec<&str> = self
             .panels
             .first()
@@ -449,104 +502,162 @@ impl IntervalChart {
             .max(text_width(&self.subtitle, TICK) + 40.0)
             .max(text_width(&self.title, TITLE) + 40.0);
         let height = top + ph + 54.0;
-        let mut f = Figure::new(width, height);
-        for (k, panel) in self.panels.iter().enumerate() {
-            let values: Vec<f64> = panel
-                .rows
-                .iter()
-                .flat_map(|r| {
-                    [r.point, r.lo, r.hi]
-                        .into_iter()
-                        .chain(r.seeds.iter().copied())
-                })
-                .chain(panel.reference)
-                .filter(|v| v.is_finite())
-                .collect();
-            let (a, b) = values
-                .iter()
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
-                    (a.min(v), b.max(v))
-                });
-            let x = match panel.x_range {
-                Some((a, b)) => Axis::fixed(a, b, 4),
-                None if values.is_empty() => Axis::nice(0.0, 1.0, 4),
-                None => {
-                    let pad = ((b - a) * 0.05).max(1e-9);
-                    Axis::nice(a - pad, b + pad, 4)
-                }
-            };
-            let p = Panel {
-                r: Rect {
+        let panels = self
+            .panels
+            .iter()
+            .enumerate()
+            .map(|(k, panel)| {
+                let rect = Rect {
                     x: left + k as f64 * (pw + gap),
                     y: top,
                     w: pw,
                     h: ph,
-                },
-                x,
-                y: Axis::fixed(0.0, n_rows as f64, 1),
+                };
+                let axis = panel_axis(panel);
+                let marks = panel_marks(panel, rect, &axis, row_h);
+                PanelLayout { rect, axis, marks }
+            })
+            .collect();
+        IntervalLayout {
+            width,
+            height,
+            row_h,
+            panels,
+        }
+    }
+
+    /// Draws the chart.
+    pub fn figure(&self) -> Figure {
+        let layout = self.layout();
+        let mut f = Figure::new(layout.width, layout.height);
+        for (panel, pl) in self.panels.iter().zip(&layout.panels) {
+            let p = Panel {
+                r: pl.rect,
+                x: pl.axis.clone(),
+                y: Axis::fixed(0.0, panel.rows.len().max(1) as f64, 1),
             };
             draw_axes(&mut f, &p, &panel.xlabel, "", &|v| p.x.label(v), false);
             f.text(
-                p.r.x + pw / 2.0,
-                top - 8.0,
+                p.r.x + p.r.w / 2.0,
+                p.r.y - 8.0,
                 &panel.title,
                 LABEL,
                 INK,
                 Anchor::Middle,
             );
-            if let Some(v) = panel.reference {
-                let xv = p.px(v);
-                f.stroke(
-                    vec![(xv, p.r.y), (xv, p.r.y + ph)],
-                    SOFT,
-                    1.0,
-                    Some((4.0, 3.0)),
-                    None,
-                );
-            }
-            for (i, row) in panel.rows.iter().enumerate() {
-                let cy = top + (i as f64 + 0.5) * row_h;
-                if k == 0 {
-                    f.text(
-                        p.r.x - 10.0,
-                        cy + cap_height(TICK) / 2.0,
-                        &row.label,
-                        TICK,
-                        INK,
-                        Anchor::End,
-                    );
-                }
-                if row.lo.is_finite() && row.hi.is_finite() {
-                    let (x0, x1) = (p.px(row.lo), p.px(row.hi));
-                    f.rect(
-                        Rect {
-                            x: x0,
-                            y: cy - 0.32 * row_h,
-                            w: (x1 - x0).max(1.0),
-                            h: 0.64 * row_h,
-                        },
-                        row.color,
-                        0.55,
-                    );
-                }
-                for &s in &row.seeds {
-                    let xs = p.px(s);
-                    f.line(
-                        (xs, cy - 0.22 * row_h),
-                        (xs, cy + 0.22 * row_h),
-                        Rgb(120, 120, 120),
-                        0.9,
-                    );
-                }
-                if row.point.is_finite() {
-                    let xp = p.px(row.point);
-                    f.line((xp, cy - 0.36 * row_h), (xp, cy + 0.36 * row_h), INK, 2.2);
+            for (mark, color) in &pl.marks {
+                match *mark {
+                    Mark::Bar(r) => f.rect(r, color.unwrap_or(SOFT), 0.55),
+                    Mark::Line { x, y0, y1, what } => match what {
+                        LineMark::Point => f.line((x, y0), (x, y1), INK, 2.2),
+                        LineMark::Seed => f.line((x, y0), (x, y1), Rgb(120, 120, 120), 0.9),
+                        LineMark::Reference => {
+                            f.stroke(vec![(x, y0), (x, y1)], SOFT, 1.0, Some((4.0, 3.0)), None)
+                        }
+                    },
                 }
             }
         }
-        draw_title(&mut f, 0.0, width, &self.title, &self.subtitle);
+        if let Some(first) = layout.panels.first() {
+            let labels = self.panels[0].rows.iter().map(|r| r.label.as_str());
+            for (i, label) in labels.enumerate() {
+                let cy = first.rect.y + (i as f64 + 0.5) * layout.row_h;
+                f.text(
+                    first.rect.x - 10.0,
+                    cy + cap_height(TICK) / 2.0,
+                    label,
+                    TICK,
+                    INK,
+                    Anchor::End,
+                );
+            }
+        }
+        draw_title(&mut f, 0.0, layout.width, &self.title, &self.subtitle);
         f
     }
+}
+
+/// The x axis of a panel: its fixed range, or one around every finite value it shows.
+fn panel_axis(panel: &IntervalPanel) -> Axis {
+    if let Some((a, b)) = panel.x_range {
+        return Axis::fixed(a, b, 4);
+    }
+    let values: Vec<f64> = panel
+        .rows
+        .iter()
+        .flat_map(|r| {
+            [r.point, r.lo, r.hi]
+                .into_iter()
+                .chain(r.seeds.iter().copied())
+        })
+        .chain(panel.reference)
+        .filter(|v| v.is_finite())
+        .collect();
+    if values.is_empty() {
+        return Axis::nice(0.0, 1.0, 4);
+    }
+    let (a, b) = values
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        });
+    let pad = ((b - a) * 0.05).max(1e-9);
+    Axis::nice(a - pad, b + pad, 4)
+}
+
+/// The marks of one panel, each inside `r`: an interval is clipped to the axis range (and not
+/// drawn when it lies wholly outside), a bar narrower than 1 point is widened to 1 point but
+/// kept inside, and a point, seed or reference value outside the range is left out.
+fn panel_marks(
+    panel: &IntervalPanel,
+    r: Rect,
+    axis: &Axis,
+    row_h: f64,
+) -> Vec<(Mark, Option<Rgb>)> {
+    let px = |x: f64| r.x + (x - axis.lo) / (axis.hi - axis.lo) * r.w;
+    let inside = |v: f64| v.is_finite() && v >= axis.lo && v <= axis.hi;
+    let mut out = Vec::new();
+    if let Some(v) = panel.reference.filter(|v| inside(*v)) {
+        let what = LineMark::Reference;
+        out.push((
+            Mark::Line {
+                x: px(v),
+                y0: r.y,
+                y1: r.y + r.h,
+                what,
+            },
+            None,
+        ));
+    }
+    for (i, row) in panel.rows.iter().enumerate() {
+        let cy = r.y + (i as f64 + 0.5) * row_h;
+        let color = Some(row.color);
+        if row.lo.is_finite() && row.hi.is_finite() && row.hi >= axis.lo && row.lo <= axis.hi {
+            let (x0, x1) = (px(row.lo.max(axis.lo)), px(row.hi.min(axis.hi)));
+            let w = (x1 - x0).max(1.0).min(r.w);
+            let x = ((x0 + x1 - w) / 2.0).clamp(r.x, r.x + r.w - w);
+            let bar = Rect {
+                x,
+                y: cy - 0.32 * row_h,
+                w,
+                h: 0.64 * row_h,
+            };
+            out.push((Mark::Bar(bar), color));
+        }
+        let line = |v: f64, half: f64, what: LineMark| Mark::Line {
+            x: px(v),
+            y0: cy - half * row_h,
+            y1: cy + half * row_h,
+            what,
+        };
+        for &s in row.seeds.iter().filter(|s| inside(**s)) {
+            out.push((line(s, 0.22, LineMark::Seed), color));
+        }
+        if inside(row.point) {
+            out.push((line(row.point, 0.36, LineMark::Point), color));
+        }
+    }
+    out
 }
 
 #[cfg(test)]
@@ -564,5 +675,113 @@ mod tests {
         assert_eq!(step_label(2_500_000.0), "2.5M");
         assert_eq!(step_label(0.0), "0");
         assert_eq!(Axis::nice(-1.0, 1.0, 4).label(-0.5), "−0.5");
+    }
+
+    fn row(point: f64, lo: f64, hi: f64, seeds: &[f64]) -> IntervalRow {
+        IntervalRow {
+            label: "m".into(),
+            color: Rgb(1, 2, 3),
+            point,
+            lo,
+            hi,
+            seeds: seeds.to_vec(),
+        }
+    }
+
+    /// Whether a mark lies inside a rectangle (its geometry: bar corners, segment ends).
+    pub(crate) fn mark_inside(m: &Mark, r: &Rect) -> bool {
+        let eps = 1e-9;
+        let within = |x: f64, y: f64| {
+            x >= r.x - eps && x <= r.x + r.w + eps && y >= r.y - eps && y <= r.y + r.h + eps
+        };
+        match *m {
+            Mark::Bar(b) => within(b.x, b.y) && within(b.x + b.w, b.y + b.h),
+            Mark::Line { x, y0, y1, .. } => within(x, y0) && within(x, y1),
+        }
+    }
+
+    #[test]
+    fn interval_marks_stay_inside_their_panel() {
+        // A 2-seed t-interval of a [0, 1] score (−4.08 to 4.78), seeds at the bounds, an
+        // interval wholly outside, a point outside, a zero-width interval at the right edge.
+        let rows = vec![
+            row(0.349, -4.08, 4.78, &[0.0, 0.697]),
+            row(0.5, 1.5, 2.0, &[]),
+            row(1.7, f64::NAN, f64::NAN, &[-0.2, 1.2]),
+            row(1.0, 1.0, 1.0, &[1.0]),
+        ];
+        let panel = |x_range| IntervalPanel {
+            title: "t".into(),
+            xlabel: "x".into(),
+            rows: rows.clone(),
+            reference: Some(0.5),
+            x_range,
+        };
+        let chart = IntervalChart {
+            title: "t".into(),
+            subtitle: "s".into(),
+            panels: vec![
+                panel(Some((0.0, 1.0))),
+                panel(Some((0.0, 1.0))),
+                panel(None),
+            ],
+        };
+        let layout = chart.layout();
+        for (k, p) in layout.panels.iter().enumerate() {
+            for (m, _) in &p.marks {
+                assert!(
+                    mark_inside(m, &p.rect),
+                    "panel {k}: {m:?} outside {:?}",
+                    p.rect
+                );
+            }
+        }
+        // Panels do not overlap, so no mark reaches a neighbour.
+        for w in layout.panels.windows(2) {
+            assert!(w[0].rect.x + w[0].rect.w < w[1].rect.x);
+        }
+        let p = &layout.panels[0];
+        let bars: Vec<Rect> = p
+            .marks
+            .iter()
+            .filter_map(|(m, _)| match m {
+                Mark::Bar(b) => Some(*b),
+                _ => None,
+            })
+            .collect();
+        // The clipped interval fills the panel; the one outside is not drawn; the zero-width
+        // one is 1 point wide, ending at the right edge.
+        assert_eq!(bars.len(), 2, "{bars:?}");
+        assert!((bars[0].x - p.rect.x).abs() < 1e-9 && (bars[0].w - p.rect.w).abs() < 1e-9);
+        assert!(
+            (bars[1].w - 1.0).abs() < 1e-9
+                && (bars[1].x + 1.0 - (p.rect.x + p.rect.w)).abs() < 1e-9
+        );
+        let count = |what: LineMark| {
+            p.marks
+                .iter()
+                .filter(|(m, _)| matches!(m, Mark::Line { what: w, .. } if *w == what))
+                .count()
+        };
+        // Points 0.349, 0.5, 1.0 (1.7 left out); seeds 0, 0.697, 1.0 (−0.2, 1.2 left out).
+        assert_eq!(
+            (
+                count(LineMark::Point),
+                count(LineMark::Seed),
+                count(LineMark::Reference)
+            ),
+            (3, 3, 1)
+        );
+        assert_eq!((p.axis.lo, p.axis.hi), (0.0, 1.0));
+        // A panel without a fixed range covers every value.
+        let free = &layout.panels[2];
+        assert!(
+            free.axis.lo <= -4.08 && free.axis.hi >= 4.78,
+            "{:?}",
+            free.axis
+        );
+        // The figure draws exactly these marks (one rect or line each) plus axes and text.
+        let svg = chart.figure().to_svg();
+        assert!(svg.starts_with("<svg"));
     }
 }

@@ -5,5 +5,8 @@ pub mod charts;
 pub mod figure;
 pub mod text;
 
-pub use charts::{method_color, IntervalChart, IntervalPanel, IntervalRow, LineChart, Series};
+pub use charts::{
+    method_color, IntervalChart, IntervalLayout, IntervalPanel, IntervalRow, LineChart, LineMark,
+    Mark, PanelLayout, Series,
+};
 pub use figure::{encode_png, Anchor, Figure, Rect, Rgb};

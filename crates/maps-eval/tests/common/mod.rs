@@ -13,6 +13,9 @@ pub struct FakeRun<'a> {
     pub kind: Option<&'a str>,
     /// Components of transfer.json, when the run is a fine-tuning run.
     pub components: Option<&'a [&'a str]>,
+    /// `train.prefill` (also written: `train.steps`, the last evaluation step;
+    /// `train.eval_every`, the spacing of the first two evaluations; `train.eval_episodes` 2).
+    pub prefill: u64,
     /// (step, mean greedy return) of each evaluation.
     pub evals: Vec<(u64, f64)>,
 }
@@ -27,10 +30,12 @@ impl FakeRun<'_> {
         fs::write(
             dir.join("config.toml"),
             format!(
-                "# The resolved configuration of this run, written by `maps train`.\n\n{label}seed = {}\n\n[env]\ntask = \"{}\"\n\n[train]\nsteps = {}\n",
+                "# The resolved configuration of this run, written by `maps train`.\n\n{label}seed = {}\n\n[env]\ntask = \"{}\"\n\n[train]\nsteps = {}\nprefill = {}\neval_every = {}\neval_episodes = 2\n",
                 self.seed,
                 self.task,
-                self.evals.last().map_or(0, |e| e.0)
+                self.evals.last().map_or(0, |e| e.0),
+                self.prefill,
+                self.evals.get(1).map_or(0, |e| e.0)
             ),
         )
         .unwrap();
@@ -119,6 +124,14 @@ pub fn learning_curve(
         .collect()
 }
 
+/// A learning curve of a grid task: returns stay in [0, 1] as MiniGrid's do.
+fn grid_curve(start: f64, top: f64, half: f64, seed: u64, salt: u64) -> Vec<(u64, f64)> {
+    learning_curve(start, top, half, 50_000, 5_000, seed, salt)
+        .into_iter()
+        .map(|(s, v)| (s, v.clamp(0.0, 1.0)))
+        .collect()
+}
+
 /// The synthetic experiment of the report tests: two grid tasks with scratch, a world-model
 /// transfer and a labelled MAPS method, 4 seeds each; a pre-training run; Space Invaders with
 /// scratch and a labelled pre-trained method, 3 seeds each.
@@ -133,7 +146,10 @@ pub fn experiment(root: &Path) {
                 label: None,
                 kind: Some("train"),
                 components: None,
-                evals: learning_curve(0.0, 0.93, 30_000.0, 50_000, 5_000, seed, salt),
+                // Scratch fine-tunes with a longer prefill on one task: a figure whose arms
+                // trained differently, which the report warns about.
+                prefill: if salt == 2 { 20_000 } else { 5_000 },
+                evals: grid_curve(0.0, 0.93, 30_000.0, seed, salt),
             }
             .write(&root.join(format!("scratch/{slug}/seed{seed}")));
             FakeRun {
@@ -142,7 +158,8 @@ pub fn experiment(root: &Path) {
                 label: None,
                 kind: Some("finetune"),
                 components: Some(&["S", "P", "R"]),
-                evals: learning_curve(0.35, 0.95, 15_000.0, 50_000, 5_000, seed, salt + 10),
+                prefill: 5_000,
+                evals: grid_curve(0.35, 0.95, 15_000.0, seed, salt + 10),
             }
             .write(&root.join(format!("wm/{slug}/seed{seed}")));
             FakeRun {
@@ -151,7 +168,8 @@ pub fn experiment(root: &Path) {
                 label: Some("maps-P+D"),
                 kind: Some("finetune"),
                 components: Some(&["S", "P", "R"]),
-                evals: learning_curve(0.5, 0.96, 10_000.0, 50_000, 5_000, seed, salt + 20),
+                prefill: 5_000,
+                evals: grid_curve(0.5, 0.96, 10_000.0, seed, salt + 20),
             }
             .write(&root.join(format!("maps/{slug}/seed{seed}")));
         }
@@ -162,7 +180,11 @@ pub fn experiment(root: &Path) {
         label: None,
         kind: Some("pretrain"),
         components: None,
-        evals: learning_curve(0.0, 0.9, 20_000.0, 40_000, 10_000, 0, 5),
+        prefill: 5_000,
+        evals: learning_curve(0.0, 0.9, 20_000.0, 40_000, 10_000, 0, 5)
+            .into_iter()
+            .map(|(s, v)| (s, v.clamp(0.0, 1.0)))
+            .collect(),
     }
     .write(&root.join("pretrain/microgrid/seed0"));
     for seed in 0..3 {
@@ -173,6 +195,7 @@ pub fn experiment(root: &Path) {
             label: None,
             kind: Some("train"),
             components: None,
+            prefill: 5_000,
             evals: learning_curve(150.0, 1100.0, 2_000_000.0, 5_000_000, 500_000, seed, 30),
         }
         .write(&root.join(format!("atari/scratch/seed{seed}")));
@@ -182,8 +205,42 @@ pub fn experiment(root: &Path) {
             label: Some("single-task"),
             kind: Some("finetune"),
             components: Some(&["S", "P", "R", "decoder"]),
+            prefill: 5_000,
             evals: learning_curve(300.0, 1400.0, 1_500_000.0, 5_000_000, 500_000, seed, 40),
         }
         .write(&root.join(format!("atari/single/seed{seed}")));
+    }
+}
+
+/// A run in memory (no directory): `label` is its method; evaluations at the given (step,
+/// return) points; `train.prefill` 5000 and `train.eval_episodes` 10, no `train.eval_every`.
+pub fn mem_run(
+    task: &str,
+    label: &str,
+    seed: u64,
+    budget: Option<u64>,
+    evals: &[(u64, f64)],
+) -> maps_eval::Run {
+    maps_eval::Run {
+        dir: PathBuf::from(format!("runs/{label}/{seed}")),
+        seed,
+        task: task.to_string(),
+        label: label.to_string(),
+        budget,
+        prefill: Some(5000),
+        eval_every: None,
+        eval_episodes: Some(10),
+        kind: None,
+        transfer: None,
+        metrics: evals
+            .iter()
+            .map(|&(step, r)| maps_eval::run::MetricRow {
+                step,
+                time: None,
+                values: [("eval/return_mean".to_string(), r)].into_iter().collect(),
+            })
+            .collect(),
+        episodes: Vec::new(),
+        warnings: Vec::new(),
     }
 }
