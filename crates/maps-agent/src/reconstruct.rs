@@ -21,6 +21,47 @@ pub struct Reconstruction {
     pub context: usize,
 }
 
+/// How far a [`Reconstruction`] is from the observations it was made from, as mean squared
+/// errors in observation bytes (symbolic codes for symbolic views, 0–255 pixel values for
+/// images): the squared difference of every byte of every frame counted, averaged over the
+/// bytes and frames named below.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ReconstructionMse {
+    /// Over all `T` frames of `posterior`.
+    pub posterior: f64,
+    /// Over the imagined frames `context..T` of `open_loop` only (the observed first
+    /// `context` are the posterior's); `None` when every frame was observed.
+    pub open_loop: Option<f64>,
+}
+
+impl Reconstruction {
+    /// The mean squared errors of this reconstruction against `observed`, the `[T, obs_len]`
+    /// bytes of the sequence it was made from (see [`ReconstructionMse`]).
+    ///
+    /// # Panics
+    /// When `observed` is not as long as `posterior` (another sequence), or not a whole
+    /// number of `obs_len` frames.
+    pub fn mse(&self, observed: &[u8], obs_len: usize) -> ReconstructionMse {
+        assert_eq!(observed.len(), self.posterior.len(), "another sequence");
+        assert_eq!(observed.len(), self.open_loop.len(), "another sequence");
+        assert!(obs_len > 0 && observed.len() % obs_len == 0, "whole frames");
+        let mse = |a: &[u8], b: &[u8]| -> f64 {
+            let sum: f64 = a
+                .iter()
+                .zip(b)
+                .map(|(&x, &y)| (f64::from(x) - f64::from(y)).powi(2))
+                .sum();
+            sum / a.len() as f64
+        };
+        let from = self.context * obs_len;
+        ReconstructionMse {
+            posterior: mse(observed, &self.posterior),
+            open_loop: (from < observed.len())
+                .then(|| mse(&observed[from..], &self.open_loop[from..])),
+        }
+    }
+}
+
 impl Dreamer {
     /// Reconstructs sequence 0 of `batch` (see the module docs). Deterministic given the
     /// agent's seed: the posterior samples are drawn from a generator of their own, the
@@ -95,5 +136,27 @@ impl Dreamer {
         let values = values.round().clamp(0.0, 255.0).to_kind(Kind::Uint8);
         Vec::<u8>::try_from(values.flatten(0, -1).to_device(tch::Device::Cpu))
             .expect("u8 observations")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Reconstruction;
+
+    /// Two frames of two bytes, the first observed: the posterior is off by 1 in every byte of
+    /// frame 0 and by 2 in one byte of frame 1; the open loop's frame 0 (observed) is far off
+    /// but not counted, its frame 1 is off by 3 in both bytes.
+    #[test]
+    fn mse_counts_every_byte_and_only_imagined_frames_open_loop() {
+        let rec = Reconstruction {
+            posterior: vec![1, 1, 2, 0],
+            open_loop: vec![200, 200, 3, 3],
+            context: 1,
+        };
+        let mse = rec.mse(&[0, 0, 0, 0], 2);
+        assert_eq!(mse.posterior, (1.0 + 1.0 + 4.0 + 0.0) / 4.0);
+        assert_eq!(mse.open_loop, Some(9.0));
+        let all_observed = Reconstruction { context: 2, ..rec };
+        assert_eq!(all_observed.mse(&[0, 0, 0, 0], 2).open_loop, None);
     }
 }

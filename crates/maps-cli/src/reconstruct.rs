@@ -1,105 +1,320 @@
-//! `maps reconstruct`: the zero-shot reconstruction figure (thesis Appendix A.3). A run's
-//! world model watches an episode of a task (often one it never saw) and the figure shows,
-//! frame by frame: the observation, the decoder's reconstruction from the posterior, their
-//! difference, the open-loop prediction (the first frames observed, the rest imagined from
-//! the recorded actions) and its difference. The mean squared errors go to stdout as JSON.
+//! `maps reconstruct`: the zero-shot reconstruction figure (thesis Appendix A.3). The world
+//! models of one or more runs watch the same episodes of a task (often one they never saw).
+//! The figure draws the first episode frame by frame: the observation once, then for each run
+//! the decoder's reconstruction from the posterior and its difference, and (unless
+//! `--no-open-loop`) the open-loop prediction (the first frames observed, the rest imagined
+//! from the recorded actions) and its difference. The mean squared errors over all episodes
+//! (mean ± sd per run) go to stdout as JSON and into the row labels.
+//!
+//! The episodes' actions are drawn uniformly at random from a generator seeded by `--seed`
+//! (default: the first run's seed), never by a run's actor, so every run sees the same frames
+//! and actions whatever the runs are.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::Args;
+use maps_agent::agent::Dreamer;
+use maps_agent::reconstruct::Reconstruction;
 use maps_augment::gallery::{display, mosaic, GalleryRow};
 use maps_augment::sprites::Painter;
-use maps_env::seed::{derive_seed, purpose};
-use maps_env::{ObsKind, Observation};
+use maps_env::seed::{derive_seed, purpose, Rng};
+use maps_env::{Env, ObsKind, Observation};
 use maps_experiment::checkpoint::{agent_dir, read_state};
-use maps_experiment::{ActMode, Agent, LoopState, RunDir};
+use maps_experiment::{Agent, LoopState, RunDir};
 use maps_replay::SequenceBatch;
 use serde_json::json;
 
 use crate::png_out::{labelled, upscale, write_png};
 use crate::runner::{build_agent, experiment_error, readable_checkpoint};
 use crate::tasks::make_env;
-use crate::train::spaces_of;
 use crate::usage::UsageError;
+
+/// The purpose of the uniformly random actions of episode `i` (with [`derive_seed`]); kept
+/// here beside the command's other purposes' use, under the same naming rule.
+const RECONSTRUCT_ACTION: &str = "reconstruct-action";
 
 #[derive(Args)]
 pub struct ReconstructArgs {
-    /// The run whose world model reconstructs (its last checkpoint), written by `maps train`,
-    /// `pretrain` or `finetune`, e.g. `--from runs/pretrain-microgrid-cpu-maps-microgrid-seed0`.
+    /// A run whose world model reconstructs (its last checkpoint), written by `maps train`,
+    /// `pretrain` or `finetune`; repeat to compare runs row by row, e.g.
+    /// `--from runs/pre-maps --from runs/pre-naive`.
+    #[arg(long, required = true)]
+    from: Vec<PathBuf>,
+    /// The name of each `--from` run in the figure and the JSON, in the same order (give one
+    /// per run or none; default: the run's config `label`, else its directory name), e.g.
+    /// `--label maps --label naive`.
     #[arg(long)]
-    from: PathBuf,
-    /// The task whose frames it sees (default: the run's own), e.g.
+    label: Vec<String>,
+    /// The task whose frames they see (default: the first run's own), e.g.
     /// `--task microgrid+exterior-noisy-color-swap`.
     #[arg(long)]
     task: Option<String>,
     /// The PNG to write, e.g. `--out reconstruction.png`.
     #[arg(long)]
     out: PathBuf,
-    /// Frames in the figure, e.g. `--steps 16`.
+    /// Frames per episode (the figure's columns), e.g. `--steps 16`.
     #[arg(long, default_value_t = 12)]
     steps: usize,
-    /// Frames the open-loop row observes before it imagines the rest, e.g. `--context 3`.
+    /// Frames the open loop observes before it imagines the rest (1 to steps − 1), e.g.
+    /// `--context 3`.
     #[arg(long, default_value_t = 4)]
     context: usize,
-    /// Seed of the episode (its layout and the agent's action samples; default: the run's
+    /// Episodes the MSEs are averaged over (the figure draws the first), e.g. `--episodes 20`.
+    #[arg(long, default_value_t = 10)]
+    episodes: usize,
+    /// Seed of the episodes (their layouts and the random actions; default: the first run's
     /// seed), e.g. `--seed 7`.
     #[arg(long)]
     seed: Option<u64>,
     /// Pixels per frame pixel in the PNG, e.g. `--scale 4`.
     #[arg(long, default_value_t = 3)]
     scale: usize,
+    /// Leave the open-loop rows out of the figure (their MSEs are still reported), e.g.
+    /// `--no-open-loop`.
+    #[arg(long)]
+    no_open_loop: bool,
 }
 
 /// Runs `maps reconstruct …`.
 pub fn run(args: ReconstructArgs) -> anyhow::Result<()> {
-    let (config, _) = RunDir::read_config(&args.from).map_err(experiment_error)?;
-    let checkpoint = readable_checkpoint(&args.from)?;
-    let state: LoopState = read_state(&checkpoint).map_err(experiment_error)?;
-    let task = args.task.clone().unwrap_or_else(|| config.env.task.clone());
-    let (obs_space, action_space) = spaces_of(&config, &task)?;
-    if obs_space.kind.name() != state.obs_kind
-        || obs_space.shape != state.obs_shape
-        || action_space.n != state.actions
-    {
+    let done = reconstruct(&args)?;
+    for name in &done.rows {
+        eprintln!("  {name}");
+    }
+    println!("{}", done.json);
+    Ok(())
+}
+
+/// What one call made: the JSON it prints and the figure's row names, top to bottom.
+#[derive(Debug)]
+struct Done {
+    json: serde_json::Value,
+    rows: Vec<String>,
+}
+
+/// One `--from` run, read but not yet loaded.
+struct Source {
+    dir: PathBuf,
+    label: String,
+    config: maps_config::Config,
+    checkpoint: PathBuf,
+    state: LoopState,
+}
+
+fn reconstruct(args: &ReconstructArgs) -> anyhow::Result<Done> {
+    if args.steps < 2 || args.context == 0 || args.context >= args.steps {
         return Err(UsageError::new(
             format!(
-                "the world model of {} reads {} observations {:?} and {} actions; `{task}` has {} {:?} and {}",
-                args.from.display(),
-                state.obs_kind,
-                state.obs_shape,
-                state.actions,
-                obs_space.kind.name(),
-                obs_space.shape,
-                action_space.n
+                "--steps {} with --context {} leaves no frame to imagine",
+                args.steps, args.context
             ),
-            "reconstruct frames of a task with the run's observations and actions",
+            "give --context at least 1 and less than --steps (default 4 of 12)",
         )
         .into());
     }
-    let (mut agent, _) = build_agent(&config, obs_space, action_space)?;
-    let dir = agent_dir(&checkpoint);
-    agent
-        .load(&dir)
-        .with_context(|| format!("cannot load the agent from {}", dir.display()))?;
+    if args.episodes == 0 {
+        return Err(UsageError::new("--episodes 0", "give at least one episode").into());
+    }
+    if !args.label.is_empty() && args.label.len() != args.from.len() {
+        return Err(UsageError::new(
+            format!(
+                "{} --label for {} --from",
+                args.label.len(),
+                args.from.len()
+            ),
+            "give one --label per --from, in the same order, or none",
+        )
+        .into());
+    }
+    let sources = args
+        .from
+        .iter()
+        .enumerate()
+        .map(|(i, dir)| read_source(dir, args.label.get(i)))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    for (i, a) in sources.iter().enumerate() {
+        if let Some(b) = sources[..i].iter().find(|b| b.label == a.label) {
+            return Err(UsageError::new(
+                format!(
+                    "{} and {} are both labelled `{}`",
+                    b.dir.display(),
+                    a.dir.display(),
+                    a.label
+                ),
+                "name each run with --label, in the order of --from",
+            )
+            .into());
+        }
+    }
 
-    // One episode of the task (restarting if it ends), the agent's sampled actions.
-    let seed = args.seed.unwrap_or(config.seed);
-    let steps = args.steps.max(2);
+    // The episodes come from the first run's environment settings and seed; every run's
+    // world model must read the task's observations and actions.
+    let first = &sources[0];
+    let task = args
+        .task
+        .clone()
+        .unwrap_or_else(|| first.config.env.task.clone());
+    let seed = args.seed.unwrap_or(first.config.seed);
     let mut env = make_env(
-        &config.env,
+        &first.config.env,
         &task,
         derive_seed(seed, purpose::RECONSTRUCT_ENV, 0),
     )?;
-    let mut obs = env.reset(Some(derive_seed(seed, purpose::RECONSTRUCT_EPISODE, 0)))?;
+    for source in &sources {
+        check_spaces(source, &task, env.as_ref())?;
+    }
+    let clips = (0..args.episodes)
+        .map(|i| record(env.as_mut(), seed, i, args.steps))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+
+    let mut scored = Vec::with_capacity(sources.len());
+    for source in &sources {
+        let agent = load_agent(source, env.as_ref())?;
+        scored.push(score(agent.as_ref(), &clips, args.context));
+    }
+
+    let rows = figure_rows(
+        &task,
+        &clips[0],
+        &sources,
+        &scored,
+        !args.no_open_loop,
+        args.scale.max(1),
+    );
+    let names: Vec<&str> = rows.iter().map(|r| r.name.as_str()).collect();
+    if let Some(parent) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("cannot create {}", parent.display()))?;
+    }
+    write_png(&args.out, &labelled(&mosaic(&rows, 2), &names, &names, 2))?;
+    eprintln!(
+        "wrote {}: episode 1 of {} ({} frames of {task}) through the world models of {}",
+        args.out.display(),
+        args.episodes,
+        args.steps,
+        sources
+            .iter()
+            .map(|s| format!("{} (step {})", s.label, s.state.step))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let runs: Vec<serde_json::Value> = sources
+        .iter()
+        .zip(&scored)
+        .map(|(s, r)| {
+            json!({
+                "label": s.label,
+                "from": s.dir.display().to_string(),
+                "step": s.state.step,
+                "posterior_mse": r.posterior.json(),
+                "open_loop_mse": r.open_loop.json(),
+            })
+        })
+        .collect();
+    let json = json!({
+        "task": task,
+        "frames": args.steps,
+        "context": args.context,
+        "episodes": args.episodes,
+        "seed": seed,
+        "actions": "uniform random",
+        "runs": runs,
+        "out": args.out.display().to_string(),
+    });
+    Ok(Done {
+        json,
+        rows: rows.into_iter().map(|r| r.name).collect(),
+    })
+}
+
+/// Reads a run's config and checkpoint state; its label is `label`, else its config's, else
+/// its directory's name.
+fn read_source(dir: &Path, label: Option<&String>) -> anyhow::Result<Source> {
+    let (config, _) = RunDir::read_config(dir).map_err(experiment_error)?;
+    let checkpoint = readable_checkpoint(dir)?;
+    let state: LoopState = read_state(&checkpoint).map_err(experiment_error)?;
+    let label = match label {
+        Some(l) => l.clone(),
+        None if !config.label.is_empty() => config.label.clone(),
+        None => dir_name(dir),
+    };
+    Ok(Source {
+        dir: dir.to_path_buf(),
+        label,
+        config,
+        checkpoint,
+        state,
+    })
+}
+
+fn dir_name(dir: &Path) -> String {
+    let named = |p: &Path| p.file_name().map(|n| n.to_string_lossy().into_owned());
+    named(dir)
+        .or_else(|| dir.canonicalize().ok().as_deref().and_then(named))
+        .unwrap_or_else(|| dir.display().to_string())
+}
+
+/// A usage error naming the run unless its world model reads `env`'s observations and actions.
+fn check_spaces(source: &Source, task: &str, env: &dyn Env) -> anyhow::Result<()> {
+    let (obs, actions) = (env.observation_space(), env.action_space());
+    let state = &source.state;
+    if obs.kind.name() == state.obs_kind
+        && obs.shape == state.obs_shape
+        && actions.n == state.actions
+    {
+        return Ok(());
+    }
+    Err(UsageError::new(
+        format!(
+            "the world model of {} (`{}`) reads {} observations {:?} and {} actions; `{task}` has {} {:?} and {}",
+            source.dir.display(),
+            source.label,
+            state.obs_kind,
+            state.obs_shape,
+            state.actions,
+            obs.kind.name(),
+            obs.shape,
+            actions.n
+        ),
+        "compare runs whose observations and actions are the task's (`maps envs list` shows each task's)",
+    )
+    .into())
+}
+
+fn load_agent(source: &Source, env: &dyn Env) -> anyhow::Result<Box<Dreamer>> {
+    let (mut agent, _) = build_agent(&source.config, env.observation_space(), env.action_space())?;
+    let dir = agent_dir(&source.checkpoint);
+    agent
+        .load(&dir)
+        .with_context(|| format!("cannot load the agent from {}", dir.display()))?;
+    Ok(agent)
+}
+
+/// The frames of one episode as the world model reads them.
+struct Clip {
+    batch: SequenceBatch,
+    frames: Vec<Observation>,
+}
+
+/// Episode `index`: `steps` frames from a reset seeded by (`seed`, episode purpose, `index`)
+/// with uniformly random actions from (`seed`, [`RECONSTRUCT_ACTION`], `index`); where the
+/// episode ends early the environment resets and the frames go on (`is_first` marks it).
+/// A seeded reset reseeds the environment and its augmentations completely, so episode `i`
+/// is the same whatever episodes came before it.
+fn record(env: &mut dyn Env, seed: u64, index: usize, steps: usize) -> anyhow::Result<Clip> {
+    let n_actions = env.action_space().n;
+    let mut rng = Rng::derive(seed, RECONSTRUCT_ACTION, index as u64);
+    let mut obs = env.reset(Some(derive_seed(
+        seed,
+        purpose::RECONSTRUCT_EPISODE,
+        index as u64,
+    )))?;
     let mut batch = SequenceBatch::empty(obs.kind, obs.shape, steps);
     batch.batch = 1;
     batch.task = vec![0];
     let mut frames = Vec::with_capacity(steps);
-    let mut first = true;
-    let mut action = 0;
-    let mut reward = 0.0;
-    let mut terminal = false;
+    let (mut first, mut action, mut reward, mut terminal) = (true, 0, 0.0, false);
     for t in 0..steps {
         batch.obs.extend_from_slice(&obs.data);
         batch.action.push(if first { 0 } else { action as u32 });
@@ -111,7 +326,7 @@ pub fn run(args: ReconstructArgs) -> anyhow::Result<()> {
         if t + 1 == steps {
             break;
         }
-        action = agent.act(ActMode::Train, std::slice::from_ref(&obs), &[first])[0];
+        action = rng.index(n_actions);
         let step = env.step(action)?;
         (reward, terminal, first) = (step.reward as f32, step.terminated, false);
         obs = if step.done() {
@@ -122,32 +337,109 @@ pub fn run(args: ReconstructArgs) -> anyhow::Result<()> {
             step.obs
         };
     }
-    let rec = agent.reconstruct(&batch, args.context);
+    Ok(Clip { batch, frames })
+}
 
+/// What reconstructs a sequence: the DreamerV2 agent, or a fake in tests.
+trait Reconstructs {
+    fn reconstruct(&self, batch: &SequenceBatch, context: usize) -> Reconstruction;
+}
+
+impl Reconstructs for Dreamer {
+    fn reconstruct(&self, batch: &SequenceBatch, context: usize) -> Reconstruction {
+        Dreamer::reconstruct(self, batch, context)
+    }
+}
+
+/// One run's reconstructions: the first episode's (for the figure) and its MSEs over all.
+struct Scored {
+    first: Reconstruction,
+    posterior: Summary,
+    open_loop: Summary,
+}
+
+/// Reconstructs every clip and summarises the MSEs
+/// ([`maps_agent::reconstruct::ReconstructionMse`]).
+fn score(model: &dyn Reconstructs, clips: &[Clip], context: usize) -> Scored {
+    let mut first = None;
+    let (mut posterior, mut open_loop) = (Vec::new(), Vec::new());
+    for clip in clips {
+        let rec = model.reconstruct(&clip.batch, context);
+        let mse = rec.mse(&clip.batch.obs, clip.batch.obs_len());
+        posterior.push(mse.posterior);
+        open_loop.push(
+            mse.open_loop
+                .expect("context < steps leaves imagined frames"),
+        );
+        first.get_or_insert(rec);
+    }
+    Scored {
+        first: first.expect("at least one episode"),
+        posterior: Summary::of(posterior),
+        open_loop: Summary::of(open_loop),
+    }
+}
+
+/// An MSE over episodes: mean and sample standard deviation (n − 1 in the denominator; none
+/// for one episode), with the value of each episode.
+#[derive(Clone, Debug, PartialEq)]
+struct Summary {
+    mean: f64,
+    sd: Option<f64>,
+    per_episode: Vec<f64>,
+}
+
+impl Summary {
+    fn of(values: Vec<f64>) -> Summary {
+        let n = values.len() as f64;
+        let mean = values.iter().sum::<f64>() / n;
+        let sd = (values.len() > 1)
+            .then(|| (values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt());
+        Summary {
+            mean,
+            sd,
+            per_episode: values,
+        }
+    }
+
+    fn json(&self) -> serde_json::Value {
+        json!({"mean": self.mean, "sd": self.sd, "per_episode": self.per_episode})
+    }
+
+    /// `MSE 0.225 ± 0.031 (10 episodes)`, as a row label shows it.
+    fn text(&self) -> String {
+        let n = self.per_episode.len();
+        let digits = if self.mean >= 10.0 { 1 } else { 3 };
+        match self.sd {
+            Some(sd) => format!(
+                "MSE {:.*} ± {:.*} ({n} episodes)",
+                digits, self.mean, digits, sd
+            ),
+            None => format!("MSE {:.*} ({n} episode)", digits, self.mean),
+        }
+    }
+}
+
+/// The figure's rows for the first episode: the observation, then per run its reconstruction
+/// and difference and, with `open_loop`, its open-loop prediction and difference.
+fn figure_rows(
+    task: &str,
+    clip: &Clip,
+    sources: &[Source],
+    scored: &[Scored],
+    open_loop: bool,
+    scale: usize,
+) -> Vec<GalleryRow> {
+    let batch = &clip.batch;
     let n = batch.obs_len();
     let as_obs = |bytes: &[u8]| Observation::new(batch.obs_kind, batch.obs_shape, bytes.to_vec());
-    let posterior: Vec<Observation> = rec.posterior.chunks(n).map(as_obs).collect();
-    let open_loop: Vec<Observation> = rec.open_loop.chunks(n).map(as_obs).collect();
-    let mse = |pred: &[Observation]| -> f64 {
-        let mut sum = 0.0;
-        for (a, b) in frames.iter().zip(pred) {
-            for (&x, &y) in a.data.iter().zip(&b.data) {
-                sum += (f64::from(x) - f64::from(y)).powi(2);
-            }
-        }
-        sum / (frames.len() * n) as f64
-    };
-    let (mse_post, mse_open) = (mse(&posterior), mse(&open_loop[rec.context..]));
-
     let mut painter = Painter::new();
-    let mut picture = |o: &Observation| upscale(&display(o, &mut painter), args.scale.max(1));
-    let truth: Vec<Observation> = frames.iter().map(&mut picture).collect();
-    let post_pics: Vec<Observation> = posterior.iter().map(&mut picture).collect();
-    let open_pics: Vec<Observation> = open_loop.iter().map(&mut picture).collect();
-    let scale = args.scale.max(1);
+    let mut picture = |o: &Observation| upscale(&display(o, &mut painter), scale);
+    let truth: Vec<Observation> = clip.frames.iter().map(&mut picture).collect();
     let diff = |pred: &[Observation], pics: &[Observation]| -> Vec<Observation> {
         match batch.obs_kind {
-            ObsKind::Symbolic => frames
+            ObsKind::Symbolic => clip
+                .frames
                 .iter()
                 .zip(pred)
                 .map(|(a, b)| upscale(&cell_difference(a, b), scale))
@@ -159,41 +451,35 @@ pub fn run(args: ReconstructArgs) -> anyhow::Result<()> {
         ObsKind::Symbolic => "cells that differ",
         ObsKind::Rgb | ObsKind::Gray => "|difference|",
     };
-    let rows = vec![
-        row(format!("observation ({task})"), truth.clone()),
-        row("reconstruction".into(), post_pics.clone()),
-        row(diff_name.into(), diff(&posterior, &post_pics)),
-        row(
-            format!("open loop ({} observed)", rec.context),
-            open_pics.clone(),
-        ),
-        row(diff_name.into(), diff(&open_loop, &open_pics)),
-    ];
-    let names: Vec<&str> = rows.iter().map(|r| r.name.as_str()).collect();
-    if let Some(parent) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent)
-            .with_context(|| format!("cannot create {}", parent.display()))?;
+    let mut rows = vec![row(format!("observation ({task})"), truth.clone())];
+    for (source, scored) in sources.iter().zip(scored) {
+        let label = &source.label;
+        let rec = &scored.first;
+        let posterior: Vec<Observation> = rec.posterior.chunks(n).map(as_obs).collect();
+        let pics: Vec<Observation> = posterior.iter().map(&mut picture).collect();
+        rows.push(row(
+            format!("{label}: reconstruction, {}", scored.posterior.text()),
+            pics.clone(),
+        ));
+        rows.push(row(
+            format!("{label}: {diff_name}"),
+            diff(&posterior, &pics),
+        ));
+        if open_loop {
+            let imagined: Vec<Observation> = rec.open_loop.chunks(n).map(as_obs).collect();
+            let pics: Vec<Observation> = imagined.iter().map(&mut picture).collect();
+            rows.push(row(
+                format!(
+                    "{label}: open loop ({} observed), {}",
+                    rec.context,
+                    scored.open_loop.text()
+                ),
+                pics.clone(),
+            ));
+            rows.push(row(format!("{label}: {diff_name}"), diff(&imagined, &pics)));
+        }
     }
-    write_png(&args.out, &labelled(&mosaic(&rows, 2), &names, &names, 2))?;
-    eprintln!(
-        "wrote {}: {} frames of {task} through the world model of {} (its step {})",
-        args.out.display(),
-        steps,
-        args.from.display(),
-        state.step
-    );
-    println!(
-        "{}",
-        json!({
-            "task": task,
-            "frames": steps,
-            "context": rec.context,
-            "posterior_mse": mse_post,
-            "open_loop_mse": mse_open,
-            "out": args.out.display().to_string(),
-        })
-    );
-    Ok(())
+    rows
 }
 
 fn row(name: String, frames: Vec<Observation>) -> GalleryRow {
@@ -236,4 +522,216 @@ fn difference(a: &[Observation], b: &[Observation]) -> Vec<Observation> {
             Observation::new(ObsKind::Rgb, x.shape, data)
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use std::cell::Cell;
+
+    use super::*;
+    use crate::test_support::parse;
+
+    /// A fake world model that is off by `k` in every byte of the `k`-th sequence it sees
+    /// (from 1) and by `2k` in every imagined frame of its open loop.
+    struct Shift {
+        calls: Cell<u8>,
+    }
+
+    impl Reconstructs for Shift {
+        fn reconstruct(&self, batch: &SequenceBatch, context: usize) -> Reconstruction {
+            let k = self.calls.get() + 1;
+            self.calls.set(k);
+            let from = context * batch.obs_len();
+            Reconstruction {
+                posterior: batch.obs.iter().map(|&b| b + k).collect(),
+                open_loop: (batch.obs.iter().enumerate())
+                    .map(|(i, &b)| if i < from { b + k } else { b + 2 * k })
+                    .collect(),
+                context,
+            }
+        }
+    }
+
+    fn microgrid() -> Box<dyn Env> {
+        let (config, _) = maps_config::resolve(&[], &[]).unwrap();
+        make_env(&config.env, "microgrid", 11).unwrap()
+    }
+
+    /// Two episodes through the fake: posterior MSEs 1 and 4 (mean 2.5, sd √4.5), open-loop
+    /// MSEs over the imagined frames only 4 and 16 (mean 10, sd √72). Episode 1 is the same
+    /// whether episode 0 was recorded before it or not, and differs from episode 0.
+    #[test]
+    fn mse_mean_and_sd_over_two_episodes_of_a_fake_model() {
+        let mut env = microgrid();
+        let clips: Vec<Clip> = (0..2)
+            .map(|i| record(env.as_mut(), 5, i, 6).unwrap())
+            .collect();
+        assert_eq!(clips[0].batch.obs.len(), 6 * 7 * 7 * 3);
+        let alone = record(microgrid().as_mut(), 5, 1, 6).unwrap();
+        assert_eq!(alone.batch.obs, clips[1].batch.obs);
+        assert_eq!(alone.batch.action, clips[1].batch.action);
+        assert_ne!(clips[0].batch.obs, clips[1].batch.obs);
+
+        let scored = score(
+            &Shift {
+                calls: Cell::new(0),
+            },
+            &clips,
+            2,
+        );
+        assert_eq!(scored.posterior.per_episode, vec![1.0, 4.0]);
+        assert_eq!(scored.posterior.mean, 2.5);
+        assert!((scored.posterior.sd.unwrap() - 4.5f64.sqrt()).abs() < 1e-12);
+        assert_eq!(scored.open_loop.per_episode, vec![4.0, 16.0]);
+        assert_eq!(scored.open_loop.mean, 10.0);
+        assert!((scored.open_loop.sd.unwrap() - 72f64.sqrt()).abs() < 1e-12);
+        assert_eq!(scored.first.posterior[0], clips[0].batch.obs[0] + 1);
+        assert_eq!(scored.posterior.text(), "MSE 2.500 ± 2.121 (2 episodes)");
+        assert_eq!(scored.open_loop.text(), "MSE 10.0 ± 8.5 (2 episodes)");
+        let one = Summary::of(vec![0.25]);
+        assert_eq!((one.mean, one.sd), (0.25, None));
+        assert_eq!(one.text(), "MSE 0.250 (1 episode)");
+    }
+
+    fn png_height(path: &Path) -> usize {
+        let decoder =
+            png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+        decoder.read_info().unwrap().info().height as usize
+    }
+
+    fn train(dir: &Path, extra: &[&str]) {
+        let mut args = vec![
+            "--steps",
+            "110",
+            "--set",
+            "train.eval_every=0",
+            "--run-dir",
+            dir.to_str().unwrap(),
+        ];
+        args.extend(extra);
+        crate::train::run(parse(&args)).unwrap();
+    }
+
+    /// Two tiny runs in one figure: the observation row once, then four rows per run, labelled
+    /// by `--label`-less defaults (the config's label, else the directory's name), with the
+    /// mean ± sd of two episodes; each run's MSEs do not depend on the other run being there.
+    /// A run of another observation space is refused by name.
+    #[test]
+    fn two_runs_one_figure_and_mismatched_spaces_refused() {
+        let root = std::env::temp_dir().join(format!("maps-cli-recon-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let (a, b, c) = (root.join("a"), root.join("b"), root.join("c"));
+        train(&a, &["--preset", "microgrid,tiny", "--label", "alpha"]);
+        train(&b, &["--preset", "microgrid,tiny", "--seed", "1"]);
+        let png = root.join("fig/recon.png");
+        let out = png.to_str().unwrap();
+        let (a_s, b_s) = (a.to_str().unwrap(), b.to_str().unwrap());
+        let common = [
+            "--out",
+            out,
+            "--steps",
+            "4",
+            "--context",
+            "2",
+            "--episodes",
+            "2",
+            "--scale",
+            "1",
+        ];
+        let call = |extra: &[&str]| {
+            let mut args = extra.to_vec();
+            args.extend(common);
+            reconstruct(&parse::<ReconstructArgs>(&args))
+        };
+
+        let done = call(&["--from", a_s, "--from", b_s]).unwrap();
+        let runs = done.json["runs"].as_array().unwrap();
+        assert_eq!(runs.len(), 2);
+        assert_eq!(runs[0]["label"], "alpha");
+        assert_eq!(runs[1]["label"], "b");
+        assert_eq!(done.json["episodes"], 2);
+        assert_eq!(done.json["task"], "microgrid");
+        let summary = |run: &serde_json::Value, key: &str| -> Summary {
+            let values: Vec<f64> = run[key]["per_episode"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect();
+            assert_eq!(values.len(), 2);
+            let s = Summary::of(values);
+            assert!((run[key]["mean"].as_f64().unwrap() - s.mean).abs() < 1e-12);
+            assert!((run[key]["sd"].as_f64().unwrap() - s.sd.unwrap()).abs() < 1e-12);
+            assert!(
+                s.mean > 0.0,
+                "an untrained model reconstructs nothing exactly"
+            );
+            s
+        };
+        let mut expected = vec!["observation (microgrid)".to_string()];
+        for (run, label) in runs.iter().zip(["alpha", "b"]) {
+            let (post, open) = (summary(run, "posterior_mse"), summary(run, "open_loop_mse"));
+            expected.extend([
+                format!("{label}: reconstruction, {}", post.text()),
+                format!("{label}: cells that differ"),
+                format!("{label}: open loop (2 observed), {}", open.text()),
+                format!("{label}: cells that differ"),
+            ]);
+        }
+        assert_eq!(done.rows, expected);
+        assert!(done.rows[1].ends_with("(2 episodes)"), "{}", done.rows[1]);
+        // 9 rows of 7 cells × 8 pixels, 2-pixel gaps.
+        assert_eq!(png_height(&png), 2 + 9 * (7 * 8 + 2));
+
+        // Run a alone sees the same episodes: the same MSEs.
+        let alone = call(&["--from", a_s]).unwrap();
+        assert_eq!(alone.json["runs"][0], runs[0]);
+        assert_eq!(alone.rows.len(), 5);
+
+        // Without the open loop: two rows per run; labels as given.
+        let short = call(&[
+            "--from",
+            a_s,
+            "--from",
+            b_s,
+            "--label",
+            "maps",
+            "--label",
+            "naive",
+            "--no-open-loop",
+        ])
+        .unwrap();
+        assert_eq!(short.rows.len(), 5);
+        assert!(short.rows[3].starts_with("naive: reconstruction, MSE "));
+        assert_eq!(
+            short.json["runs"][1]["posterior_mse"],
+            runs[1]["posterior_mse"]
+        );
+        assert_eq!(png_height(&png), 2 + 5 * (7 * 8 + 2));
+
+        let usage = |e: anyhow::Error| -> String {
+            e.downcast_ref::<UsageError>()
+                .unwrap_or_else(|| panic!("not a usage error: {e}"))
+                .to_string()
+        };
+        let e = usage(call(&["--from", a_s, "--from", b_s, "--label", "x"]).unwrap_err());
+        assert!(e.contains("1 --label for 2 --from"), "{e}");
+        let e = usage(
+            call(&["--from", a_s, "--from", b_s, "--label", "x", "--label", "x"]).unwrap_err(),
+        );
+        assert!(e.contains("are both labelled `x`"), "{e}");
+
+        // A MacroGrid run (RGB 64×64) among MicroGrid runs: the error names it and both spaces.
+        train(&c, &["--preset", "macrogrid,tiny"]);
+        let e = usage(call(&["--from", a_s, "--from", c.to_str().unwrap()]).unwrap_err());
+        assert!(
+            e.contains(&format!(
+                "the world model of {} (`c`) reads rgb observations [64, 64, 3] and 7 actions; \
+                 `microgrid` has symbolic [7, 7, 3] and 7",
+                c.display()
+            )),
+            "{e}"
+        );
+        std::fs::remove_dir_all(&root).unwrap();
+    }
 }
