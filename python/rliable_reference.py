@@ -2,7 +2,9 @@
 
 Writes one JSON file with, for each case (a few methods' score matrices of runs x tasks):
 - rliable's point estimates (IQM, median, mean, optimality gap), probability of improvement
-  for every ordered pair of methods, and score distributions at fixed thresholds;
+  for the first two methods of each case (for every pair in the one-task "pairwise" case,
+  the comparisons of `maps report`'s pairwise table), and score distributions at fixed
+  thresholds;
 - their stratified-bootstrap distributions (rliable's StratifiedBootstrap and
   StratifiedIndependentBootstrap, numpy's global RNG seeded) summarised by the percentiles at
   0.5, 2.5, 4.5, 95.5, 97.5 and 99.5 (the 2.5 and 97.5 ones are rliable's 95% percentile
@@ -20,6 +22,7 @@ seed.
 """
 
 import argparse
+import itertools
 import json
 
 import numpy as np
@@ -57,7 +60,14 @@ def cases(rng):
         "a": rng.random((7, 3)),
         "b": rng.random((4, 3)) * 0.8 + 0.1,
     }
-    return {"grid": grid, "atari": atari, "unequal": unequal}
+    # One task, grid-like scores on a coarse lattice (many ties), 5, 5 and 3 runs: the
+    # per-task pairwise comparisons of the report.
+    pairwise = {
+        name: np.round(rng.random((n, 1)) * 4 + shift, 0) / 4
+        for name, n, shift in [("a", 5, 0.0), ("b", 5, 0.5), ("c", 3, 0.0)]
+    }
+    pairwise = {k: np.clip(v, 0.0, 1.0) + 0.0 for k, v in pairwise.items()}
+    return {"grid": grid, "atari": atari, "unequal": unequal, "pairwise": pairwise}
 
 
 class Recorder:
@@ -136,9 +146,11 @@ def main():
                     "aggregates": intervals(rpoint[m], rci[m]),
                 },
             }
-        # One pair per case: scipy's Mann-Whitney test per task and resample is slow.
+        # One pair per case (scipy's Mann-Whitney test per task and resample is slow), every
+        # pair in the one-task case.
         names = list(methods)
-        for x, y in [(names[0], names[1])]:
+        pairs = itertools.combinations(names, 2) if name == "pairwise" else [names[:2]]
+        for x, y in pairs:
             pair = [methods[x], methods[y]]
             np.random.seed(args.seed + 3)
             dist = distribution(rly.StratifiedIndependentBootstrap(*pair), poi, args.poi_reps)

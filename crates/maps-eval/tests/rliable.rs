@@ -12,6 +12,9 @@
 //!   resamples its percentile levels have a standard error of at most 0.5 points, so the band
 //!   is at least 4 standard errors wide on each side, and it holds on lattice-valued statistics
 //!   (ties in grid scores) where a tolerance in score units would not.
+//! - Pairwise comparisons (`maps_eval::pairwise::compare`, the report's per-task P(A > B)):
+//!   on the one-task case with every pair of three methods, the point equals rliable's
+//!   `probability_of_improvement` and the interval lies in the same band.
 //! - Student-t quantiles equal scipy.stats.t.ppf within 1e-11 relative.
 
 use std::collections::BTreeMap;
@@ -19,6 +22,7 @@ use std::path::PathBuf;
 
 use maps_eval::aggregate::{self, ScoreMatrix};
 use maps_eval::bootstrap::{self, BootstrapConfig, Resample};
+use maps_eval::pairwise;
 use maps_eval::stats::t_quantile;
 use serde::Deserialize;
 
@@ -143,6 +147,7 @@ fn equals_rliable() {
     };
     let mut failures = Vec::new();
     let mut checked = 0;
+    let mut pairwise_checked = 0;
     for (case_name, case) in &f.cases {
         let mut matrices = BTreeMap::new();
         for (name, m) in &case.methods {
@@ -247,8 +252,28 @@ fn equals_rliable() {
             )[0];
             within_band(&what, iv.lo, iv.hi, &imp.bootstrap, &mut failures);
             checked += 1;
+            if x.tasks.len() == 1 {
+                // The report's pairwise comparison of two methods on one task.
+                let p =
+                    pairwise::compare(&x.tasks[0], &y.tasks[0], &ours, &format!("{what}/pairwise"));
+                assert!(
+                    close(p.point, imp.value, 1e-9),
+                    "{what} pairwise: {p:?} vs rliable {}",
+                    imp.value
+                );
+                within_band(
+                    &format!("{what} pairwise"),
+                    p.lo,
+                    p.hi,
+                    &imp.bootstrap,
+                    &mut failures,
+                );
+                pairwise_checked += 1;
+            }
         }
     }
+    // The one-task case: every pair of its three methods (the atari case adds one more).
+    assert!(pairwise_checked >= 4, "{path}: only {pairwise_checked} one-task pairs (regenerate it with python/rliable_reference.py)");
     assert!(checked > 50, "only {checked} intervals checked");
     eprintln!(
         "{checked} bootstrap intervals vs rliable ({path}, {} / {} resamples there): largest endpoint difference {:.3} of rliable's interval width ({})",
