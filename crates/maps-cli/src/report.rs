@@ -87,6 +87,11 @@ pub fn run(args: ReportArgs) -> anyhow::Result<()> {
         eprintln!("note: {n}");
     }
     let analysis = Analysis::new(&groups, options).map_err(usage)?;
+    // Also at the top of report.md: what a reader must know before reading the numbers
+    // (settings that differ within a task, groups under 5 runs, early windows).
+    for w in &analysis.warnings {
+        eprintln!("warning: {w}");
+    }
     if analysis.cells.is_empty() {
         return Err(UsageError::new(
             format!("none of the {runs} runs under {} has an evaluation yet", display_dirs(&args.dirs)),

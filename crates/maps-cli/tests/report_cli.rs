@@ -1,4 +1,5 @@
-//! Smoke tests of `maps report`: outputs, the baseline and threshold flags, and the errors.
+//! Smoke tests of `maps report`: outputs, the baseline and threshold flags, the warnings on
+//! stderr, and the errors.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -76,9 +77,27 @@ fn writes_tables_and_figures() {
         out_dir.join("report.md").display().to_string()
     );
     let md = std::fs::read_to_string(out_dir.join("report.md")).unwrap();
+    // Zero-shot return and its jump-start; the early return over steps ≤ 400/4 (the configs
+    // have no train.steps, so the last evaluation stands in): (0.4 + s + 0.7)/2 for maps,
+    // (0 + 0.2 + s)/2 for scratch; its jump-start 0.45 with Welch's interval (df 4).
     assert!(
-        md.contains("| maps | 3 | 400 | 0.410 [0.385, 0.435] | 0.410 [0.385, 0.435] |"),
+        md.contains("| maps | 3 | 400 | 0.410 [0.385, 0.435] | 0.410 [0.385, 0.435] | 0.555 [0.543, 0.567] | 0.450 [0.439, 0.461] |"),
         "{md}"
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("warning: microgrid/maps: seed(s) 0, 1, 2 have no `train.steps` in config.toml: their early window is the first quarter of their last evaluation step"),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("warning: microgrid: fewer than 5 runs in scratch (3), maps (3): their bootstrap intervals and probabilities of improvement are degenerate"),
+        "{stderr}"
+    );
+    assert!(md.contains("## Warnings\n"), "{md}");
+    let pairwise = std::fs::read_to_string(out_dir.join("pairwise.csv")).unwrap();
+    assert!(
+        pairwise.contains("microgrid,early,scratch,maps,3,3,0.000000,0.000000,0.000000"),
+        "{pairwise}"
     );
     assert!(md.contains("| scratch | 3 | 400 |"), "{md}");
     let threshold = std::fs::read_to_string(out_dir.join("threshold.csv")).unwrap();
