@@ -190,6 +190,23 @@ fn markdown(a: &Analysis, ctx: &Context, figures: bool) -> String {
     for task in &a.tasks {
         task_section(&mut s, a, task, figures);
     }
+    aggregates_section(&mut s, a, figures);
+    improvement_section(&mut s, a, figures);
+    pairwise_section(&mut s, a);
+    profile_section(&mut s, a, figures);
+    atari_section(&mut s, a, figures);
+    if !ctx.notes.is_empty() {
+        let _ = writeln!(s, "## Notes\n");
+        for n in &ctx.notes {
+            let _ = writeln!(s, "- {n}");
+        }
+        let _ = writeln!(s);
+    }
+    s
+}
+
+/// The aggregates over tasks, one table per score.
+fn aggregates_section(s: &mut String, a: &Analysis, figures: bool) {
     if !a.aggregates.is_empty() {
         let _ = writeln!(s, "## Aggregates over tasks\n");
         if !a.aggregate_tasks_left_out.is_empty() {
@@ -237,6 +254,10 @@ fn markdown(a: &Analysis, ctx: &Context, figures: bool) -> String {
             }
         }
     }
+}
+
+/// Each method's probability of improvement over the baseline.
+fn improvement_section(s: &mut String, a: &Analysis, figures: bool) {
     if !a.improvements.is_empty() {
         let _ = writeln!(s, "## Probability of improvement over `{}`\n", a.baseline);
         let _ = writeln!(
@@ -270,7 +291,10 @@ fn markdown(a: &Analysis, ctx: &Context, figures: bool) -> String {
             );
         }
     }
-    pairwise_section(&mut s, a);
+}
+
+/// The performance profile's figure.
+fn profile_section(s: &mut String, a: &Analysis, figures: bool) {
     if figures && !a.profiles.is_empty() {
         let _ = writeln!(s, "## Performance profile\n");
         let _ = writeln!(
@@ -279,6 +303,10 @@ fn markdown(a: &Analysis, ctx: &Context, figures: bool) -> String {
         );
         let _ = writeln!(s, "![performance profile](figures/profile.png)\n");
     }
+}
+
+/// Table 5.1 of each Space Invaders task.
+fn atari_section(s: &mut String, a: &Analysis, figures: bool) {
     for table in &a.atari {
         let _ = writeln!(s, "## Table 5.1: {} at 5M steps\n", table.task);
         let _ = writeln!(
@@ -325,14 +353,6 @@ fn markdown(a: &Analysis, ctx: &Context, figures: bool) -> String {
             );
         }
     }
-    if !ctx.notes.is_empty() {
-        let _ = writeln!(s, "## Notes\n");
-        for n in &ctx.notes {
-            let _ = writeln!(s, "- {n}");
-        }
-        let _ = writeln!(s);
-    }
-    s
 }
 
 /// One task's section: its settings, its table of transfer metrics, its figures.
