@@ -23,8 +23,9 @@ pub struct PretrainArgs {
     /// `id:weight`, comma-separated, e.g. `--augment P+D` or `--augment hflip:2,random-noop`.
     #[arg(long)]
     augment: Option<String>,
-    /// An augmentation left out of the set (sets `pretrain.holdout`; repeatable), e.g.
-    /// `--holdout exterior-noisy-color-swap` when fine-tuning on that task.
+    /// An augmentation left out of the set with its whole family (sets `pretrain.holdout`;
+    /// repeatable), e.g. `--holdout exterior-noisy-color-swap` (also drops
+    /// `exterior-color-swap`) for a stricter protocol than the thesis', which holds nothing out.
     #[arg(long, value_delimiter = ',')]
     holdout: Vec<String>,
     /// World-model updates in all (sets `pretrain.updates`; Algorithm 4.1's pre-training
