@@ -44,7 +44,10 @@ impl Reconstruction {
     pub fn mse(&self, observed: &[u8], obs_len: usize) -> ReconstructionMse {
         assert_eq!(observed.len(), self.posterior.len(), "another sequence");
         assert_eq!(observed.len(), self.open_loop.len(), "another sequence");
-        assert!(obs_len > 0 && observed.len() % obs_len == 0, "whole frames");
+        assert!(
+            obs_len > 0 && observed.len().is_multiple_of(obs_len),
+            "whole frames"
+        );
         let mse = |a: &[u8], b: &[u8]| -> f64 {
             let sum: f64 = a
                 .iter()
@@ -131,7 +134,7 @@ impl Dreamer {
         };
         let mut values = (hwc + 0.5) * 255.0;
         if self.symbolic {
-            values = values / f64::from(SYMBOLIC_SCALE);
+            values /= f64::from(SYMBOLIC_SCALE);
         }
         let values = values.round().clamp(0.0, 255.0).to_kind(Kind::Uint8);
         Vec::<u8>::try_from(values.flatten(0, -1).to_device(tch::Device::Cpu))
