@@ -9,8 +9,9 @@ The port is github.com/esteveste/dreamerV2-pytorch, commit f76e6efb902cdc6597ab2
 
 and run
 
-  python3 bench/port_bench.py [--port-dir /tmp/dreamerv2-port] [--case release|microgrid|microgrid-cpu]
+  python3 bench/port_bench.py [--port-dir /tmp/dreamerv2-port] [--case release|microgrid|microgrid-cpu|atari]
                               [--threads 1] [--iters 5] [--warmup 2] [--json]
+                              [--device cpu|cuda] [--precision f32|fp16|bf16]
 
 It builds the port's own `Agent` (dreamerv2/agent.py: WorldModel, ActorCritic; common/nets.py: RSSM
 with the LayerNorm GRUCell under torch.jit.script, ConvEncoder/ConvDecoder in their 'flatten' MLP
@@ -24,13 +25,16 @@ flattened to 147 inputs and 7 discrete actions, overriding only these sizes:
   microgrid-cpu  64/64/8×8                         1×50     1×100 + Linear (layers 2) 1×100   32×50      10
 
 (`release` is exactly the port's `minigrid` config; the port's flatten decoder counts its output
-Linear as one of its `layers`.) Everything else keeps the port's values: ELU, GRU update bias -1,
+Linear as one of its `layers`.) `atari` is the port's `atari` config unchanged (sections `defaults`
+then `atari`: conv encoder/decoder depth 48 on 64×64×3 RGB, RSSM 600/600/32×32, heads 4×400,
+batch 50×50, horizon 15) with ALE's full action set of 18, the maps `atari` preset's twin. Everything else keeps the port's values: ELU, GRU update bias -1,
 LayerNorm eps 1e-3, Glorot-uniform init, KL balance 0.8, free 0, loss scales kl 1 / discount 5,
 clip_rewards tanh, discount 0.99, λ 0.95, one-hot actor with actor_grad reinforce, actor_ent 3e-3,
 slow critic (copied every 100 updates), AdamW_tf (eps 1e-5, wd 1e-2) with lr 2e-4 / 4e-5 / 1e-4 and
 global-norm clips 100 / 10 / 10 for model / actor / critic.
 
-What is timed (milliseconds, best of --iters after --warmup, f32 on the CPU with torch.set_num_threads):
+What is timed (milliseconds, best of --iters after --warmup, f32 on the CPU with torch.set_num_threads;
+with --device cuda each timing ends with torch.cuda.synchronize()):
   * wm_ms: the port's next_batch cast (uint8 batch -> float32 tensors) + WorldModel.train (zero_grad,
     loss with preprocess obs/255-0.5, backward, clip, AdamW_tf step, the port's metric .item() calls);
   * behavior_ms: the start states as Agent.train makes them (posterior minus its last step, detached)
@@ -48,9 +52,14 @@ Where this deviates from the port's own training loop (dreamerv2/train.py):
     `elements` (Until/Counter are unused by the timed code; elements.logger only for GIF summaries);
     dreamerv2/configs.yaml is read with PyYAML (+ the YAML 1.2 float rule ruamel applies) and a small
     elements.Config stand-in (dotted/nested keys merge, lists become tuples);
-  * CPU and f32: the port's default is `precision: 16` (CUDA autocast + GradScaler) on `device: cuda`,
-    and train.py asserts a GPU; here common.ENABLE_FP16 stays False, so autocast and the GradScaler
-    are disabled (the port's own fp32 path);
+  * CPU and f32 by default: the port's default is `precision: 16` (CUDA autocast + GradScaler) on
+    `device: cuda`, and train.py asserts a GPU; here common.ENABLE_FP16 stays False, so autocast and
+    the GradScaler are disabled (the port's own fp32 path). `--device cuda` moves the agent there as
+    train.py does (`agnt.to(device)` before `init_optimizers`, torch.backends.cudnn.benchmark = True);
+    `--precision fp16` is the port's `precision: 16` (ENABLE_FP16 set after the Agent is built, as
+    train.py does: float16 autocast, GradScaler, the batch cast to float16); `--precision bf16` is
+    not the port's: the same path with autocast's dtype made bfloat16 (the batch stays float32), to
+    set beside maps' `agent.precision = "bf16"`;
   * no logger, no report/video, no policy acting between updates.
 """
 
@@ -72,9 +81,13 @@ CASES = {
                       horizon=15),
     "microgrid-cpu": dict(rssm=dict(hidden=64, deter=64, stoch=8, discrete=8), dec_layers=2, batch=32, length=50,
                           horizon=10),
+    # The port's own `atari` section, untouched: batch and sizes come from its configs.yaml.
+    "atari": dict(section="atari"),
 }
 OBS_SHAPE = (3, 7, 7)  # the port's FlattenImageObs: C,H,W flattened to 147
 ACTIONS = 7
+ATARI_OBS_SHAPE = (3, 64, 64)  # the port's conv encoder reads B,T,C,H,W
+ATARI_ACTIONS = 18  # ALE's full action set, as the maps atari preset (full_action_space = true)
 
 
 def install_stubs():
@@ -156,8 +169,12 @@ def load_config(port_dir, case):
     with open(os.path.join(port_dir, "dreamerv2", "configs.yaml")) as f:
         configs = yaml.load(f, Loader=Loader)
     config = _freeze(configs["defaults"])
-    config.update(configs["minigrid"])
     spec = CASES[case]
+    if spec.get("section") == "atari":
+        config.update(configs["atari"])
+        config.update({"device": "cpu"})
+        return config
+    config.update(configs["minigrid"])
     config.update({
         "rssm": spec["rssm"],
         "encoder": {"layers": 1, "units": 50, "keys": ["flatten"]},
@@ -175,7 +192,15 @@ def load_config(port_dir, case):
     return config
 
 
-def build(port_dir, case):
+def shapes(case):
+    """(observation shape of one step, number of actions) of a case."""
+    import numpy as np
+    if CASES[case].get("section") == "atari":
+        return ATARI_OBS_SHAPE, ATARI_ACTIONS
+    return (int(np.prod(OBS_SHAPE)),), ACTIONS
+
+
+def build(port_dir, case, device="cpu", precision="f32"):
     """The port's Agent and a function that makes its float batch from a fixed uint8 batch."""
     import numpy as np
     import torch
@@ -190,25 +215,37 @@ def build(port_dir, case):
         import agent
         common.ENABLE_FP16 = False
         config = load_config(port_dir, case)
+        obs_shape, actions = shapes(case)
         torch.manual_seed(0)
         np.random.seed(0)
-        agnt = agent.Agent(config, None, types.SimpleNamespace(n=ACTIONS), 0)  # lazy layers built here
+        agnt = agent.Agent(config, None, types.SimpleNamespace(n=actions), 0)  # lazy layers built here
+        if device == "cuda":
+            torch.backends.cudnn.benchmark = True  # as train.py
+            if precision in ("fp16", "bf16"):
+                common.ENABLE_FP16 = True  # as train.py for `precision: 16`, after the Agent is built
+            if precision == "bf16":
+                # Not the port's: its autocast calls (torch.cuda.amp.autocast(enabled=...)) made bfloat16.
+                torch.cuda.amp.autocast = lambda enabled=True, **kw: torch.autocast(
+                    "cuda", dtype=torch.bfloat16, enabled=enabled)
+            agnt = agnt.to(device)
         agnt.init_optimizers()
 
     b, t = config.dataset["batch"], config.dataset["length"]
+    # train.py's next_batch casts to float16 with `precision: 16`; bf16 autocast takes float32.
+    dtype = torch.float16 if precision == "fp16" else torch.float32
     rng = np.random.default_rng(0)
     is_first = np.zeros([b, t], np.float32)
     is_first[:, 0] = 1
-    action = np.eye(ACTIONS, dtype=np.float32)[rng.integers(0, ACTIONS, size=[b, t])] * (1 - is_first)[..., None]
+    action = np.eye(actions, dtype=np.float32)[rng.integers(0, actions, size=[b, t])] * (1 - is_first)[..., None]
     terminal = (rng.integers(0, 50, size=[b, t]) == 0).astype(np.float32)
-    raw = {"image": torch.from_numpy(rng.integers(0, 256, size=[b, t, int(np.prod(OBS_SHAPE))], dtype=np.uint8)),
+    raw = {"image": torch.from_numpy(rng.integers(0, 256, size=[b, t, *obs_shape], dtype=np.uint8)),
            "action": torch.from_numpy(action),
            "reward": torch.from_numpy((rng.integers(0, 3, size=[b, t]) * 0.5).astype(np.float32)),
            "discount": torch.from_numpy(1 - terminal),
            "done": torch.from_numpy(terminal)}
 
     def next_batch():  # train.py's next_batch: every key to the device and the compute dtype
-        return {k: v.to(device="cpu", dtype=torch.float32) for k, v in raw.items()}
+        return {k: v.to(device=device, dtype=dtype) for k, v in raw.items()}
 
     return agnt, config, next_batch
 
@@ -221,13 +258,19 @@ def main():
     ap.add_argument("--iters", type=int, default=5)
     ap.add_argument("--warmup", type=int, default=2)
     ap.add_argument("--json", action="store_true", help="print only the JSON line")
+    ap.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
+    ap.add_argument("--precision", default="f32", choices=["f32", "fp16", "bf16"],
+                    help="fp16: the port's `precision: 16`; bf16: its autocast made bfloat16 (CUDA only)")
     args = ap.parse_args()
+    if args.precision != "f32" and args.device != "cuda":
+        raise SystemExit("port_bench: the port's mixed precision is CUDA autocast; use --device cuda")
     if not os.path.isfile(os.path.join(args.port_dir, "dreamerv2", "agent.py")):
         raise SystemExit(f"port_bench: no port at {args.port_dir}; "
                          "git clone https://github.com/esteveste/dreamerV2-pytorch " + args.port_dir)
     import torch
     torch.set_num_threads(args.threads)
-    agnt, config, next_batch = build(args.port_dir, args.case)
+    agnt, config, next_batch = build(args.port_dir, args.case, args.device, args.precision)
+    sync = torch.cuda.synchronize if args.device == "cuda" else (lambda: None)
     wm, behavior = agnt.wm, agnt._task_behavior
     reward_fn = lambda f, s, a: wm.heads["reward"](f).mode  # as in Agent.train
 
@@ -245,10 +288,12 @@ def main():
     def timed(f):
         for _ in range(args.warmup):
             f()
+        sync()
         samples = []
         for _ in range(args.iters):
             t0 = time.perf_counter()
             f()
+            sync()
             samples.append((time.perf_counter() - t0) * 1e3)
         return min(samples)
 
@@ -258,11 +303,11 @@ def main():
         behavior_ms = timed(lambda: behavior_update(outputs))
         train_ms = timed(train_update)
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    row = {"impl": "port", "case": args.case, "precision": "f32", "wm_ms": wm_ms, "behavior_ms": behavior_ms,
+    row = {"impl": "port", "case": args.case, "precision": args.precision, "wm_ms": wm_ms, "behavior_ms": behavior_ms,
            "train_ms": train_ms, "peak_rss_mib": rss}
     if not args.json:
         params = sum(p.numel() for p in agnt.parameters())
-        print(f"port_bench: {args.case}, threads {args.threads}, best of {args.iters} after {args.warmup} warm-up, "
+        print(f"port_bench: {args.case}, {args.device} {args.precision}, threads {args.threads}, best of {args.iters} after {args.warmup} warm-up, "
               f"batch {config.dataset['batch']}x{config.dataset['length']}, horizon {config.imag_horizon}, "
               f"{params} parameters (incl. slow critic)\n"
               f"  world model {wm_ms:.1f} ms, imagination + actor-critic {behavior_ms:.1f} ms, "

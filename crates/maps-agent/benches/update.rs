@@ -6,6 +6,8 @@
 //! line with its peak RSS (bench/agent_bench.py calls it that way to compare with PyTorch);
 //! `--set agent.behavior.starts=512` (repeatable) overrides a key of the case's preset;
 //! `--part wm|behavior|train` times that part alone (bench/kernels.py profiles it so).
+//! `--set agent.device="cuda"` times it on a GPU (each timing waits for the GPU to finish;
+//! bench/gpu_check.sh runs it so, with the `atari` case, which only runs when named).
 
 use std::time::Instant;
 
@@ -22,6 +24,8 @@ struct Case {
     length: usize,
     obs: ObservationSpace,
     actions: usize,
+    /// Run by `--case NAME` only, not with every case (too slow for a CPU).
+    on_request: bool,
 }
 
 /// The cases of bench/README.md; bench/agent_bench.py mirrors them.
@@ -48,6 +52,7 @@ fn cases() -> Vec<Case> {
             length: 50,
             obs: symbolic,
             actions: 7,
+            on_request: false,
         },
         // Thesis Table C.2 MicroGrid: RSSM 600/600/32×32, FC encoder 1×50, decoder 1×100, heads 1×100.
         Case {
@@ -58,6 +63,7 @@ fn cases() -> Vec<Case> {
             length: 50,
             obs: symbolic,
             actions: 7,
+            on_request: false,
         },
         // The release code's MiniGrid sizes: RSSM 200/200/8×8, a single Linear decoder.
         Case {
@@ -68,6 +74,7 @@ fn cases() -> Vec<Case> {
             length: 50,
             obs: symbolic,
             actions: 7,
+            on_request: false,
         },
         // MacroGrid's Atari-sized network (conv 48, heads 4×400) at a reduced batch of 4×50
         // (a full 50×50 conv update takes minutes on two CPU cores).
@@ -79,6 +86,19 @@ fn cases() -> Vec<Case> {
             length: 50,
             obs: rgb,
             actions: 7,
+            on_request: false,
+        },
+        // The Atari preset at its own batch of 50×50 (thesis Table C.1: conv 48, RSSM
+        // 600/600/32×32, heads 4×400) and ALE's full action set of 18: a GPU's case.
+        Case {
+            name: "atari",
+            sets: &[],
+            preset: "atari",
+            batch: 50,
+            length: 50,
+            obs: rgb,
+            actions: 18,
+            on_request: true,
         },
     ]
 }
@@ -159,15 +179,25 @@ fn run(
     let mut agent =
         Dreamer::new(&config, &case.obs, &ActionSpace { n: case.actions }, 0).expect("agent");
     let data = batch(case, 0);
+    // The CUDA backend is only loaded when the agent asked for a GPU: then a timing includes
+    // waiting for the GPU's queue to drain.
+    let cuda = tch::Cuda::is_available();
+    let sync = || {
+        if cuda {
+            tch::Cuda::synchronize(0);
+        }
+    };
     let time = |f: &mut dyn FnMut()| {
         for _ in 0..warmup {
             f();
         }
+        sync();
         best(
             (0..iters)
                 .map(|_| {
                     let t0 = Instant::now();
                     f();
+                    sync();
                     t0.elapsed().as_secs_f64() * 1e3
                 })
                 .collect(),
@@ -230,10 +260,10 @@ fn main() {
             "case", "prec", "wm ms", "behavior ms", "train ms"
         );
     }
-    for case in cases()
-        .iter()
-        .filter(|c| only.as_deref().is_none_or(|o| o == c.name))
-    {
+    for case in cases().iter().filter(|c| match only.as_deref() {
+        Some(o) => o == c.name,
+        None => !c.on_request,
+    }) {
         for precision in &precisions {
             let t = run(
                 case,

@@ -29,13 +29,30 @@ pub enum DeviceError {
 /// libtorch's `lib` directory, as found at build time (see build.rs).
 pub const TORCH_LIB_DIR: &str = env!("MAPS_TORCH_LIB_DIR");
 
-/// Loads `libtorch_cuda.so` once per process. `Err` carries the loader's message (typically a
-/// missing CUDA library after a `--cpu-only` install).
+/// The directory this process loaded `libtorch_cpu.so` from, read from `/proc/self/maps`.
+///
+/// It is [`TORCH_LIB_DIR`] unless the binary runs against another torch than the one it was
+/// built with: a binary built here and carried to a GPU machine finds that machine's torch
+/// through its rpath or `LD_LIBRARY_PATH` (scripts/build_gpu.sh, docs/gpu.md). The CUDA backend
+/// must come from the same torch as the CPU library already loaded.
+fn loaded_torch_lib_dir() -> Option<String> {
+    let maps = std::fs::read_to_string("/proc/self/maps").ok()?;
+    maps.lines().find_map(|line| {
+        // The path is the last field; the fields before it hold no '/'.
+        let path = &line[line.find('/')?..];
+        path.strip_suffix("/libtorch_cpu.so").map(str::to_owned)
+    })
+}
+
+/// Loads `libtorch_cuda.so` once per process, from the directory `libtorch_cpu.so` was loaded
+/// from (else [`TORCH_LIB_DIR`]). `Err` carries the loader's message (typically a missing CUDA
+/// library after a `--cpu-only` install).
 pub fn load_cuda_backend() -> Result<(), String> {
     static LOADED: OnceLock<Result<(), String>> = OnceLock::new();
     LOADED
         .get_or_init(|| {
-            let path = format!("{TORCH_LIB_DIR}/libtorch_cuda.so");
+            let dir = loaded_torch_lib_dir().unwrap_or_else(|| TORCH_LIB_DIR.to_owned());
+            let path = format!("{dir}/libtorch_cuda.so");
             let c_path = CString::new(path.clone()).map_err(|e| e.to_string())?;
             // SAFETY: dlopen with a valid NUL-terminated path; the handle is deliberately
             // never closed, the library stays loaded for the life of the process.
@@ -85,6 +102,18 @@ fn cuda_status() -> Result<(), String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn libtorch_is_found_where_it_was_loaded_from() {
+        // Any tensor operation has loaded libtorch_cpu.so by now; with the normal build it is
+        // the library found at build time.
+        let _ = tch::Tensor::zeros([1], (tch::Kind::Float, tch::Device::Cpu));
+        let dir = loaded_torch_lib_dir().expect("libtorch_cpu.so in /proc/self/maps");
+        assert!(
+            std::path::Path::new(&dir).join("libtorch_cpu.so").exists(),
+            "{dir}"
+        );
+    }
 
     #[test]
     fn cpu_is_always_available_and_auto_never_fails() {

@@ -5,11 +5,16 @@
 //! Regenerate the fixtures with `python3 python/dreamer_reference.py`; point
 //! `MAPS_AGENT_FIXTURES` at a directory written by `--out DIR --seed N` to check against fresh
 //! weights, batches and noise (CI does this on a random seed).
+//!
+//! `MAPS_PARITY_DEVICE=cuda` runs every case on the first CUDA GPU instead of the CPU, with the
+//! same fixtures and bounds (bench/gpu_check.sh). Run it with `NVIDIA_TF32_OVERRIDE=0`: libtorch
+//! lets cuDNN run f32 convolutions in TF32 (10-bit mantissas) by default, which is not f32.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use maps_agent::behavior::{ActorCritic, ImagNoise};
+use maps_agent::device::{select_device, DeviceRequest};
 use maps_agent::nets::Compute;
 use maps_agent::rssm::State;
 use maps_agent::world_model::{
@@ -120,6 +125,8 @@ fn configs(
         discount: 0.99,
         lambda: 0.95,
         actor_entropy: 3e-3,
+        actor_entropy_end: 3e-3,
+        actor_entropy_updates: 0,
         slow_critic_update: 100,
         actor_alignment: case.alignment,
         actor_grad: ActorGrad::Reinforce,
@@ -136,8 +143,25 @@ fn fixture_dir() -> PathBuf {
     }
 }
 
+/// The committed fixtures: those of the checkout this binary was built from, or, when that is
+/// gone (a test binary carried to another machine, as bench/gpu_check.sh does), `tests/fixtures`
+/// under the current directory, which is the package's directory when cargo runs the tests.
 fn committed_fixture_dir() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures")
+    let built = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures");
+    if built.is_dir() {
+        built
+    } else {
+        PathBuf::from("tests/fixtures")
+    }
+}
+
+/// Where the cases run: the CPU, or the first CUDA GPU with `MAPS_PARITY_DEVICE=cuda`.
+fn parity_device() -> Device {
+    match std::env::var("MAPS_PARITY_DEVICE").as_deref() {
+        Err(_) | Ok("") | Ok("cpu") => Device::Cpu,
+        Ok("cuda") => select_device(DeviceRequest::Cuda).unwrap_or_else(|e| panic!("{e}")),
+        Ok(other) => panic!("MAPS_PARITY_DEVICE={other}: expected cpu or cuda"),
+    }
 }
 
 /// `max |a − b| / max |b|` (with a floor for all-zero references).
@@ -153,7 +177,8 @@ fn rel_err_but_one_column(a: &Tensor, b: &Tensor) -> f64 {
     assert_eq!(a.size(), b.size());
     let scale = b.abs().max().double_value(&[]).max(1e-6);
     let per_column: Tensor = (a - b).abs().amax([0i64].as_slice(), false);
-    let mut errs: Vec<f64> = Vec::<f64>::try_from(per_column.to_kind(tch::Kind::Double))
+    let per_column = per_column.to_kind(tch::Kind::Double).to_device(Device::Cpu);
+    let mut errs: Vec<f64> = Vec::<f64>::try_from(per_column)
         .expect("column errors")
         .into_iter()
         .map(|d| d / scale)
@@ -178,15 +203,16 @@ fn run_case_with(dir: &std::path::Path, case: &Case, compute: Compute, tol: f64)
         })
         .into_iter()
         .collect();
+    let device = parity_device();
     let get = |k: &str| {
         fixture
             .get(k)
             .unwrap_or_else(|| panic!("fixture lacks {k}"))
-            .shallow_clone()
+            .to_device(device)
     };
     let (wm_cfg, loss_cfg, beh_cfg, heads) = configs(case);
 
-    let vs = VarStore::new(Device::Cpu);
+    let vs = VarStore::new(device);
     let wm = WorldModel::new(&(vs.root() / "world_model"), &wm_cfg, compute);
     let feat = wm.rssm.sizes.feat();
     let ac = ActorCritic::new(&vs.root(), feat, 4, &heads, compute);
@@ -342,9 +368,10 @@ fn run_case_with(dir: &std::path::Path, case: &Case, compute: Compute, tol: f64)
         .cloned()
         .fold((String::new(), 0.0), |a, b| if b.1 > a.1 { b } else { a });
     eprintln!(
-        "{} ({:?}): {} values compared, worst relative error {:.2e} ({})",
+        "{} ({:?}, {:?}): {} values compared, worst relative error {:.2e} ({})",
         case.name,
         compute,
+        device,
         report.len(),
         worst.1,
         worst.0
