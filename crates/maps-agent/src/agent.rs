@@ -372,13 +372,11 @@ impl Dreamer {
         let noise = ImagNoise::rand(horizon, n, self.world_model.rssm.sizes.stoch, self.device);
         self.actor_opt.zero_grad();
         self.critic_opt.zero_grad();
-        let beh = self.actor_critic.losses(
-            &self.world_model,
-            start,
-            start_terminal,
-            &noise,
-            &self.config.behavior,
-        );
+        let mut cfg = self.config.behavior.clone();
+        cfg.actor_entropy = cfg.actor_entropy_at(self.updates);
+        let beh =
+            self.actor_critic
+                .losses(&self.world_model, start, start_terminal, &noise, &cfg);
         beh.actor_loss.backward();
         beh.critic_loss.backward();
         let actor_stats = self.actor_opt.step();
@@ -392,6 +390,7 @@ impl Dreamer {
             ("actor_grad_norm".into(), actor_stats.grad_norm),
             ("critic_grad_norm".into(), critic_stats.grad_norm),
             ("actor_entropy".into(), scalar(&beh.entropy)),
+            ("actor_entropy_scale".into(), cfg.actor_entropy),
             ("imag_reward".into(), scalar(&beh.reward)),
             (
                 "critic_target".into(),

@@ -1,4 +1,4 @@
-//! `maps eval`: greedy evaluation episodes of a run's last checkpoint.
+//! `maps eval`: evaluation episodes of a run's last checkpoint, greedy by default.
 
 use std::path::PathBuf;
 
@@ -7,7 +7,7 @@ use clap::Args;
 use maps_env::seed::{derive_seed, purpose};
 use maps_experiment::checkpoint::agent_dir;
 use maps_experiment::eval::EvalEpisode;
-use maps_experiment::{evaluate, Agent, ReturnStats, RunDir};
+use maps_experiment::{evaluate, ActMode, Agent, ReturnStats, RunDir};
 use serde_json::json;
 
 use crate::runner::{build_agent, experiment_error, readable_checkpoint};
@@ -29,6 +29,17 @@ pub struct EvalArgs {
     /// Print JSON (the statistics and every episode) instead of one line of text.
     #[arg(long)]
     json: bool,
+    /// The policy: `greedy` (the most likely action, as in-training evaluations) or `sampled`
+    /// (actions drawn from the policy, as training episodes), e.g. `--policy sampled` to see
+    /// whether a greedy policy that fails is stuck in a loop the sampled one escapes.
+    #[arg(long, value_enum, default_value_t = Policy::Greedy)]
+    policy: Policy,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum Policy {
+    Greedy,
+    Sampled,
 }
 
 /// Runs `maps eval …`.
@@ -47,10 +58,14 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let env_seed = derive_seed(seed, purpose::CLI_EVAL_ENV, 0);
     let mut env = make_pool(&config.env, &config.env.task, &[env_seed])?;
     eprintln!(
-        "evaluating {} on {} for {} episodes (device {device})",
+        "evaluating {} on {} for {} episodes, {} policy (device {device})",
         args.run_dir.display(),
         config.env.task,
-        args.episodes
+        args.episodes,
+        match args.policy {
+            Policy::Greedy => "greedy",
+            Policy::Sampled => "sampled",
+        }
     );
     let episodes = evaluate(
         agent.as_mut(),
@@ -59,6 +74,10 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         seed,
         purpose::CLI_EVAL,
         0,
+        match args.policy {
+            Policy::Greedy => ActMode::Eval,
+            Policy::Sampled => ActMode::Train,
+        },
     )
     .map_err(experiment_error)?;
     let stats = ReturnStats::of(&episodes).context("no episodes were run (--episodes 0)")?;
@@ -69,7 +88,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             .collect();
         println!(
             "{}",
-            json!({ "task": config.env.task, "stats": stats, "episodes": list })
+            json!({ "task": config.env.task, "policy": format!("{:?}", args.policy).to_lowercase(), "stats": stats, "episodes": list })
         );
     } else {
         println!(

@@ -326,6 +326,11 @@ pub struct BehaviorConfig {
     pub discount: f64,
     pub lambda: f64,
     pub actor_entropy: f64,
+    /// With `actor_entropy_updates > 0`, the entropy weight goes linearly from
+    /// `actor_entropy` to this over that many updates, then stays (DreamerV2's
+    /// `linear(start, end, n)` schedule for `actor_ent`, counted in updates).
+    pub actor_entropy_end: f64,
+    pub actor_entropy_updates: u64,
     pub slow_critic_update: usize,
     pub actor_alignment: ActorAlignment,
     pub actor_grad: ActorGrad,
@@ -356,6 +361,17 @@ pub struct OptimConfig {
     pub weight_decay_kind: WeightDecayKind,
 }
 
+impl BehaviorConfig {
+    /// The actor's entropy weight at update `update` (the schedule of `actor_entropy_end`).
+    pub fn actor_entropy_at(&self, update: u64) -> f64 {
+        if self.actor_entropy_updates == 0 {
+            return self.actor_entropy;
+        }
+        let f = (update as f64 / self.actor_entropy_updates as f64).min(1.0);
+        self.actor_entropy + f * (self.actor_entropy_end - self.actor_entropy)
+    }
+}
+
 impl Config {
     /// Checks the relations between values that types cannot express.
     pub fn validate(&self) -> Result<(), ConfigError> {
@@ -381,6 +397,11 @@ impl Config {
         ];
         let a = &self.agent;
         let unit = |x: f64| (0.0..=1.0).contains(&x);
+        checks.push((
+            "agent.behavior.actor_entropy_end",
+            a.behavior.actor_entropy_end.is_finite() && a.behavior.actor_entropy_end >= 0.0,
+            "must be a finite weight >= 0".into(),
+        ));
         let atari = &self.env.atari;
         let p = &self.pretrain;
         checks.extend([

@@ -369,6 +369,29 @@ mod tests {
     }
 
     #[test]
+    fn the_actor_entropy_schedule_is_linear_then_constant() {
+        let (c, _) = resolve(
+            &[],
+            &sets(&[
+                "agent.behavior.actor_entropy=3e-3",
+                "agent.behavior.actor_entropy_end=1e-3",
+                "agent.behavior.actor_entropy_updates=100",
+            ]),
+        )
+        .unwrap();
+        let b = &c.agent.behavior;
+        assert_eq!(b.actor_entropy_at(0), 3e-3);
+        assert!((b.actor_entropy_at(50) - 2e-3).abs() < 1e-15);
+        assert_eq!(b.actor_entropy_at(100), 1e-3);
+        assert_eq!(b.actor_entropy_at(10_000), 1e-3);
+        // The default is the thesis' constant weight.
+        let (d, _) = resolve(&[], &[]).unwrap();
+        assert_eq!(d.agent.behavior.actor_entropy_at(10_000), 3e-3);
+        let bad = resolve(&[], &sets(&["agent.behavior.actor_entropy_end=-1"]));
+        assert!(bad.unwrap_err().to_string().contains("actor_entropy_end"));
+    }
+
+    #[test]
     fn every_preset_resolves_alone_and_stacked_with_the_overlays() {
         for name in preset_names() {
             resolve(&[name], &[]).unwrap_or_else(|e| panic!("preset {name}: {e}"));

@@ -16,10 +16,10 @@ pub struct EvalEpisode {
     pub length: u64,
 }
 
-/// Runs `episodes` episodes on environment 0 of `pool` with [`ActMode::Eval`], numbered from
-/// `first_index`. Episode `i` is reset with `derive_seed(seed, purpose, i)`, so the same seed
+/// Runs `episodes` episodes on environment 0 of `pool` acting in `mode` (in-training
+/// evaluations use [`ActMode::Eval`], the greedy policy), numbered from `first_index`. Episode `i` is reset with `derive_seed(seed, purpose, i)`, so the same seed
 /// and purpose give the same layouts whenever the evaluation runs. The agent sees env index 0
-/// in eval mode.
+/// in `mode`.
 pub fn evaluate(
     agent: &mut dyn Agent,
     pool: &mut dyn EnvPool,
@@ -27,6 +27,7 @@ pub fn evaluate(
     seed: u64,
     purpose: &str,
     first_index: u64,
+    mode: ActMode,
 ) -> Result<Vec<EvalEpisode>, ExperimentError> {
     let task = pool.id().to_string();
     let failed = |source| ExperimentError::Env {
@@ -39,7 +40,7 @@ pub fn evaluate(
         let mut is_first = true;
         let (mut ret, mut length) = (0.0, 0u64);
         loop {
-            let actions = agent.act(ActMode::Eval, std::slice::from_ref(&obs), &[is_first]);
+            let actions = agent.act(mode, std::slice::from_ref(&obs), &[is_first]);
             let &[action] = actions.as_slice() else {
                 return Err(ExperimentError::AgentContract {
                     got: actions.len(),

@@ -630,6 +630,7 @@ impl<'a> Session<'a> {
                 self.config.seed,
                 &purpose,
                 self.state.eval_episodes[k],
+                ActMode::Eval,
             )?;
             self.state.eval_episodes[k] += episodes.len() as u64;
             for e in &episodes {
