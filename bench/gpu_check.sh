@@ -44,7 +44,7 @@ while [[ $# -gt 0 ]]; do
     --budget) budget="$2"; shift 2 ;;
     --skip-port) skip_port=1; shift ;;
     --skip-train) skip_train=1; shift ;;
-    -h|--help) sed -n '2,34p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,30p' "$0"; exit 0 ;;
     *) echo "gpu_check.sh: unknown argument '$1'" >&2
        echo "hint: bench/gpu_check.sh [--cpu] [--out DIR] [--budget SECONDS] [--skip-port] [--skip-train]" >&2
        exit 2 ;;
@@ -58,6 +58,8 @@ exec > >(tee -a "$out/log.txt") 2>&1
 say() { echo "gpu_check.sh [$((SECONDS - t0)) s]: $*"; }
 export PYTHONUNBUFFERED=1
 
+# A copy may lose the executable bits.
+chmod +x "$bin/maps" "$bin/parity" "$bin/update" 2>/dev/null
 if [[ ! -x "$bin/maps" || ! -x "$bin/parity" || ! -x "$bin/update" || ! -f "$bin/BUILD.txt" ]]; then
   say "error: no build in $bin"
   say "hint: run scripts/build_gpu.sh here first, and carry target/gpu (docs/gpu.md)"
@@ -100,8 +102,9 @@ else
           --set agent.rssm.classes=4 --set agent.encoder.conv_depth=2 --set agent.decoder.conv_depth=2
           --set agent.heads.layers=1 --set agent.heads.units=16 --set agent.behavior.starts=32)
   port_cases=(microgrid-cpu)
-  train=(--preset macrogrid,tiny --set agent.device=cpu --steps 300)
-  train_secs=100
+  # More steps than 30 s allow, so that the run ends by SIGTERM as on the GPU.
+  train=(--preset macrogrid,tiny --set agent.device=cpu --steps 100000)
+  train_secs=30
 fi
 printf 'step\trc\tseconds\n' >"$out/steps.tsv"
 : >"$out/results.jsonl"
@@ -198,8 +201,13 @@ if [[ "$skip_train" == 0 ]]; then
     local secs=$train_secs
     (( secs > cap - 70 )) && secs=$(( cap - 70 ))
     (( secs >= 20 )) || { echo "train: too little budget left"; return 124; }
-    timeout -k 60 "$secs" "$bin/maps" train "${train[@]}" --seed 1 --run-dir "$run"
+    timeout --preserve-status -k 60 "$secs" "$bin/maps" train "${train[@]}" --seed 1 --run-dir "$run"
     local rc=$?
+    # 130: stopped by the SIGTERM at the deadline after a checkpoint, as planned.
+    if [[ $rc == 130 ]]; then
+      echo "train: stopped at $secs s as planned (exit 130 after its checkpoint)"
+      rc=0
+    fi
     [[ -f "$run/metrics.jsonl" ]] && cp "$run/metrics.jsonl" "$out/train-metrics.jsonl"
     [[ -f "$run/log.txt" ]] && cp "$run/log.txt" "$out/train-log.txt"
     return $rc

@@ -13,7 +13,8 @@ import json
 import os
 import re
 
-PARITY = re.compile(r"^(\w+) \((\w+), ([\w()0-9]+)\): (\d+) values compared, worst relative error (\S+) \((.+)\)$")
+# The test prints this after the harness's "test NAME ... " on the same line.
+PARITY = re.compile(r"(\w+) \((\w+), ([\w()0-9]+)\): (\d+) values compared, worst relative error (\S+) \((.+?)\)\s*$")
 RESULT = re.compile(r"^test result: (\w+)\. (\d+) passed; (\d+) failed; (\d+) ignored")
 PARITY_STEPS = [
     ("parity-cpu", "committed fixtures"),
@@ -65,7 +66,7 @@ def parity_section(tmp, steps):
         if name == "parity-fresh":
             fixtures += " " + read(os.path.join(tmp, "parity-fresh.seed")).strip()
         for line in text.splitlines():
-            m = PARITY.match(line.strip())
+            m = PARITY.search(line.strip())
             if m:
                 case, compute, device, n, err, where = m.groups()
                 bound = 1e-4 if compute == "F32" else 1e-1
@@ -115,9 +116,11 @@ def train_section(tmp, out, steps):
             except json.JSONDecodeError:
                 pass
     if summary:
-        lines.append(f"- ended at step {summary['step']} with {summary['updates']} updates, "
-                     f"{summary['train_episodes']} training episodes, stopped by the deadline: {summary['stopped']}, "
-                     f"last evaluation: {summary['eval_return']}")
+        ev = summary.get("eval_return")
+        ev = f"mean return {ev['mean']:.3f} over {ev['episodes']} episodes" if ev else "none"
+        lines.append(f"- ended at step {summary['step']} with {summary['updates']} updates and "
+                     f"{summary['train_episodes']} training episodes; stopped by the deadline: {summary['stopped']}; "
+                     f"last evaluation: {ev}")
     metrics = []
     for line in read(os.path.join(out, "train-metrics.jsonl")).splitlines():
         try:
@@ -131,7 +134,8 @@ def train_section(tmp, out, steps):
                      + ", ".join(f"{s}: {u:.2f}, {e:.0f}" for s, u, e in rates[-6:]))
     evals = [(m["step"], m["eval/return_mean"]) for m in metrics if "eval/return_mean" in m]
     if evals:
-        lines.append("- evaluations (step: mean return): " + ", ".join(f"{s}: {v:.3f}" for s, v in evals))
+        lines.append(f"- evaluations, the last {min(len(evals), 8)} of {len(evals)} (step: mean return): "
+                     + ", ".join(f"{s}: {v:.3f}" for s, v in evals[-8:]))
     losses = [m for m in metrics if "train/model_loss" in m]
     if losses:
         last = losses[-1]

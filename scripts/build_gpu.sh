@@ -46,7 +46,7 @@ while [[ $# -gt 0 ]]; do
     --port-dir) port_dir="$2"; shift 2 ;;
     --jobs) jobs="$2"; shift 2 ;;
     --no-test) test=0; shift ;;
-    -h|--help) sed -n '2,34p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,32p' "$0"; exit 0 ;;
     *) echo "build_gpu.sh: unknown argument '$1'" >&2
        echo "hint: scripts/build_gpu.sh [--port-dir DIR] [--jobs N] [--no-test]" >&2; exit 2 ;;
   esac
