@@ -683,6 +683,7 @@ fn pairwise_comparisons(a: &Analysis) -> Vec<Pairwise> {
             &names,
             &scores,
             &a.options.bootstrap,
+            a.options.level,
         ));
     }
     out

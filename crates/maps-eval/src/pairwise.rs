@@ -7,11 +7,15 @@
 //! then the others sorted). The other direction is read off it: with ties counted ½,
 //! P(B > A) = 1 − P(A > B) exactly, on the data and on every resample, so its interval is
 //! `[1 − hi, 1 − lo]`.
+//!
+//! Beside it, the difference of the two means with its Welch interval (the comparison
+//! docs/findings.md's verdicts read, since P(A > B)'s bootstrap has few distinct resamples at
+//! a handful of seeds).
 
 use crate::aggregate::{self, ScoreMatrix};
 use crate::analysis::ScoreKind;
 use crate::bootstrap::{self, BootstrapConfig};
-use crate::stats::Interval;
+use crate::stats::{self, Interval};
 
 /// P(A > B) on one task and one score.
 #[derive(Clone, Debug, PartialEq)]
@@ -25,6 +29,9 @@ pub struct Pairwise {
     pub n_b: usize,
     /// P(A > B) with its 95% bootstrap interval.
     pub value: Interval,
+    /// `mean(A) − mean(B)` with its Welch interval (NaN bounds when either side has fewer
+    /// than two runs).
+    pub difference: Interval,
 }
 
 impl Pairwise {
@@ -54,12 +61,14 @@ pub fn compare(a: &[f64], b: &[f64], config: &BootstrapConfig, purpose: &str) ->
 }
 
 /// Every pair of `methods` (in their order: A before B) on one task, for each score, from
-/// `scores(method, kind)` (a method's per-run scores; empty when it has none).
+/// `scores(method, kind)` (a method's per-run scores; empty when it has none); `level` is the
+/// coverage of the Welch intervals.
 pub fn all_pairs(
     task: &str,
     methods: &[&str],
     scores: &dyn Fn(&str, ScoreKind) -> Vec<f64>,
     config: &BootstrapConfig,
+    level: f64,
 ) -> Vec<Pairwise> {
     let mut out = Vec::new();
     for (i, a) in methods.iter().enumerate() {
@@ -82,6 +91,7 @@ pub fn all_pairs(
                         config,
                         &format!("pairwise/{}/{task}/{a}/{b}", score.name()),
                     ),
+                    difference: stats::welch_interval(&sa, &sb, level),
                 });
             }
         }
@@ -115,6 +125,7 @@ mod tests {
             n_a: 3,
             n_b: 2,
             value: iv,
+            difference: stats::welch_interval(&[0.2, 0.6, 0.6], &[0.6, 0.1], 0.95),
         };
         let r = p.reversed();
         assert_eq!(
@@ -141,7 +152,7 @@ mod tests {
             reps: 50,
             ..BootstrapConfig::default()
         };
-        let p = all_pairs("microgrid", &["scratch", "x", "y"], &scores, &c);
+        let p = all_pairs("microgrid", &["scratch", "x", "y"], &scores, &c, 0.95);
         let got: Vec<(&str, &str, &str)> = p
             .iter()
             .map(|q| (q.a.as_str(), q.b.as_str(), q.score.name()))
@@ -160,5 +171,16 @@ mod tests {
         );
         assert_eq!(p[0].value.point, 0.0);
         assert_eq!((p[5].n_a, p[5].n_b, p[5].value.point), (3, 1, 1.0));
+        // Welch: x − scratch = 0.6 − 0.15; one run of y gives a point.
+        let d = p[0].difference;
+        assert!((d.point - (0.15 - 0.6)).abs() < 1e-12);
+        // se² = 0.005/2 + 0.01/3, df = se⁴ / ((0.0025)²/1 + (0.01/3)²/2); t(0.975, df) · se.
+        let se2: f64 = 0.0025 + 0.01 / 3.0;
+        let df = se2 * se2 / (0.0025f64.powi(2) + (0.01f64 / 3.0).powi(2) / 2.0);
+        let half = stats::t_quantile(0.975, df) * se2.sqrt();
+        assert!((d.hi - d.point - half).abs() < 1e-9, "{d:?}");
+        // One run of y: the difference has no interval.
+        assert!((p[5].difference.point - 0.3).abs() < 1e-12);
+        assert!(p[5].difference.lo.is_nan() && p[5].difference.hi.is_nan());
     }
 }

@@ -490,7 +490,7 @@ fn pairwise_section(s: &mut String, a: &Analysis) {
     let _ = writeln!(s, "## Pairwise comparisons\n");
     let _ = writeln!(
         s,
-        "P(A > B) on one task: rliable's Mann–Whitney form (the fraction of run pairs where A scores higher, ties ½) [95% bootstrap interval, both methods' runs resampled independently]. Each pair appears once, A before B in method order; P(B > A) = 1 − P(A > B), interval [1 − hi, 1 − lo]. Per-score run counts: pairwise.csv.\n"
+        "P(A > B) on one task: rliable's Mann–Whitney form (the fraction of run pairs where A scores higher, ties ½) [95% bootstrap interval, both methods' runs resampled independently]. Each pair appears once, A before B in method order; P(B > A) = 1 − P(A > B), interval [1 − hi, 1 − lo]. Below each, Δ: mean(A) − mean(B) [95% Welch interval]. Per-score run counts: pairwise.csv.\n"
     );
     let headings: Vec<&str> = ScoreKind::PAIRWISE.iter().map(|k| k.heading()).collect();
     for task in &a.tasks {
@@ -510,7 +510,13 @@ fn pairwise_section(s: &mut String, a: &Analysis) {
                 .map(|&k| {
                     rows.iter()
                         .find(|p| p.a == x && p.b == y && p.score == k)
-                        .map_or("—".into(), |p| with_interval(&p.value))
+                        .map_or("—".into(), |p| {
+                            format!(
+                                "{}<br>Δ {}",
+                                with_interval(&p.value),
+                                with_interval(&p.difference)
+                            )
+                        })
                 })
                 .collect();
             let n = |m: &str| a.cell(task, m).map_or(0, |c| c.runs.len());
@@ -642,11 +648,11 @@ fn improvement_csv(a: &Analysis) -> String {
 }
 
 fn pairwise_csv(a: &Analysis) -> String {
-    let mut s = String::from("task,metric,a,b,n_a,n_b,p,lo,hi\n");
+    let mut s = String::from("task,metric,a,b,n_a,n_b,p,lo,hi,diff,diff_lo,diff_hi\n");
     for p in &a.pairwise {
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{}",
             csv_field(&p.task),
             p.score.name(),
             csv_field(&p.a),
@@ -655,7 +661,10 @@ fn pairwise_csv(a: &Analysis) -> String {
             p.n_b,
             csv_num(p.value.point),
             csv_num(p.value.lo),
-            csv_num(p.value.hi)
+            csv_num(p.value.hi),
+            csv_num(p.difference.point),
+            csv_num(p.difference.lo),
+            csv_num(p.difference.hi)
         );
     }
     s

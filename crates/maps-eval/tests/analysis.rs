@@ -416,7 +416,7 @@ fn pairwise_by_hand() {
     )
     .unwrap();
     assert!(
-        csv.starts_with("task,metric,a,b,n_a,n_b,p,lo,hi\nmicrogrid,auc,scratch,x,3,2,0.250000,"),
+        csv.starts_with("task,metric,a,b,n_a,n_b,p,lo,hi,diff,diff_lo,diff_hi\nmicrogrid,auc,scratch,x,3,2,0.250000,"),
         "{csv}"
     );
     assert!(
