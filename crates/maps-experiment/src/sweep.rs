@@ -41,11 +41,21 @@
 //! `each` with several variables expands to every combination, the variable used first in the
 //! name outermost.
 //! configs/experiments/README.md describes every field.
+//!
+//! # How a file is read
+//! serde reads the file as a [`FileSpec`], its `[[runs]]` entries kept as written so that
+//! `each` can rewrite their strings ([`expand_each`]); each expanded entry is then read as a
+//! [`RunSpec`]. Any field of a run may be written per scale ([`PerScale`]). A value that does
+//! not have its field's type is kept as written ([`Written`]), so that the message names the
+//! run, shows the value and gives the field written right ([`FieldType`]).
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
+use std::fmt;
 use std::path::{Path, PathBuf};
 
-use serde::Deserialize;
+use maps_error::{Diagnostic, ExitClass};
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Deserializer};
 use toml::Value;
 
 use crate::checkpoint::{locate, read_state};
@@ -53,21 +63,63 @@ use crate::error::ExperimentError;
 use crate::run_dir::RunDir;
 use crate::session::LoopState;
 
-/// Errors in an experiment file.
+/// Errors in an experiment file: the user's to fix (exit code 2).
 #[derive(Debug, thiserror::Error)]
 pub enum SweepError {
-    #[error("cannot read experiment file {}: {source}", .path.display())]
+    #[error("cannot read experiment file {}", .path.display())]
     Read {
         path: PathBuf,
         source: std::io::Error,
     },
-    #[error("experiment file {} is not valid: {reason}\nhint: {hint}", .path.display())]
+    /// A mistake in the file: `reason` names the run, field or key, `hint` the fix.
+    #[error("experiment file {} is not valid: {reason}", .path.display())]
     Invalid {
         path: PathBuf,
         reason: String,
         hint: String,
     },
 }
+
+impl Diagnostic for SweepError {
+    fn hint(&self) -> Option<String> {
+        match self {
+            SweepError::Read { .. } => Some(
+                "check the path; the thesis' experiment files are configs/experiments/*.toml"
+                    .into(),
+            ),
+            SweepError::Invalid { hint, .. } => Some(hint.clone()),
+        }
+    }
+
+    fn exit_class(&self) -> ExitClass {
+        ExitClass::Usage
+    }
+}
+
+/// A mistake in a file, before [`Sweep::parse`] adds the file's path: what is wrong (naming
+/// the run) and how to fix it.
+#[derive(Debug)]
+struct Invalid {
+    reason: String,
+    hint: String,
+}
+
+fn invalid(reason: impl Into<String>, hint: impl Into<String>) -> Invalid {
+    Invalid {
+        reason: reason.into(),
+        hint: hint.into(),
+    }
+}
+
+/// `"; did you mean `x`?"` where one of `candidates` is close to `word`, else nothing.
+fn did_you_mean<'a>(word: &str, candidates: impl IntoIterator<Item = &'a str>) -> String {
+    maps_env::suggest::closest(word, candidates)
+        .map(|s| format!("; did you mean `{s}`?"))
+        .unwrap_or_default()
+}
+
+// ---------------------------------------------------------------------------------------------
+// The file as written.
 
 /// The file as written.
 #[derive(Clone, Debug, Deserialize)]
@@ -77,11 +129,16 @@ struct FileSpec {
     #[serde(default)]
     description: String,
     scales: BTreeMap<String, ScaleSpec>,
+    /// Resources of every Slurm array task. Its keys are checked against [`SLURM_KEYS`] when
+    /// the file is expanded, so that the message can list them and suggest one.
     #[serde(default)]
-    slurm: BTreeMap<String, Value>,
+    slurm: BTreeMap<String, PerScale<Word>>,
+    /// The `[[runs]]` entries as written: [`expand_each`] rewrites their strings, then each
+    /// is read as a [`RunSpec`].
     runs: Vec<BTreeMap<String, Value>>,
 }
 
+/// One `[scales.<name>]` table.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct ScaleSpec {
@@ -91,8 +148,224 @@ struct ScaleSpec {
     sets: Vec<String>,
 }
 
+/// The name and command of a `[[runs]]` entry after `each`, read before its other fields
+/// ([`RunSpec`]) so that every later message can name the run and say what its command takes.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RunHead {
+    name: Option<PerScale<Text>>,
+    command: Option<PerScale<Command>>,
+}
+
+/// The other fields of a `[[runs]]` entry after `each` (configs/experiments/README.md, "Fields
+/// of a run"). Every field is optional to serde: which commands take which field is
+/// [`RUN_FIELDS`], and what a run needs is checked where it is expanded, so that every
+/// message names the run.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RunSpec {
+    label: Option<PerScale<Text>>,
+    /// Not per scale: it says at which scales the entry exists.
+    scales: Option<Written<Vec<String>>>,
+    seeds: Option<PerScale<Seeds>>,
+    sets: Option<PerScale<Sets>>,
+    task: Option<PerScale<Text>>,
+    steps: Option<PerScale<Budget>>,
+    tasks: Option<PerScale<Text>>,
+    method: Option<PerScale<Text>>,
+    augment: Option<PerScale<Text>>,
+    holdout: Option<PerScale<Text>>,
+    updates: Option<PerScale<Budget>>,
+    from: Option<PerScale<Text>>,
+    components: Option<PerScale<Text>>,
+    freeze: Option<PerScale<Text>>,
+}
+
+/// Fields a run entry may have, per command: the fields of [`RunHead`] and [`RunSpec`].
+const RUN_FIELDS: &[(&str, &[Command])] = &[
+    ("name", ALL_COMMANDS),
+    ("label", ALL_COMMANDS),
+    ("command", ALL_COMMANDS),
+    ("scales", ALL_COMMANDS),
+    ("seeds", ALL_COMMANDS),
+    ("sets", ALL_COMMANDS),
+    ("task", &[Command::Train, Command::Finetune]),
+    ("steps", &[Command::Train, Command::Finetune]),
+    ("tasks", &[Command::Pretrain]),
+    ("method", &[Command::Pretrain]),
+    ("augment", &[Command::Pretrain]),
+    ("holdout", &[Command::Pretrain]),
+    ("updates", &[Command::Pretrain]),
+    ("from", &[Command::Finetune]),
+    ("components", &[Command::Finetune]),
+    ("freeze", &[Command::Finetune]),
+];
+
+const ALL_COMMANDS: &[Command] = &[Command::Train, Command::Pretrain, Command::Finetune];
+
+// ---------------------------------------------------------------------------------------------
+// Values.
+
+/// A field's value for every scale (`steps = 200`) or per scale (`steps = { smoke = 200, cpu =
+/// 80000 }`). A table is always read as per scale: no field's own value is a table.
+#[derive(Clone, Debug)]
+enum PerScale<T> {
+    All(Written<T>),
+    ByScale(BTreeMap<String, Written<T>>),
+}
+
+impl<T> PerScale<T> {
+    /// The value at `scale`, `None` where a table has none for it; `Err` names a key of the
+    /// table that is not one of the file's `scales` (a misspelt scale).
+    fn at<'a>(
+        &'a self,
+        scale: &str,
+        scales: &BTreeMap<String, ScaleSpec>,
+    ) -> Result<Option<&'a Written<T>>, &'a str> {
+        match self {
+            PerScale::All(value) => Ok(Some(value)),
+            PerScale::ByScale(by) => match by.keys().find(|s| !scales.contains_key(*s)) {
+                Some(unknown) => Err(unknown),
+                None => Ok(by.get(scale)),
+            },
+        }
+    }
+}
+
+impl<'de, T: DeserializeOwned> Deserialize<'de> for PerScale<T> {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        Ok(match Value::deserialize(d)? {
+            Value::Table(by) => PerScale::ByScale(
+                by.into_iter()
+                    .map(|(scale, v)| (scale, Written::new(v)))
+                    .collect(),
+            ),
+            value => PerScale::All(Written::new(value)),
+        })
+    }
+}
+
+/// A value as written: of its field's type `T`, or else kept as the TOML it was, so that the
+/// message about it can show it (serde would stop at it with a message that names no run).
+#[derive(Clone, Debug)]
+struct Written<T>(Result<T, Value>);
+
+impl<T: DeserializeOwned> Written<T> {
+    fn new(value: Value) -> Self {
+        Written(value.clone().try_into().map_err(|_| value))
+    }
+}
+
+impl<'de, T: DeserializeOwned> Deserialize<'de> for Written<T> {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        Value::deserialize(d).map(Written::new)
+    }
+}
+
+/// The type of a run's field, and what a message about a value of another type says: "run
+/// `x` has steps = -5, not a whole number", with the hint.
+trait FieldType: DeserializeOwned {
+    /// What a value of the field is.
+    const EXPECTED: &'static str;
+    /// The hint: the field written right.
+    const EXAMPLE: &'static str;
+}
+
+/// A string, a number or a list of them: the one string a flag takes (`tasks = ["a", "b"]` is
+/// `--task a,b`).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(untagged)]
+enum Text {
+    One(Word),
+    List(Vec<Word>),
+}
+
+impl FieldType for Text {
+    const EXPECTED: &'static str = "a string or a list of strings";
+    const EXAMPLE: &'static str =
+        "e.g. task = \"microgrid\", tasks = [\"microgrid\", \"microgrid+hflip\"]";
+}
+
+impl fmt::Display for Text {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Text::One(word) => word.fmt(f),
+            Text::List(words) => {
+                let words: Vec<String> = words.iter().map(Word::to_string).collect();
+                f.write_str(&words.join(","))
+            }
+        }
+    }
+}
+
+/// A string or a whole number, as written.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(untagged)]
+enum Word {
+    Str(String),
+    Int(i64),
+}
+
+impl fmt::Display for Word {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Word::Str(s) => f.write_str(s),
+            Word::Int(i) => i.fmt(f),
+        }
+    }
+}
+
+impl FieldType for Command {
+    const EXPECTED: &'static str = "train, pretrain or finetune";
+    const EXAMPLE: &'static str = "command is one of train, pretrain, finetune";
+}
+
+/// `seeds`: the scale's (`"all"`), the scale's first (`"first"`), or a list.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(untagged)]
+enum Seeds {
+    OfScale(SeedsOfScale),
+    List(Vec<u64>),
+}
+
+#[derive(Clone, Copy, Debug, Deserialize)]
+#[serde(rename_all = "lowercase")]
+enum SeedsOfScale {
+    All,
+    First,
+}
+
+impl FieldType for Seeds {
+    const EXPECTED: &'static str = "\"all\", \"first\" or a list of non-negative integers";
+    const EXAMPLE: &'static str = "seeds = [0, 1, 2]";
+}
+
+/// `sets`: `--set KEY=VALUE` values, after the scale's.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(transparent)]
+struct Sets(Vec<String>);
+
+impl FieldType for Sets {
+    const EXPECTED: &'static str = "a list of KEY=VALUE strings";
+    const EXAMPLE: &'static str = "sets = [\"train.prefill=5000\"]";
+}
+
+/// `steps` (agent steps) or `updates` (world-model updates).
+#[derive(Clone, Copy, Debug, Deserialize)]
+#[serde(transparent)]
+struct Budget(u64);
+
+impl FieldType for Budget {
+    const EXPECTED: &'static str = "a whole number";
+    const EXAMPLE: &'static str = "a budget is a whole number, e.g. steps = 80000";
+}
+
+// ---------------------------------------------------------------------------------------------
+// The expansion.
+
 /// The command of a run.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Command {
     Train,
     Pretrain,
@@ -157,44 +430,6 @@ pub const SLURM_KEYS: &[&str] = &[
     "constraint",
 ];
 
-/// Fields a run entry may have, per command.
-const FIELDS: &[(&str, &[Command])] = &[
-    (
-        "name",
-        &[Command::Train, Command::Pretrain, Command::Finetune],
-    ),
-    (
-        "command",
-        &[Command::Train, Command::Pretrain, Command::Finetune],
-    ),
-    (
-        "seeds",
-        &[Command::Train, Command::Pretrain, Command::Finetune],
-    ),
-    (
-        "sets",
-        &[Command::Train, Command::Pretrain, Command::Finetune],
-    ),
-    (
-        "label",
-        &[Command::Train, Command::Pretrain, Command::Finetune],
-    ),
-    (
-        "scales",
-        &[Command::Train, Command::Pretrain, Command::Finetune],
-    ),
-    ("task", &[Command::Train, Command::Finetune]),
-    ("steps", &[Command::Train, Command::Finetune]),
-    ("tasks", &[Command::Pretrain]),
-    ("method", &[Command::Pretrain]),
-    ("augment", &[Command::Pretrain]),
-    ("holdout", &[Command::Pretrain]),
-    ("updates", &[Command::Pretrain]),
-    ("from", &[Command::Finetune]),
-    ("components", &[Command::Finetune]),
-    ("freeze", &[Command::Finetune]),
-];
-
 impl Sweep {
     /// Reads `path` and expands it at `scale` with run directories under `root`.
     pub fn load(path: &Path, scale: &str, root: &Path) -> Result<Self, SweepError> {
@@ -207,328 +442,42 @@ impl Sweep {
 
     /// Expands the experiment file `text` (read from `path`, for messages).
     pub fn parse(text: &str, path: &Path, scale: &str, root: &Path) -> Result<Self, SweepError> {
-        let invalid = |reason: String, hint: &str| SweepError::Invalid {
+        Self::expand(text, scale, root).map_err(|Invalid { reason, hint }| SweepError::Invalid {
             path: path.to_path_buf(),
             reason,
-            hint: hint.to_string(),
-        };
-        let spec: FileSpec = toml::from_str(text).map_err(|e| {
-            invalid(
-                e.to_string().lines().next().unwrap_or("").to_string(),
-                "see configs/experiments/README.md for the format",
-            )
-        })?;
-        let Some(sc) = spec.scales.get(scale) else {
-            let known: Vec<&str> = spec.scales.keys().map(String::as_str).collect();
+            hint,
+        })
+    }
+
+    fn expand(text: &str, scale: &str, root: &Path) -> Result<Self, Invalid> {
+        let file: FileSpec = toml::from_str(text).map_err(|e| toml_error(text, &e))?;
+        let Some(at) = file.scales.get(scale) else {
             return Err(invalid(
-                format!("it has no scale `{scale}`"),
-                &format!("pick one of: {}", known.join(", ")),
+                format!(
+                    "it has no scale `{scale}`{}",
+                    did_you_mean(scale, file.scales.keys().map(String::as_str))
+                ),
+                format!("pick one of: {}", scale_names(&file.scales)),
             ));
         };
-        let dir = root.join(&spec.name);
-        let mut runs: Vec<SweepRun> = Vec::new();
-        // Entry name → indices of its runs, in seed order, with their seeds.
-        let mut by_name: BTreeMap<String, Vec<(u64, usize)>> = BTreeMap::new();
-        // Entries left out at this scale (their `scales` lacks it).
-        let mut skipped: std::collections::BTreeSet<String> = Default::default();
-        let entries = expand_each(&spec.runs).map_err(|(reason, hint)| invalid(reason, hint))?;
-        for entry in &entries {
-            let field = |key: &str| -> Result<Option<Value>, SweepError> {
-                match entry.get(key) {
-                    None => Ok(None),
-                    // A table keyed by scale names picks this scale's value.
-                    Some(Value::Table(t)) if key != "sets" || t.contains_key(scale) => {
-                        match t.get(scale) {
-                            Some(v) => Ok(Some(v.clone())),
-                            None => Err(invalid(
-                                format!("field `{key}` has no value for scale `{scale}`"),
-                                "give every scale a value, e.g. steps = { cpu = 40000, paper = 225000 }",
-                            )),
-                        }
-                    }
-                    Some(v) => Ok(Some(v.clone())),
-                }
-            };
-            let text_of = |key: &str| -> Result<Option<String>, SweepError> {
-                Ok(match field(key)? {
-                    None => None,
-                    Some(Value::String(s)) => Some(s),
-                    Some(Value::Integer(i)) => Some(i.to_string()),
-                    Some(Value::Array(items)) => Some(
-                        items
-                            .iter()
-                            .map(|v| {
-                                v.as_str()
-                                    .map(str::to_string)
-                                    .unwrap_or_else(|| v.to_string())
-                            })
-                            .collect::<Vec<_>>()
-                            .join(","),
-                    ),
-                    Some(other) => Some(other.to_string()),
-                })
-            };
-            let name = text_of("name")?.ok_or_else(|| {
-                invalid("a run has no `name`".into(), "name every [[runs]] entry")
-            })?;
-            let command = match text_of("command")?.as_deref() {
-                Some("train") => Command::Train,
-                Some("pretrain") => Command::Pretrain,
-                Some("finetune") => Command::Finetune,
-                other => {
-                    return Err(invalid(
-                        format!("run `{name}` has command {other:?}"),
-                        "command is one of train, pretrain, finetune",
-                    ))
-                }
-            };
-            for key in entry.keys() {
-                let allowed = FIELDS
-                    .iter()
-                    .find(|(k, _)| k == key)
-                    .is_some_and(|(_, cmds)| cmds.contains(&command));
-                if !allowed {
-                    return Err(invalid(
-                        format!("run `{name}` ({}) has field `{key}`", command.name()),
-                        "fields: name, label, command, scales, seeds, sets; train: task, steps; pretrain: tasks, method, augment, holdout, updates; finetune: from, components, freeze, task, steps",
-                    ));
-                }
-            }
-            if by_name.contains_key(&name) || skipped.contains(&name) {
-                return Err(invalid(
-                    format!("two runs are named `{name}`"),
-                    "give every run its own name (with `each`, put its variables in the name: name = \"{task}-S+P\")",
-                ));
-            }
-            if name.is_empty() || name.contains(['/', '\\']) || name.starts_with('.') {
-                return Err(invalid(
-                    format!("run name `{name}` cannot name a directory"),
-                    "use letters, digits and - _ + . (no slashes)",
-                ));
-            }
-            // `scales`: the scales the entry runs at (default: all of the file's).
-            if let Some(v) = entry.get("scales") {
-                let names: Option<Vec<&str>> = match v {
-                    Value::Array(items) => items.iter().map(Value::as_str).collect(),
-                    _ => None,
-                };
-                let Some(names) = names else {
-                    return Err(invalid(
-                        format!("run `{name}` has scales = {v}, not a list of scale names"),
-                        "scales = [\"smoke\", \"paper\"]",
-                    ));
-                };
-                if let Some(unknown) = names.iter().find(|n| !spec.scales.contains_key(**n)) {
-                    let known: Vec<&str> = spec.scales.keys().map(String::as_str).collect();
-                    return Err(invalid(
-                        format!(
-                            "run `{name}` names scale `{unknown}`, which the file does not have"
-                        ),
-                        &format!("its scales are: {}", known.join(", ")),
-                    ));
-                }
-                if !names.contains(&scale) {
-                    skipped.insert(name);
-                    continue;
-                }
-            }
-            let label = text_of("label")?.unwrap_or_else(|| name.clone());
-            let seeds: Vec<u64> = match field("seeds")? {
-                None => sc.seeds.clone(),
-                Some(Value::String(s)) if s == "all" => sc.seeds.clone(),
-                Some(Value::String(s)) if s == "first" => {
-                    sc.seeds.iter().take(1).copied().collect()
-                }
-                Some(Value::Array(items)) => items
-                    .iter()
-                    .map(|v| v.as_integer().filter(|i| *i >= 0).map(|i| i as u64))
-                    .collect::<Option<Vec<_>>>()
-                    .ok_or_else(|| {
-                        invalid(
-                            format!("run `{name}` has seeds that are not non-negative integers"),
-                            "seeds = [0, 1, 2]",
-                        )
-                    })?,
-                Some(other) => {
-                    return Err(invalid(
-                        format!("run `{name}` has seeds = {other}"),
-                        "seeds is \"all\", \"first\" or a list of integers",
-                    ))
-                }
-            };
-            let source = match command {
-                Command::Finetune => {
-                    let from = text_of("from")?.ok_or_else(|| {
-                        invalid(
-                            format!("fine-tuning run `{name}` has no `from`"),
-                            "name the run it transfers from, declared above it",
-                        )
-                    })?;
-                    if skipped.contains(&from) {
-                        return Err(invalid(
-                            format!("run `{name}` transfers from `{from}`, which does not run at scale `{scale}`"),
-                            "give both runs the same `scales`",
-                        ));
-                    }
-                    let Some(list) = by_name.get(&from) else {
-                        return Err(invalid(
-                            format!("run `{name}` transfers from `{from}`, which is not declared above it"),
-                            "declare source runs before the runs that fine-tune from them",
-                        ));
-                    };
-                    Some(list.clone())
-                }
-                _ => None,
-            };
-            let mut sets: Vec<String> = sc.sets.clone();
-            if let Some(v) = field("sets")? {
-                let Value::Array(items) = v else {
-                    return Err(invalid(
-                        format!("run `{name}` has sets that are not a list"),
-                        "sets = [\"train.prefill=5000\"]",
-                    ));
-                };
-                sets.extend(items.iter().map(|i| {
-                    i.as_str()
-                        .map(str::to_string)
-                        .unwrap_or_else(|| i.to_string())
-                }));
-            }
-            let mut indices = Vec::new();
-            for &seed in &seeds {
-                let index = runs.len();
-                let id = format!("{name}-seed{seed}");
-                let run_dir = dir.join(&id);
-                let mut args = vec![command.name().to_string()];
-                let mut flag = |k: &str, v: String| {
-                    args.push(format!("--{k}"));
-                    args.push(v);
-                };
-                let mut depends_on = None;
-                let budget_key = if command == Command::Pretrain {
-                    "updates"
-                } else {
-                    "steps"
-                };
-                let budget = match text_of(budget_key)? {
-                    Some(b) => Some(b.parse::<u64>().map_err(|_| {
-                        invalid(
-                            format!("run `{name}` has {budget_key} = {b}"),
-                            "a budget is a whole number",
-                        )
-                    })?),
-                    None => None,
-                };
-                match command {
-                    Command::Train => {}
-                    Command::Pretrain => {
-                        flag(
-                            "task",
-                            text_of("tasks")?.ok_or_else(|| {
-                                invalid(
-                                    format!("run `{name}` has no tasks"),
-                                    "tasks = [\"microgrid\"]",
-                                )
-                            })?,
-                        );
-                        for key in ["method", "augment", "holdout", "updates"] {
-                            if let Some(v) = text_of(key)? {
-                                flag(key, v);
-                            }
-                        }
-                    }
-                    Command::Finetune => {
-                        let list = source.as_ref().expect("checked above");
-                        let &(_, source_index) = if list.len() == 1 {
-                            &list[0]
-                        } else {
-                            list.iter().find(|(s, _)| *s == seed).ok_or_else(|| {
-                                invalid(
-                                    format!("run `{name}` seed {seed} has no source run of that seed"),
-                                    "give the source one seed (seeds = \"first\") or the same seeds",
-                                )
-                            })?
-                        };
-                        depends_on = Some(source_index);
-                        flag("from", runs[source_index].run_dir.display().to_string());
-                        flag(
-                            "components",
-                            text_of("components")?.unwrap_or_else(|| "none".into()),
-                        );
-                        if let Some(v) = text_of("freeze")? {
-                            flag("freeze", v);
-                        }
-                    }
-                }
-                // Training and fine-tuning runs: the task and the budget in agent steps.
-                if command != Command::Pretrain {
-                    let task = text_of("task")?.ok_or_else(|| {
-                        invalid(format!("run `{name}` has no task"), "task = \"microgrid\"")
-                    })?;
-                    flag("task", task);
-                    if let Some(s) = text_of("steps")? {
-                        flag("steps", s);
-                    }
-                }
-                if !sc.presets.is_empty() {
-                    flag("preset", sc.presets.join(","));
-                }
-                flag("seed", seed.to_string());
-                flag("label", label.clone());
-                for s in &sets {
-                    flag("set", s.clone());
-                }
-                flag("run-dir", run_dir.display().to_string());
-                runs.push(SweepRun {
-                    index,
-                    id,
-                    name: name.clone(),
-                    label: label.clone(),
-                    seed,
-                    command,
-                    run_dir,
-                    depends_on,
-                    budget,
-                    args,
-                });
-                indices.push((seed, index));
-            }
-            by_name.insert(name, indices);
+        let dir = root.join(&file.name);
+        let mut expansion = Expansion {
+            scale,
+            scales: &file.scales,
+            at,
+            dir: dir.clone(),
+            runs: Vec::new(),
+            by_name: BTreeMap::new(),
+            skipped: BTreeSet::new(),
+        };
+        for entry in expand_each(&file.runs)? {
+            expansion.add(entry)?;
         }
-        let mut slurm = BTreeMap::new();
-        for (key, value) in &spec.slurm {
-            if !SLURM_KEYS.contains(&key.as_str()) {
-                return Err(invalid(
-                    format!("[slurm] has key `{key}`"),
-                    &format!(
-                        "keys: {} (other sbatch options: maps sweep --slurm-option)",
-                        SLURM_KEYS.join(", ")
-                    ),
-                ));
-            }
-            // A table keyed by scale names: this scale's value, or none at this scale.
-            let value = match value {
-                Value::Table(t) => match t.get(scale) {
-                    Some(v) => v,
-                    None => continue,
-                },
-                v => v,
-            };
-            let text = match value {
-                Value::String(s) => s.clone(),
-                Value::Integer(i) => i.to_string(),
-                other => {
-                    return Err(invalid(
-                        format!("[slurm] {key} = {other} is not a string or a number"),
-                        "e.g. time = \"24:00:00\", cpus_per_task = 2",
-                    ))
-                }
-            };
-            slurm.insert(key.clone(), text);
-        }
+        let runs = expansion.runs;
+        let slurm = slurm_at(&file.slurm, scale, &file.scales)?;
         Ok(Sweep {
-            name: spec.name,
-            description: spec.description,
+            name: file.name,
+            description: file.description,
             scale: scale.to_string(),
             dir,
             runs,
@@ -537,73 +486,509 @@ impl Sweep {
     }
 }
 
+/// A TOML or schema error in one line: where, and what (toml's own text spans several lines,
+/// with the line quoted).
+fn toml_error(text: &str, e: &toml::de::Error) -> Invalid {
+    let at = e
+        .span()
+        .map(|span| {
+            let before = &text[..span.start.min(text.len())];
+            let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+            let line = before.matches('\n').count() + 1;
+            let column = before[line_start..].chars().count() + 1;
+            format!("line {line}, column {column}: ")
+        })
+        .unwrap_or_default();
+    let message = e.message().trim().replace('\n', "; ");
+    invalid(
+        format!("{at}{message}"),
+        "see configs/experiments/README.md for the format",
+    )
+}
+
+/// The file's scale names, for hints.
+fn scale_names(scales: &BTreeMap<String, ScaleSpec>) -> String {
+    scales.keys().cloned().collect::<Vec<_>>().join(", ")
+}
+
+/// `what` (a field of a run, a `[slurm]` key) has a value for a scale the file lacks.
+fn unknown_scale(what: &str, unknown: &str, scales: &BTreeMap<String, ScaleSpec>) -> Invalid {
+    invalid(
+        format!(
+            "{what} has a value for scale `{unknown}`, which the file does not have{}",
+            did_you_mean(unknown, scales.keys().map(String::as_str))
+        ),
+        format!("its scales are: {}", scale_names(scales)),
+    )
+}
+
+/// The runs expanded so far, and what later entries look up in them.
+struct Expansion<'a> {
+    scale: &'a str,
+    /// The file's scales.
+    scales: &'a BTreeMap<String, ScaleSpec>,
+    /// The scale being expanded.
+    at: &'a ScaleSpec,
+    dir: PathBuf,
+    runs: Vec<SweepRun>,
+    /// Entry name → its runs' seeds and indices, in seed order.
+    by_name: BTreeMap<String, Vec<(u64, usize)>>,
+    /// Entries left out at this scale (their `scales` lacks it).
+    skipped: BTreeSet<String>,
+}
+
+/// An entry's values at the scale being expanded, ready to make one run per seed.
+struct Entry {
+    name: String,
+    label: String,
+    command: Command,
+    seeds: Vec<u64>,
+    /// A fine-tuning run's source: the seeds and indices of its runs.
+    source: Option<Vec<(u64, usize)>>,
+    budget: Option<u64>,
+    /// The command's own flags, in order (a fine-tuning run's `--from` apart: it depends on
+    /// the seed).
+    flags: Vec<(&'static str, String)>,
+    /// The scale's `--set` values, then the entry's.
+    sets: Vec<String>,
+}
+
+impl Expansion<'_> {
+    /// Adds the runs of one expanded entry, or records it as left out at this scale.
+    fn add(&mut self, mut entry: BTreeMap<String, Value>) -> Result<(), Invalid> {
+        let head = ["name", "command"]
+            .into_iter()
+            .filter_map(|key| entry.remove_entry(key))
+            .collect();
+        let (name, command) = self.identify(head)?;
+        for key in entry.keys() {
+            check_field(&name, command, key)?;
+        }
+        // Every key is one of RUN_FIELDS (checked above), so serde refuses none.
+        let spec: RunSpec = typed(entry).map_err(|e| {
+            invalid(
+                format!("run `{name}`: {}", e.message()),
+                "see configs/experiments/README.md for the fields",
+            )
+        })?;
+        self.check_name(&name)?;
+        if !self.runs_here(&name, &spec)? {
+            self.skipped.insert(name);
+            return Ok(());
+        }
+        let entry = self.read(name, command, &spec)?;
+        self.push_runs(entry)
+    }
+
+    /// Reads `field` at this scale; messages name `run` (`a run` while the name is unknown).
+    fn fields(&self, run: String) -> Fields<'_> {
+        Fields {
+            run,
+            scale: self.scale,
+            scales: self.scales,
+        }
+    }
+
+    /// The entry's name and command from its `name` and `command` fields.
+    fn identify(&self, head: BTreeMap<String, Value>) -> Result<(String, Command), Invalid> {
+        // Only `name` and `command` are here, and their values are kept as written.
+        let head: RunHead = typed(head).map_err(|e| invalid(e.message(), "name every run"))?;
+        let name = self
+            .fields("a run".into())
+            .text("name", &head.name)?
+            .ok_or_else(|| invalid("a run has no `name`", "name every [[runs]] entry"))?;
+        let command = *self
+            .fields(format!("run `{name}`"))
+            .get("command", &head.command)?
+            .ok_or_else(|| invalid(format!("run `{name}` has no `command`"), Command::EXAMPLE))?;
+        Ok((name, command))
+    }
+
+    /// A new name, unique in the file, that can name a directory.
+    fn check_name(&self, name: &str) -> Result<(), Invalid> {
+        if self.by_name.contains_key(name) || self.skipped.contains(name) {
+            return Err(invalid(
+                format!("two runs are named `{name}`"),
+                "give every run its own name (with `each`, put its variables in the name: name = \"{task}-S+P\")",
+            ));
+        }
+        if name.is_empty() || name.contains(['/', '\\']) || name.starts_with('.') {
+            return Err(invalid(
+                format!("run name `{name}` cannot name a directory"),
+                "use letters, digits and - _ + . (no slashes)",
+            ));
+        }
+        Ok(())
+    }
+
+    /// Whether the entry runs at this scale: its `scales` names it (default: every scale).
+    fn runs_here(&self, name: &str, spec: &RunSpec) -> Result<bool, Invalid> {
+        let Some(Written(scales)) = &spec.scales else {
+            return Ok(true);
+        };
+        let names = scales.as_ref().map_err(|v| {
+            invalid(
+                format!("run `{name}` has scales = {v}, not a list of scale names"),
+                "scales = [\"smoke\", \"paper\"]",
+            )
+        })?;
+        if let Some(unknown) = names.iter().find(|n| !self.scales.contains_key(*n)) {
+            return Err(invalid(
+                format!(
+                    "run `{name}` names scale `{unknown}`, which the file does not have{}",
+                    did_you_mean(unknown, self.scales.keys().map(String::as_str))
+                ),
+                format!("its scales are: {}", scale_names(self.scales)),
+            ));
+        }
+        Ok(names.iter().any(|n| n == self.scale))
+    }
+
+    /// The entry's values at this scale.
+    fn read(&self, name: String, command: Command, spec: &RunSpec) -> Result<Entry, Invalid> {
+        let at = self.fields(format!("run `{name}`"));
+        let label = at
+            .text("label", &spec.label)?
+            .unwrap_or_else(|| name.clone());
+        let seeds = match at.get("seeds", &spec.seeds)? {
+            None | Some(Seeds::OfScale(SeedsOfScale::All)) => self.at.seeds.clone(),
+            Some(Seeds::OfScale(SeedsOfScale::First)) => {
+                self.at.seeds.iter().take(1).copied().collect()
+            }
+            Some(Seeds::List(seeds)) => seeds.clone(),
+        };
+        let source = match command {
+            Command::Finetune => Some(self.source(&name, at.text("from", &spec.from)?)?),
+            _ => None,
+        };
+        let mut sets = self.at.sets.clone();
+        if let Some(Sets(more)) = at.get("sets", &spec.sets)? {
+            sets.extend(more.iter().cloned());
+        }
+        let budget = match command {
+            Command::Pretrain => at.get("updates", &spec.updates)?,
+            _ => at.get("steps", &spec.steps)?,
+        };
+        let budget = budget.map(|b| b.0);
+        let flags = command_flags(&at, command, spec, budget)?;
+        Ok(Entry {
+            name,
+            label,
+            command,
+            seeds,
+            source,
+            budget,
+            flags,
+            sets,
+        })
+    }
+
+    /// The runs of the entry a fine-tuning run transfers from (`from`), declared above it.
+    fn source(&self, name: &str, from: Option<String>) -> Result<Vec<(u64, usize)>, Invalid> {
+        let from = from.ok_or_else(|| {
+            invalid(
+                format!("fine-tuning run `{name}` has no `from`"),
+                "name the run it transfers from, declared above it",
+            )
+        })?;
+        if self.skipped.contains(&from) {
+            return Err(invalid(
+                format!(
+                    "run `{name}` transfers from `{from}`, which does not run at scale `{}`",
+                    self.scale
+                ),
+                "give both runs the same `scales`",
+            ));
+        }
+        self.by_name.get(&from).cloned().ok_or_else(|| {
+            invalid(
+                format!("run `{name}` transfers from `{from}`, which is not declared above it"),
+                "declare source runs before the runs that fine-tune from them",
+            )
+        })
+    }
+
+    /// One run per seed of the entry.
+    fn push_runs(&mut self, entry: Entry) -> Result<(), Invalid> {
+        let mut indices = Vec::new();
+        for &seed in &entry.seeds {
+            let index = self.runs.len();
+            let id = format!("{}-seed{seed}", entry.name);
+            let run_dir = self.dir.join(&id);
+            let depends_on = match &entry.source {
+                Some(source) => Some(source_of_seed(&entry.name, source, seed)?),
+                None => None,
+            };
+            let from = depends_on.map(|d| self.runs[d].run_dir.as_path());
+            let args = entry.args(seed, from, &self.at.presets, &run_dir);
+            self.runs.push(SweepRun {
+                index,
+                id,
+                name: entry.name.clone(),
+                label: entry.label.clone(),
+                seed,
+                command: entry.command,
+                run_dir,
+                depends_on,
+                budget: entry.budget,
+                args,
+            });
+            indices.push((seed, index));
+        }
+        self.by_name.insert(entry.name, indices);
+        Ok(())
+    }
+}
+
+/// A table of values as the type `T`.
+fn typed<T: DeserializeOwned>(table: BTreeMap<String, Value>) -> Result<T, toml::de::Error> {
+    Value::Table(table.into_iter().collect()).try_into()
+}
+
+/// Checks that runs of `command` take the field `key`; a misspelt or misplaced one gets a
+/// "did you mean" and the fields the command takes.
+fn check_field(name: &str, command: Command, key: &str) -> Result<(), Invalid> {
+    let takes: Vec<&str> = RUN_FIELDS
+        .iter()
+        .filter(|(_, commands)| commands.contains(&command))
+        .map(|(field, _)| *field)
+        .collect();
+    if takes.contains(&key) {
+        return Ok(());
+    }
+    let owners: Vec<&str> = RUN_FIELDS
+        .iter()
+        .filter(|(field, _)| *field == key)
+        .flat_map(|(_, commands)| commands.iter().map(|c| c.name()))
+        .collect();
+    let (what, whose) = if owners.is_empty() {
+        ("unknown field", String::new())
+    } else {
+        (
+            "field",
+            format!("`{key}` is for {} runs; ", owners.join(" and ")),
+        )
+    };
+    Err(invalid(
+        format!(
+            "run `{name}` ({}) has {what} `{key}`{}",
+            command.name(),
+            did_you_mean(key, takes.iter().copied())
+        ),
+        format!("{whose}{} runs take: {}", command.name(), takes.join(", ")),
+    ))
+}
+
+/// The index of the run a fine-tuning run of `seed` transfers from: the source's run of the
+/// same seed, or the one run of a source with one seed.
+fn source_of_seed(name: &str, source: &[(u64, usize)], seed: u64) -> Result<usize, Invalid> {
+    if let [(_, only)] = source {
+        return Ok(*only);
+    }
+    source
+        .iter()
+        .find(|(s, _)| *s == seed)
+        .map(|&(_, index)| index)
+        .ok_or_else(|| {
+            invalid(
+                format!("run `{name}` seed {seed} has no source run of that seed"),
+                "give the source one seed (seeds = \"first\") or the same seeds",
+            )
+        })
+}
+
+/// The command's own flags, in the order the command line has them (a fine-tuning run's
+/// `--from` apart).
+fn command_flags(
+    at: &Fields,
+    command: Command,
+    spec: &RunSpec,
+    budget: Option<u64>,
+) -> Result<Vec<(&'static str, String)>, Invalid> {
+    let mut flags = Vec::new();
+    let required = |key: &str, value: Option<String>, example: &str| {
+        value.ok_or_else(|| invalid(format!("{} has no {key}", at.run), example))
+    };
+    match command {
+        Command::Train => {}
+        Command::Pretrain => {
+            let tasks = at.text("tasks", &spec.tasks)?;
+            flags.push(("task", required("tasks", tasks, "tasks = [\"microgrid\"]")?));
+            for (key, field) in [
+                ("method", &spec.method),
+                ("augment", &spec.augment),
+                ("holdout", &spec.holdout),
+            ] {
+                if let Some(value) = at.text(key, field)? {
+                    flags.push((key, value));
+                }
+            }
+            if let Some(updates) = budget {
+                flags.push(("updates", updates.to_string()));
+            }
+        }
+        Command::Finetune => {
+            let components = at.text("components", &spec.components)?;
+            flags.push(("components", components.unwrap_or_else(|| "none".into())));
+            if let Some(freeze) = at.text("freeze", &spec.freeze)? {
+                flags.push(("freeze", freeze));
+            }
+        }
+    }
+    // Training and fine-tuning runs: the task and the budget in agent steps.
+    if command != Command::Pretrain {
+        let task = at.text("task", &spec.task)?;
+        flags.push(("task", required("task", task, "task = \"microgrid\"")?));
+        if let Some(steps) = budget {
+            flags.push(("steps", steps.to_string()));
+        }
+    }
+    Ok(flags)
+}
+
+impl Entry {
+    /// The `maps` arguments of the entry's run of `seed`, subcommand first.
+    fn args(
+        &self,
+        seed: u64,
+        from: Option<&Path>,
+        presets: &[String],
+        run_dir: &Path,
+    ) -> Vec<String> {
+        let mut args = vec![self.command.name().to_string()];
+        let mut flag = |k: &str, v: String| {
+            args.push(format!("--{k}"));
+            args.push(v);
+        };
+        if let Some(from) = from {
+            flag("from", from.display().to_string());
+        }
+        for (k, v) in &self.flags {
+            flag(k, v.clone());
+        }
+        if !presets.is_empty() {
+            flag("preset", presets.join(","));
+        }
+        flag("seed", seed.to_string());
+        flag("label", self.label.clone());
+        for s in &self.sets {
+            flag("set", s.clone());
+        }
+        flag("run-dir", run_dir.display().to_string());
+        args
+    }
+}
+
+/// Reads a run's fields at the scale being expanded; every message names the run.
+struct Fields<'a> {
+    /// "run `name`", or "a run" while the name is not known.
+    run: String,
+    scale: &'a str,
+    scales: &'a BTreeMap<String, ScaleSpec>,
+}
+
+impl Fields<'_> {
+    /// Field `key` at this scale, if the entry has it.
+    fn get<'v, T: FieldType>(
+        &self,
+        key: &str,
+        field: &'v Option<PerScale<T>>,
+    ) -> Result<Option<&'v T>, Invalid> {
+        let Some(field) = field else {
+            return Ok(None);
+        };
+        let what = format!("field `{key}` of {}", self.run);
+        let written = field
+            .at(self.scale, self.scales)
+            .map_err(|unknown| unknown_scale(&what, unknown, self.scales))?
+            .ok_or_else(|| {
+                invalid(
+                    format!("{what} has no value for scale `{}`", self.scale),
+                    "give every scale a value, e.g. steps = { cpu = 40000, paper = 225000 }",
+                )
+            })?;
+        match &written.0 {
+            Ok(value) => Ok(Some(value)),
+            Err(v) => Err(invalid(
+                format!("{} has {key} = {v}, not {}", self.run, T::EXPECTED),
+                T::EXAMPLE,
+            )),
+        }
+    }
+
+    /// A text field at this scale, as its flag takes it.
+    fn text(&self, key: &str, field: &Option<PerScale<Text>>) -> Result<Option<String>, Invalid> {
+        Ok(self.get(key, field)?.map(Text::to_string))
+    }
+}
+
+/// The file's `[slurm]` resources at `scale`; a table keyed by scale without this scale leaves
+/// its option out.
+fn slurm_at(
+    slurm: &BTreeMap<String, PerScale<Word>>,
+    scale: &str,
+    scales: &BTreeMap<String, ScaleSpec>,
+) -> Result<BTreeMap<String, String>, Invalid> {
+    let mut resources = BTreeMap::new();
+    for (key, value) in slurm {
+        if !SLURM_KEYS.contains(&key.as_str()) {
+            return Err(invalid(
+                format!(
+                    "[slurm] has key `{key}`{}",
+                    did_you_mean(key, SLURM_KEYS.iter().copied())
+                ),
+                format!(
+                    "keys: {} (other sbatch options: maps sweep --slurm-option)",
+                    SLURM_KEYS.join(", ")
+                ),
+            ));
+        }
+        let written = value
+            .at(scale, scales)
+            .map_err(|unknown| unknown_scale(&format!("[slurm] {key}"), unknown, scales))?;
+        let Some(Written(written)) = written else {
+            continue;
+        };
+        let word = written.as_ref().map_err(|v| {
+            invalid(
+                format!("[slurm] {key} = {v} is not a string or a number"),
+                "e.g. time = \"24:00:00\", cpus_per_task = 2",
+            )
+        })?;
+        resources.insert(key.clone(), word.to_string());
+    }
+    Ok(resources)
+}
+
+// ---------------------------------------------------------------------------------------------
+// `each`: runs of an entry per combination of values, before the entries are typed.
+
 /// Expands every entry with an `each` table into one entry per combination of the values of
 /// its variables, with `{variable}` replaced in every string value (nested ones included), in
 /// file order. A `{word}` left in a string after that is an error: a misspelt variable.
 fn expand_each(
     entries: &[BTreeMap<String, Value>],
-) -> Result<Vec<BTreeMap<String, Value>>, (String, &'static str)> {
+) -> Result<Vec<BTreeMap<String, Value>>, Invalid> {
     let mut out = Vec::new();
     for entry in entries {
         let mut entry = entry.clone();
-        let mut combos: Vec<Vec<(String, String)>> = vec![Vec::new()];
-        if let Some(each) = entry.remove("each") {
-            let Value::Table(vars) = each else {
-                return Err((
-                    format!("`each` is {each}, not a table"),
-                    "each = { task = [\"hflip\", \"random-noop\"] }",
-                ));
-            };
-            // Outermost first: the variables in the order the name uses them, so that runs
-            // come out in the order of their names.
-            let name = entry
-                .get("name")
-                .and_then(Value::as_str)
-                .unwrap_or("")
-                .to_string();
-            let mut vars: Vec<(String, Value)> = vars.into_iter().collect();
-            vars.sort_by_key(|(var, _)| name.find(&format!("{{{var}}}")).unwrap_or(usize::MAX));
-            for (var, values) in vars {
-                let values: Option<Vec<String>> = match &values {
-                    Value::Array(items) if !items.is_empty() => items
-                        .iter()
-                        .map(|v| match v {
-                            Value::String(s) => Some(s.clone()),
-                            Value::Integer(i) => Some(i.to_string()),
-                            _ => None,
-                        })
-                        .collect(),
-                    _ => None,
-                };
-                let Some(values) = values else {
-                    return Err((
-                        format!("`each.{var}` is not a list of strings"),
-                        "each = { task = [\"hflip\", \"random-noop\"] }",
-                    ));
-                };
-                let mut next = Vec::new();
-                for c in &combos {
-                    for v in &values {
-                        let mut c = c.clone();
-                        c.push((var.clone(), v.clone()));
-                        next.push(c);
-                    }
-                }
-                combos = next;
-            }
-        }
+        let name = entry
+            .get("name")
+            .and_then(Value::as_str)
+            .map(str::to_string);
+        let combos = match entry.remove("each") {
+            Some(each) => combinations(each, name.as_deref().unwrap_or(""))?,
+            None => vec![Vec::new()],
+        };
         for combo in combos {
             let mut expanded = BTreeMap::new();
             for (key, value) in &entry {
                 let value = substitute(value, &combo);
                 if let Some(word) = placeholder_in(&value) {
-                    let name = entry
-                        .get("name")
-                        .and_then(Value::as_str)
-                        .unwrap_or("(unnamed)");
-                    return Err((
+                    return Err(invalid(
                         format!(
-                            "run `{name}` has `{{{word}}}` in `{key}` but no such `each` variable"
+                            "run `{}` has `{{{word}}}` in `{key}` but no such `each` variable",
+                            name.as_deref().unwrap_or("(unnamed)")
                         ),
                         "declare it: each = { word = [\"a\", \"b\"] }, or fix the spelling",
                     ));
@@ -614,6 +999,40 @@ fn expand_each(
         }
     }
     Ok(out)
+}
+
+/// Every combination of the values of an `each` table's variables, as (variable, value)
+/// pairs. The outermost loop is the variable that comes first in the entry's `name`, so that
+/// runs come out in the order of their names.
+fn combinations(each: Value, name: &str) -> Result<Vec<Vec<(String, String)>>, Invalid> {
+    const EXAMPLE: &str = "each = { task = [\"hflip\", \"random-noop\"] }";
+    let Value::Table(vars) = each else {
+        return Err(invalid(format!("`each` is {each}, not a table"), EXAMPLE));
+    };
+    let mut vars: Vec<(String, Value)> = vars.into_iter().collect();
+    vars.sort_by_key(|(var, _)| name.find(&format!("{{{var}}}")).unwrap_or(usize::MAX));
+    let mut combos: Vec<Vec<(String, String)>> = vec![Vec::new()];
+    for (var, values) in vars {
+        let values = match values.try_into::<Vec<Word>>() {
+            Ok(values) if !values.is_empty() => values,
+            _ => {
+                return Err(invalid(
+                    format!("`each.{var}` is not a list of strings"),
+                    EXAMPLE,
+                ))
+            }
+        };
+        let mut next = Vec::new();
+        for combo in &combos {
+            for v in &values {
+                let mut combo = combo.clone();
+                combo.push((var.clone(), v.to_string()));
+                next.push(combo);
+            }
+        }
+        combos = next;
+    }
+    Ok(combos)
 }
 
 fn substitute(value: &Value, vars: &[(String, String)]) -> Value {
@@ -848,9 +1267,10 @@ task = "microgrid"
 
     #[test]
     fn mistakes_in_experiment_files_name_the_run_and_the_fix() {
-        let e = parse(FILE, "laptop").unwrap_err().to_string();
+        let e = parse(FILE, "laptop").unwrap_err();
+        let (e, hint) = (e.to_string(), e.hint().unwrap());
         assert!(
-            e.contains("no scale `laptop`") && e.contains("cpu, paper"),
+            e.contains("no scale `laptop`") && hint.contains("cpu, paper"),
             "{e}"
         );
         let bad = FILE.replace("from = \"pre\"", "from = \"later\"");
@@ -875,9 +1295,10 @@ task = "microgrid"
         let e = parse(&bad, "cpu").unwrap_err().to_string();
         assert!(e.contains("run `wm` seed 2 has no source run"), "{e}");
         let bad = FILE.replace("time = \"1:00:00\"", "walltime = \"1:00:00\"");
-        let e = parse(&bad, "cpu").unwrap_err().to_string();
+        let e = parse(&bad, "cpu").unwrap_err();
+        let (e, hint) = (e.to_string(), e.hint().unwrap());
         assert!(
-            e.contains("[slurm] has key `walltime`") && e.contains("--slurm-option"),
+            e.contains("[slurm] has key `walltime`") && hint.contains("--slurm-option"),
             "{e}"
         );
     }
@@ -964,9 +1385,11 @@ sets = { cpu = ["label_of={aug}"] }
             "{e}"
         );
         let bad = file.replace("name = \"{aug}-{part}\"", "name = \"{aug}\"");
-        let e = parse(&bad, "cpu").unwrap_err().to_string();
+        let e = parse(&bad, "cpu").unwrap_err();
+        let (e, hint) = (e.to_string(), e.hint().unwrap());
         assert!(
-            e.contains("two runs are named `hflip`") && e.contains("put its variables in the name"),
+            e.contains("two runs are named `hflip`")
+                && hint.contains("put its variables in the name"),
             "{e}"
         );
         let bad = file.replace("part = [\"S\", \"S+P\"]", "part = \"S\"");
@@ -1073,12 +1496,11 @@ task = "microgrid"
         let indices: Vec<usize> = cpu.runs.iter().map(|r| r.index).collect();
         assert_eq!(indices, [0, 1, 2]);
         assert_eq!(parse(&file, "paper").unwrap().runs.len(), 10);
-        let e = parse(&file.replace("[\"paper\"]", "[\"gpu\"]"), "cpu")
-            .unwrap_err()
-            .to_string();
+        let e = parse(&file.replace("[\"paper\"]", "[\"gpu\"]"), "cpu").unwrap_err();
+        let (e, hint) = (e.to_string(), e.hint().unwrap());
         assert!(
             e.contains("run `pre` names scale `gpu`, which the file does not have")
-                && e.contains("cpu, paper"),
+                && hint.contains("cpu, paper"),
             "{e}"
         );
         let e = parse(&file.replace("[\"paper\"]", "\"paper\""), "cpu")
@@ -1352,5 +1774,116 @@ task = "microgrid"
             n += 1;
         }
         assert!(n >= 2);
+    }
+
+    /// Unknown and misplaced fields name the run, its command and the closest field it takes
+    /// (issue 17: the format is typed, the messages stay).
+    #[test]
+    fn a_misspelt_or_misplaced_field_gets_a_did_you_mean() {
+        let bad = FILE.replace("steps = { cpu = 100", "step = { cpu = 100");
+        let e = parse(&bad, "cpu").unwrap_err();
+        let (e, hint) = (e.to_string(), e.hint().unwrap());
+        assert!(
+            e.contains("run `source` (train) has unknown field `step`; did you mean `steps`?")
+                && hint.contains(
+                    "train runs take: name, label, command, scales, seeds, sets, task, steps"
+                ),
+            "{e}"
+        );
+        let bad = FILE.replace(
+            "task = \"microgrid\"\nsteps",
+            "tasks = [\"microgrid\"]\nsteps",
+        );
+        let e = parse(&bad, "cpu").unwrap_err();
+        let (e, hint) = (e.to_string(), e.hint().unwrap());
+        assert!(
+            e.contains("run `source` (train) has field `tasks`; did you mean `task`?")
+                && hint.contains("`tasks` is for pretrain runs"),
+            "{e}"
+        );
+        let bad = FILE.replace("name = \"demo\"", "name = \"demo\"\ndescripton = \"x\"");
+        let e = parse(&bad, "cpu").unwrap_err().to_string();
+        assert!(
+            e.contains("line 3, column 1: unknown field `descripton`"),
+            "{e}"
+        );
+    }
+
+    /// A value of the wrong type is shown with its run, what the field takes and an example;
+    /// a per-scale table names the scale it lacks or the one it misspells.
+    #[test]
+    fn values_of_the_wrong_type_or_scale_name_the_run_and_the_value() {
+        let cases = [
+            (
+                "steps = { cpu = 100, paper = 225000 }",
+                "steps = { cpu = 100, papr = 225000 }",
+                "field `steps` of run `source` has a value for scale `papr`, which the file does \
+                 not have; did you mean `paper`?",
+            ),
+            (
+                "steps = { cpu = 100, paper = 225000 }",
+                "steps = -5",
+                "run `source` has steps = -5, not a whole number",
+            ),
+            (
+                "seeds = \"first\"",
+                "seeds = [1, -2]",
+                "run `source` has seeds = [1, -2], not \"all\", \"first\" or a list",
+            ),
+            (
+                "seeds = \"first\"",
+                "seeds = \"last\"",
+                "run `source` has seeds = \"last\", not \"all\", \"first\"",
+            ),
+            (
+                "command = \"train\"",
+                "command = \"trian\"",
+                "run `source` has command = \"trian\", not train, pretrain or finetune",
+            ),
+            ("command = \"train\"", "", "run `source` has no `command`"),
+            (
+                "task = \"microgrid\"\nsteps",
+                "task = true\nsteps",
+                "run `source` has task = true, not a string or a list of strings",
+            ),
+            (
+                "sets = { cpu = [\"train.prefill=10\"], paper = [] }",
+                "sets = { cpu = [\"train.prefill=10\"] }",
+                "field `sets` of run `S+P` has no value for scale `paper`",
+            ),
+            (
+                "gres = { paper = \"gpu:1\" }",
+                "gres = { papr = \"gpu:1\" }",
+                "[slurm] gres has a value for scale `papr`",
+            ),
+            (
+                "cpus_per_task = 2",
+                "cpus_per_task = 2.5",
+                "[slurm] cpus_per_task = 2.5 is not a string or a number",
+            ),
+        ];
+        for (from, to, want) in cases {
+            let bad = FILE.replacen(from, to, 1);
+            assert!(bad != FILE, "{from}");
+            let e = parse(&bad, "paper").unwrap_err().to_string();
+            assert!(e.contains(want), "{to}: {e}");
+        }
+        let e = parse(FILE, "papr").unwrap_err().to_string();
+        assert!(e.contains("no scale `papr`; did you mean `paper`?"), "{e}");
+    }
+
+    /// Every field `check_field` lets through is one serde reads, so that the typed entry
+    /// never refuses a key the check passed.
+    #[test]
+    fn every_run_field_is_a_field_of_the_typed_entry() {
+        for (key, _) in RUN_FIELDS {
+            let table = BTreeMap::from([(key.to_string(), Value::from("x"))]);
+            let read = if ["name", "command"].contains(key) {
+                typed::<RunHead>(table).map(|_| ())
+            } else {
+                typed::<RunSpec>(table).map(|_| ())
+            };
+            assert!(read.is_ok(), "{key}: {read:?}");
+        }
     }
 }
