@@ -449,6 +449,7 @@ impl Sweep {
         })
     }
 
+    /// [`Sweep::parse`] before the file's path is added to the error.
     fn expand(text: &str, scale: &str, root: &Path) -> Result<Self, Invalid> {
         let file: FileSpec = toml::from_str(text).map_err(|e| toml_error(text, &e))?;
         let Some(at) = file.scales.get(scale) else {
@@ -580,7 +581,8 @@ impl Expansion<'_> {
         self.push_runs(entry)
     }
 
-    /// Reads `field` at this scale; messages name `run` (`a run` while the name is unknown).
+    /// A reader of an entry's fields at this scale whose messages name `run` ("run `x`", or
+    /// "a run" while the name is not known).
     fn fields(&self, run: String) -> Fields<'_> {
         Fields {
             run,
@@ -591,8 +593,10 @@ impl Expansion<'_> {
 
     /// The entry's name and command from its `name` and `command` fields.
     fn identify(&self, head: BTreeMap<String, Value>) -> Result<(String, Command), Invalid> {
-        // Only `name` and `command` are here, and their values are kept as written.
-        let head: RunHead = typed(head).map_err(|e| invalid(e.message(), "name every run"))?;
+        // Only `name` and `command` are here, and any value is kept as written: serde refuses
+        // nothing.
+        let head: RunHead =
+            typed(head).map_err(|e| invalid(e.message(), "see configs/experiments/README.md"))?;
         let name = self
             .fields("a run".into())
             .text("name", &head.name)?
