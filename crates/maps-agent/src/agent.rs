@@ -6,6 +6,7 @@ use std::path::Path;
 
 use maps_config::AgentConfig;
 use maps_env::{Action, ActionSpace, ObsKind, Observation, ObservationSpace};
+use maps_error::{Diagnostic, DynError, ExitClass};
 use maps_experiment::{ActMode, Agent, UpdateKind, UpdateReport};
 use maps_replay::SequenceBatch;
 use tch::nn::VarStore;
@@ -26,20 +27,49 @@ use crate::world_model::{
 /// File of [`Agent::save`] inside its directory.
 pub const CHECKPOINT_FILE: &str = "agent.safetensors";
 
-/// Errors building an agent.
+/// Errors building an agent, and Reptile's interpolation without a snapshot.
 #[derive(Debug, thiserror::Error)]
 pub enum AgentError {
     #[error(transparent)]
     Device(#[from] DeviceError),
-    #[error("agent.encoder.kind = \"conv\" needs image observations, but this task's are {kind} {shape:?}\nhint: use agent.encoder.kind = \"mlp\" (preset microgrid) for symbolic observations")]
+    #[error("agent.encoder.kind = \"conv\" needs image observations, but this task's are {kind} {shape:?}")]
     ConvNeedsImages {
         kind: &'static str,
         shape: [usize; 3],
     },
-    #[error("the conv encoder and decoder need 64×64 images, got {shape:?}\nhint: resize observations to 64×64 (the macrogrid and atari presets do)")]
+    #[error("the conv encoder and decoder need 64×64 images, got {shape:?}")]
     ImageSize { shape: [usize; 3] },
     #[error("a discrete action space with at least one action is needed, got n = {n}")]
     NoActions { n: usize },
+    /// [`Agent::interpolate`] before [`Agent::snapshot`].
+    #[error("there is no snapshot to interpolate from")]
+    NoSnapshot,
+}
+
+/// A configuration the agent cannot be built from is the user's to fix (exit code 2); an
+/// interpolation without a snapshot is a bug of the loop that called it (exit code 1).
+impl Diagnostic for AgentError {
+    fn hint(&self) -> Option<String> {
+        match self {
+            AgentError::Device(e) => e.hint(),
+            AgentError::ConvNeedsImages { .. } => Some(
+                "use agent.encoder.kind = \"mlp\" (preset microgrid) for symbolic observations"
+                    .into(),
+            ),
+            AgentError::ImageSize { .. } => {
+                Some("resize observations to 64×64 (the macrogrid and atari presets do)".into())
+            }
+            AgentError::NoActions { .. } => None,
+            AgentError::NoSnapshot => Some("snapshot() must come first".into()),
+        }
+    }
+
+    fn exit_class(&self) -> ExitClass {
+        match self {
+            AgentError::NoSnapshot => ExitClass::Failure,
+            _ => ExitClass::Usage,
+        }
+    }
 }
 
 /// Seed purposes: every random stream derives from (run seed, purpose, index).
@@ -374,9 +404,9 @@ impl Dreamer {
         self.critic_opt.zero_grad();
         let mut cfg = self.config.behavior.clone();
         cfg.actor_entropy = cfg.actor_entropy_at(self.updates);
-        let beh =
-            self.actor_critic
-                .losses(&self.world_model, start, start_terminal, &noise, &cfg);
+        let beh = self
+            .actor_critic
+            .losses(&self.world_model, start, start_terminal, &noise, &cfg);
         beh.actor_loss.backward();
         beh.critic_loss.backward();
         let actor_stats = self.actor_opt.step();
@@ -714,23 +744,22 @@ impl Agent for Dreamer {
         self.update_of(batch, kind)
     }
 
-    fn save(&self, dir: &Path) -> anyhow::Result<()> {
-        Ok(self.save_to(dir)?)
+    fn save(&self, dir: &Path) -> Result<(), DynError> {
+        self.save_to(dir).map_err(DynError::new)
     }
 
-    fn load(&mut self, dir: &Path) -> anyhow::Result<()> {
-        Ok(self.load_from(dir)?)
+    fn load(&mut self, dir: &Path) -> Result<(), DynError> {
+        self.load_from(dir).map_err(DynError::new)
     }
 
     fn snapshot(&mut self, kind: UpdateKind) {
         self.take_snapshot(kind);
     }
 
-    fn interpolate(&mut self, epsilon: f64) -> anyhow::Result<()> {
-        anyhow::ensure!(
-            self.interpolate_to(epsilon),
-            "there is no snapshot to interpolate from (snapshot() must come first)"
-        );
+    fn interpolate(&mut self, epsilon: f64) -> Result<(), DynError> {
+        if !self.interpolate_to(epsilon) {
+            return Err(DynError::new(AgentError::NoSnapshot));
+        }
         Ok(())
     }
 }

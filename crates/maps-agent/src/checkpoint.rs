@@ -4,40 +4,119 @@
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
+use maps_error::{Diagnostic, ExitClass};
 use tch::Tensor;
 
-/// Errors reading or writing checkpoints.
+/// Errors reading or writing checkpoints. The message names the file; the cause (an
+/// [`std::io::Error`], a safetensors error) follows in the error chain.
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
-    #[error("cannot {action} {path}: {source}")]
+    /// The file system refused: a missing file, no permission, a full disk.
+    #[error("cannot {action} {}", .path.display())]
     Io {
         action: &'static str,
         path: PathBuf,
         source: std::io::Error,
     },
-    #[error(
-        "cannot {action} {path}: {source}\nhint: is this a maps agent checkpoint (safetensors)?"
-    )]
+    /// A file that is not a safetensors file (reading), or tensors safetensors cannot hold
+    /// (writing).
+    #[error("cannot {action} {}", .path.display())]
     Format {
         action: &'static str,
         path: PathBuf,
         source: tch::TchError,
     },
-    #[error("{path} has no tensor {name}\nhint: the checkpoint was written by an agent with another architecture or version; compare the configs")]
+    #[error("{} has no tensor {name}", .path.display())]
     Missing { path: PathBuf, name: String },
-    #[error("tensor {name} in {path} has shape {found:?}, but this agent's has shape {expected:?}\nhint: the source run used another architecture; its config must match (agent.rssm, agent.encoder, ...)")]
+    #[error("tensor {name} in {} has shape {found:?}, but this agent's has shape {expected:?}", .path.display())]
     Shape {
         path: PathBuf,
         name: String,
         expected: Vec<i64>,
         found: Vec<i64>,
     },
-    #[error("{path} has tensor {name} that this agent does not know\nhint: the checkpoint was written by an agent with another architecture or version")]
+    #[error("{} has tensor {name} that this agent does not know", .path.display())]
     Unexpected { path: PathBuf, name: String },
-    #[error("no parameter of this agent starts with {prefix:?}\nhint: component prefixes look like \"world_model.rssm.gru.\" or \"actor.\"")]
+    #[error("no parameter of this agent starts with {prefix:?}")]
     UnknownPrefix { prefix: String },
-    #[error("unknown component `{name}`\nhint: components are S (representation), P (transition), R (reward), decoder, discount, actor, critic, world-model (S+P+R+decoder+discount), all, none; join them with `+` or `,`, e.g. S+P+R")]
+    #[error("unknown component `{name}`")]
     UnknownComponent { name: String },
+}
+
+/// A checkpoint that is not this agent's, a file that does not exist and a component name
+/// that is not one are the user's to fix (exit code 2); a file system that fails otherwise
+/// (a full disk, no permission) is a failure (exit code 1). The hints belong to the
+/// operation: a write never gets a hint about what is being read.
+impl Diagnostic for CheckpointError {
+    fn hint(&self) -> Option<String> {
+        match self {
+            CheckpointError::Io { source, .. } => match source.kind() {
+                std::io::ErrorKind::StorageFull => {
+                    Some("the disk is full: free space on it".into())
+                }
+                _ => None,
+            },
+            CheckpointError::Format { action, .. } => {
+                (*action == "read").then(|| "is this a maps agent checkpoint (safetensors)?".into())
+            }
+            CheckpointError::Missing { .. } => Some(
+                "the checkpoint was written by an agent with another architecture or version; \
+                 compare the configs"
+                    .into(),
+            ),
+            CheckpointError::Shape { .. } => Some(
+                "the source run used another architecture; its config must match (agent.rssm, \
+                 agent.encoder, ...)"
+                    .into(),
+            ),
+            CheckpointError::Unexpected { .. } => Some(
+                "the checkpoint was written by an agent with another architecture or version"
+                    .into(),
+            ),
+            CheckpointError::UnknownPrefix { .. } => {
+                Some("component prefixes look like \"world_model.rssm.gru.\" or \"actor.\"".into())
+            }
+            CheckpointError::UnknownComponent { .. } => Some(
+                "components are S (representation), P (transition), R (reward), decoder, \
+                 discount, actor, critic, world-model (S+P+R+decoder+discount), all, none; join \
+                 them with `+` or `,`, e.g. S+P+R"
+                    .into(),
+            ),
+        }
+    }
+
+    fn exit_class(&self) -> ExitClass {
+        match self {
+            CheckpointError::Io { source, .. } if source.kind() != std::io::ErrorKind::NotFound => {
+                ExitClass::Failure
+            }
+            CheckpointError::Format { action, .. } if *action != "read" => ExitClass::Failure,
+            _ => ExitClass::Usage,
+        }
+    }
+}
+
+/// A tch error of `action` on `path` as a checkpoint error: the file system's own error (a full
+/// disk, a missing file) as [`CheckpointError::Io`], with the [`std::io::Error`] that
+/// safetensors wraps taken out; anything else as [`CheckpointError::Format`].
+fn tch_error(action: &'static str, path: &Path, error: tch::TchError) -> CheckpointError {
+    let path = path.to_owned();
+    match error {
+        tch::TchError::Io(source)
+        | tch::TchError::SafeTensorError {
+            err: safetensors::SafeTensorError::IoError(source),
+            ..
+        } => CheckpointError::Io {
+            action,
+            path,
+            source,
+        },
+        source => CheckpointError::Format {
+            action,
+            path,
+            source,
+        },
+    }
 }
 
 /// Writes `tensors` to `path` through a temporary file in the same directory and a rename, so
@@ -54,11 +133,7 @@ pub fn write_atomic(path: &Path, tensors: &[(String, Tensor)]) -> Result<(), Che
             )
         })
         .collect();
-    Tensor::write_safetensors(&cpu, &tmp).map_err(|source| CheckpointError::Format {
-        action: "write",
-        path: tmp.clone(),
-        source,
-    })?;
+    Tensor::write_safetensors(&cpu, &tmp).map_err(|e| tch_error("write", &tmp, e))?;
     let file = std::fs::File::open(&tmp).map_err(|source| CheckpointError::Io {
         action: "open",
         path: tmp.clone(),
@@ -85,11 +160,7 @@ pub fn read(path: &Path) -> Result<BTreeMap<String, Tensor>, CheckpointError> {
             source: std::io::Error::new(std::io::ErrorKind::NotFound, "no such file"),
         });
     }
-    let tensors = Tensor::read_safetensors(path).map_err(|source| CheckpointError::Format {
-        action: "read",
-        path: path.to_owned(),
-        source,
-    })?;
+    let tensors = Tensor::read_safetensors(path).map_err(|e| tch_error("read", path, e))?;
     Ok(tensors.into_iter().collect())
 }
 

@@ -22,8 +22,25 @@ pub enum DeviceRequest {
 /// Errors choosing a device.
 #[derive(Debug, thiserror::Error)]
 pub enum DeviceError {
-    #[error("device \"cuda\" was requested but no CUDA GPU can be used ({reason})\nhint: install the full torch stack with python/install_torch.sh (not --cpu-only) on a machine with an NVIDIA driver, or set agent.device = \"cpu\"")]
+    #[error("device \"cuda\" was requested but no CUDA GPU can be used ({reason})")]
     CudaUnavailable { reason: String },
+}
+
+/// A device that is not there is the configuration's to change (exit code 2).
+impl maps_error::Diagnostic for DeviceError {
+    fn hint(&self) -> Option<String> {
+        match self {
+            DeviceError::CudaUnavailable { .. } => Some(
+                "install the full torch stack with python/install_torch.sh (not --cpu-only) on a \
+                 machine with an NVIDIA driver, or set agent.device = \"cpu\""
+                    .into(),
+            ),
+        }
+    }
+
+    fn exit_class(&self) -> maps_error::ExitClass {
+        maps_error::ExitClass::Usage
+    }
 }
 
 /// libtorch's `lib` directory, as found at build time (see build.rs).

@@ -173,9 +173,13 @@ fn loading_a_checkpoint_of_another_architecture_names_the_tensor_and_both_shapes
         }
         e => panic!("expected a shape error, got {e}"),
     }
-    assert!(err.to_string().contains("hint:"));
+    assert!(maps_error::Diagnostic::hint(&err).is_some_and(|h| h.contains("architecture")));
     let err = other.load_from(&dir.join("nowhere")).unwrap_err();
     assert!(matches!(err, CheckpointError::Io { .. }), "{err}");
+    assert!(
+        maps_error::Diagnostic::is_usage(&err),
+        "a missing file is the user's to fix"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

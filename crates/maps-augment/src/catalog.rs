@@ -336,6 +336,7 @@ impl std::str::FromStr for AugId {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use maps_error::Diagnostic;
 
     #[test]
     fn ids_are_unique_and_parse_back() {
@@ -356,7 +357,9 @@ mod tests {
                 .contains("did you mean `exterior-noisy-color-swap`"),
             "{e}"
         );
-        assert!(e.to_string().contains("hint:"));
+        assert!(e
+            .hint()
+            .is_some_and(|h| h.starts_with("known augmentations: ")));
     }
 
     #[test]

@@ -3,6 +3,7 @@
 
 use maps_env::registry::{self, RegistryError};
 use maps_env::Env;
+use maps_error::{Diagnostic, ExitClass};
 
 use crate::augmentation::{Augmentation, TaskInfo};
 use crate::catalog::AugId;
@@ -17,6 +18,23 @@ pub enum TaskError {
     Base(#[from] RegistryError),
     #[error("in task `{task}`: {error}")]
     Augment { task: String, error: AugmentError },
+}
+
+/// The hint and class of the registry's or the augmentation's error.
+impl Diagnostic for TaskError {
+    fn hint(&self) -> Option<String> {
+        match self {
+            TaskError::Base(e) => e.hint(),
+            TaskError::Augment { error, .. } => error.hint(),
+        }
+    }
+
+    fn exit_class(&self) -> ExitClass {
+        match self {
+            TaskError::Base(e) => e.exit_class(),
+            TaskError::Augment { error, .. } => error.exit_class(),
+        }
+    }
 }
 
 /// A task id split into its base environment and augmentation ids.

@@ -6,6 +6,7 @@ use maps_augment::{
     AugId, AugmentParams, AugmentationSet, MapsBatchBuilder, Rng, TaskInfo, IDENTITY,
 };
 use maps_env::Env;
+use maps_error::Diagnostic;
 use maps_replay::{Replay, ReplayConfig, StepRecord, StreamKey};
 
 fn fill(replay: &mut Replay, task: u16, env: &mut dyn Env, steps: usize, seed: u64) {
@@ -231,11 +232,10 @@ fn bad_sets_say_why() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("did you mean `hflip`"), "{e}");
-    let e = AugmentationSet::parse("invert", &micro, &p)
-        .unwrap_err()
-        .to_string();
+    let e = AugmentationSet::parse("invert", &micro, &p).unwrap_err();
+    assert!(e.to_string().contains("cannot be applied"), "{e}");
     assert!(
-        e.contains("cannot be applied") && e.contains("hint:"),
+        e.hint().is_some_and(|h| h.contains("maps augment list")),
         "{e}"
     );
     let e = AugmentationSet::parse("hflip:x", &micro, &p)

@@ -1,6 +1,7 @@
 //! Augmented task ids: `base+aug1+aug2`.
 
 use maps_augment::{make_task, make_task_with, AugmentParams, TaskError};
+use maps_error::Diagnostic;
 
 #[test]
 fn augmented_ids_make_wrapped_environments() {
@@ -25,8 +26,9 @@ fn unknown_parts_get_did_you_mean() {
         e.contains("did you mean `exterior-noisy-color-swap`"),
         "{e}"
     );
-    let e = make_task("micrgrid+hflip", 0).err().unwrap().to_string();
-    assert!(e.contains("microgrid"), "{e}");
+    let e = make_task("micrgrid+hflip", 0).err().unwrap();
+    assert!(e.is_usage(), "{e}");
+    assert!(e.hint().is_some_and(|h| h.contains("`microgrid`")), "{e}");
     let e = make_task("microgrid+invert", 0).err().unwrap();
     assert!(matches!(e, TaskError::Augment { .. }), "{e}");
 }

@@ -66,7 +66,7 @@ pub fn run(args: AugmentArgs) -> anyhow::Result<()> {
 /// settings.
 fn make_env(id: &str, seed: u64) -> anyhow::Result<Box<dyn Env>> {
     let defaults = crate::config::resolve_or_usage(&[], &[])?;
-    crate::tasks::make_env(&defaults.env, id, seed)
+    Ok(crate::tasks::make_env(&defaults.env, id, seed)?)
 }
 
 fn list(env: Option<&str>) -> anyhow::Result<()> {

@@ -6,8 +6,6 @@ use anyhow::Context;
 use clap::{Args, Subcommand};
 use maps_config::{preset_names, preset_text, resolve, to_toml_string, Config};
 
-use crate::usage::UsageError;
-
 #[derive(Args)]
 pub struct ConfigArgs {
     #[command(subcommand)]
@@ -67,13 +65,11 @@ pub fn run(args: ConfigArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Resolves presets and overrides; a configuration mistake is a usage error (exit code 2).
+/// Resolves presets and overrides; a configuration mistake is a usage error (exit code 2, the
+/// class of every [`maps_config::ConfigError`]).
 pub fn resolve_or_usage(presets: &[String], sets: &[String]) -> anyhow::Result<Config> {
     let names: Vec<&str> = presets.iter().map(String::as_str).collect();
-    match resolve(&names, sets) {
-        Ok((config, _)) => Ok(config),
-        Err(e) => Err(UsageError::from_error(&e).into()),
-    }
+    Ok(resolve(&names, sets)?.0)
 }
 
 /// The first sentence of a preset file's leading comment.

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::{Args, Subcommand, ValueEnum};
 use maps_env::doorkey::GridObs;
-use maps_env::registry::{self, EnvOptions};
+use maps_env::registry::{self, EnvOptions, RegistryError};
 use maps_env::Env;
 use serde_json::json;
 
@@ -136,8 +136,8 @@ fn parse_actions(text: &str, n: usize) -> Result<Vec<usize>, UsageError> {
         .collect()
 }
 
-fn make(id: &str, seed: u64, options: EnvOptions) -> Result<Box<dyn Env>, UsageError> {
-    registry::make_with(id, seed, options).map_err(|e| UsageError::from_error(&e))
+fn make(id: &str, seed: u64, options: EnvOptions) -> Result<Box<dyn Env>, RegistryError> {
+    registry::make_with(id, seed, options)
 }
 
 fn list() -> anyhow::Result<()> {

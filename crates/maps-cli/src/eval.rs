@@ -10,7 +10,7 @@ use maps_experiment::eval::EvalEpisode;
 use maps_experiment::{evaluate, ActMode, Agent, ReturnStats, RunDir};
 use serde_json::json;
 
-use crate::runner::{build_agent, experiment_error, readable_checkpoint};
+use crate::runner::{build_agent, readable_checkpoint};
 use crate::tasks::make_pool;
 use crate::train::spaces;
 
@@ -44,7 +44,7 @@ enum Policy {
 
 /// Runs `maps eval …`.
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
-    let (config, _) = RunDir::read_config(&args.run_dir).map_err(experiment_error)?;
+    let (config, _) = RunDir::read_config(&args.run_dir)?;
     // A reader: the run may still be training, so nothing in its directory is touched.
     let checkpoint = readable_checkpoint(&args.run_dir)?;
     let (obs_space, action_space) = spaces(&config)?;
@@ -78,8 +78,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             Policy::Greedy => ActMode::Eval,
             Policy::Sampled => ActMode::Train,
         },
-    )
-    .map_err(experiment_error)?;
+    )?;
     let stats = ReturnStats::of(&episodes).context("no episodes were run (--episodes 0)")?;
     if args.json {
         let list: Vec<_> = episodes

@@ -6,6 +6,7 @@
 
 use std::path::{Path, PathBuf};
 
+use anyhow::Context;
 use clap::Args;
 use maps_agent::agent::{Dreamer, CHECKPOINT_FILE};
 use maps_agent::checkpoint::{Component, LoadReport};
@@ -16,8 +17,7 @@ use maps_experiment::{LoopState, RunDir};
 use serde_json::json;
 
 use crate::runner::{
-    announce, build_agent, default_run_dir, experiment_error, readable_checkpoint, run_phase, Job,
-    RunArgs,
+    announce, build_agent, default_run_dir, readable_checkpoint, run_phase, Job, RunArgs,
 };
 use crate::train::spaces;
 use crate::usage::UsageError;
@@ -53,9 +53,8 @@ pub struct FinetuneArgs {
 /// Runs `maps finetune …`.
 pub fn run(args: FinetuneArgs) -> anyhow::Result<()> {
     let source = Source::open(&args.from)?;
-    let components =
-        Component::parse_list(&args.components).map_err(|e| UsageError::from_error(&e))?;
-    let frozen = Component::parse_list(&args.freeze).map_err(|e| UsageError::from_error(&e))?;
+    let components = Component::parse_list(&args.components)?;
+    let frozen = Component::parse_list(&args.freeze)?;
     let config = config(&args, &source, &components, &frozen)?;
     let (obs_space, action_space) = spaces(&config)?;
     source.check_spaces(&config.env.task, &obs_space, &action_space, &components)?;
@@ -104,9 +103,9 @@ struct Source {
 
 impl Source {
     fn open(dir: &Path) -> anyhow::Result<Self> {
-        let (config, _) = RunDir::read_config(dir).map_err(experiment_error)?;
+        let (config, _) = RunDir::read_config(dir)?;
         let checkpoint = readable_checkpoint(dir)?;
-        let state: LoopState = read_state(&checkpoint).map_err(experiment_error)?;
+        let state: LoopState = read_state(&checkpoint)?;
         Ok(Source {
             dir: dir.to_path_buf(),
             config,
@@ -174,14 +173,11 @@ impl Source {
                 fresh,
             });
         }
-        agent.load_components(&dir, &prefixes).map_err(|e| {
-            let mut usage = UsageError::from_error(&e);
-            usage.message = format!(
-                "cannot transfer from {}: {}",
-                dir.join(CHECKPOINT_FILE).display(),
-                usage.message
-            );
-            usage.into()
+        agent.load_components(&dir, &prefixes).with_context(|| {
+            format!(
+                "cannot transfer from {}",
+                dir.join(CHECKPOINT_FILE).display()
+            )
         })
     }
 }
@@ -232,8 +228,7 @@ fn config(
         "the source run's config.toml",
         &presets,
         &sets,
-    )
-    .map_err(|e| UsageError::from_error(&e))?;
+    )?;
     let (a, s) = (&config.agent, &source.config.agent);
     let changed: Vec<&str> = [
         ("agent.rssm", a.rssm != s.rssm),
@@ -527,10 +522,7 @@ mod tests {
             "microgrid",
         ]))
         .unwrap_err();
-        assert!(
-            e.downcast_ref::<crate::usage::UsageError>().is_some(),
-            "{e}"
-        );
+        assert!(crate::usage::usage_text(&e).is_some(), "{e}");
         std::fs::remove_dir_all(&root).unwrap();
     }
 }

@@ -26,7 +26,7 @@ use maps_replay::SequenceBatch;
 use serde_json::json;
 
 use crate::png_out::{labelled, upscale, write_png};
-use crate::runner::{build_agent, experiment_error, readable_checkpoint};
+use crate::runner::{build_agent, readable_checkpoint};
 use crate::tasks::make_env;
 use crate::usage::UsageError;
 
@@ -231,9 +231,9 @@ fn reconstruct(args: &ReconstructArgs) -> anyhow::Result<Done> {
 /// Reads a run's config and checkpoint state; its label is `label`, else its config's, else
 /// its directory's name.
 fn read_source(dir: &Path, label: Option<&String>) -> anyhow::Result<Source> {
-    let (config, _) = RunDir::read_config(dir).map_err(experiment_error)?;
+    let (config, _) = RunDir::read_config(dir)?;
     let checkpoint = readable_checkpoint(dir)?;
-    let state: LoopState = read_state(&checkpoint).map_err(experiment_error)?;
+    let state: LoopState = read_state(&checkpoint)?;
     let label = match label {
         Some(l) => l.clone(),
         None if !config.label.is_empty() => config.label.clone(),
@@ -710,9 +710,7 @@ mod tests {
         assert_eq!(png_height(&png), 2 + 5 * (7 * 8 + 2));
 
         let usage = |e: anyhow::Error| -> String {
-            e.downcast_ref::<UsageError>()
-                .unwrap_or_else(|| panic!("not a usage error: {e}"))
-                .to_string()
+            crate::usage::usage_text(&e).unwrap_or_else(|| panic!("not a usage error: {e}"))
         };
         let e = usage(call(&["--from", a_s, "--from", b_s, "--label", "x"]).unwrap_err());
         assert!(e.contains("1 --label for 2 --from"), "{e}");

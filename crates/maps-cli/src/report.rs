@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use maps_eval::bootstrap::BootstrapConfig;
 use maps_eval::report::{self, Context};
-use maps_eval::{discover, Analysis, AnalysisOptions, EvalError, Groups, Thresholds};
+use maps_eval::{discover, Analysis, AnalysisOptions, Groups, Thresholds};
 
 use crate::usage::UsageError;
 
@@ -47,7 +47,7 @@ pub fn run(args: ReportArgs) -> anyhow::Result<()> {
     if args.reps == 0 {
         return Err(UsageError::new("--reps must be at least 1", "the default is 2000").into());
     }
-    let found = discover(&args.dirs).map_err(usage)?;
+    let found = discover(&args.dirs)?;
     let mut notes: Vec<String> = found
         .skipped
         .iter()
@@ -86,7 +86,7 @@ pub fn run(args: ReportArgs) -> anyhow::Result<()> {
     for n in &notes {
         eprintln!("note: {n}");
     }
-    let analysis = Analysis::new(&groups, options).map_err(usage)?;
+    let analysis = Analysis::new(&groups, options)?;
     // Also at the top of report.md: what a reader must know before reading the numbers
     // (settings that differ within a task, groups under 5 runs, early windows).
     for w in &analysis.warnings {
@@ -115,13 +115,6 @@ pub fn run(args: ReportArgs) -> anyhow::Result<()> {
     );
     println!("{}", out.join("report.md").display());
     Ok(())
-}
-
-fn usage(e: EvalError) -> anyhow::Error {
-    match e {
-        EvalError::Io { .. } | EvalError::Write { .. } => e.into(),
-        other => UsageError::from_error(&other).into(),
-    }
 }
 
 fn display_dirs(dirs: &[PathBuf]) -> String {

@@ -17,8 +17,6 @@ use maps_experiment::{
 };
 use serde_json::json;
 
-use crate::usage::UsageError;
-
 /// The flags every training command takes.
 #[derive(Args, Clone, Debug, Default)]
 pub struct RunArgs {
@@ -93,10 +91,8 @@ pub fn build_agent(
     action_space: ActionSpace,
 ) -> anyhow::Result<(Box<maps_agent::agent::Dreamer>, String)> {
     let mut dreamer =
-        maps_agent::agent::Dreamer::new(&config.agent, &obs_space, &action_space, config.seed)
-            .map_err(|e| UsageError::from_error(&e))?;
-    let frozen =
-        Component::parse_list(&config.finetune.freeze).map_err(|e| UsageError::from_error(&e))?;
+        maps_agent::agent::Dreamer::new(&config.agent, &obs_space, &action_space, config.seed)?;
+    let frozen = Component::parse_list(&config.finetune.freeze)?;
     let prefixes: Vec<&str> = frozen.iter().flat_map(|c| c.prefixes()).copied().collect();
     dreamer.freeze(&prefixes);
     let device = format!(
@@ -134,7 +130,7 @@ pub fn run_phase(
         Job::Train => "finetune",
     };
     let provenance = Provenance::current(env!("CARGO_PKG_VERSION"), device, kind);
-    let run = RunDir::open(run_dir, config, &provenance).map_err(experiment_error)?;
+    let run = RunDir::open(run_dir, config, &provenance)?;
     before(&run)?;
 
     // Ctrl-C and SIGTERM (what Slurm, systemd and `timeout` send) ask the loop to checkpoint
@@ -178,15 +174,11 @@ pub fn run_phase(
     let summary = match result {
         Ok(summary) => summary,
         Err(e) => {
-            // log.txt says why the run ended, with the whole cause chain.
-            let mut line = format!("failed: {e}");
-            let mut cause = std::error::Error::source(&e);
-            while let Some(c) = cause {
-                line.push_str(&format!("; caused by: {c}"));
-                cause = c.source();
-            }
-            let _ = run.append_log(&line.replace('\n', " "));
-            return Err(experiment_error(e));
+            // log.txt says why the run ended, with the whole cause chain and the hint.
+            let e = anyhow::Error::new(e);
+            let line = format!("failed: {}", crate::usage::describe(&e).log_line());
+            let _ = run.append_log(&line);
+            return Err(e);
         }
     };
     bar.finish_and_clear();
@@ -289,24 +281,13 @@ fn progress_message(p: &Progress) -> String {
 /// reconstruct, a fine-tuning run's source); warns on stderr when it had to fall back to the
 /// previous one.
 pub fn readable_checkpoint(dir: &Path) -> anyhow::Result<PathBuf> {
-    let found = maps_experiment::checkpoint::open_for_reading(dir)
-        .map_err(experiment_error)?
-        .ok_or_else(|| {
-            experiment_error(ExperimentError::NoCheckpoint {
-                dir: dir.to_path_buf(),
-            })
-        })?;
+    let found = maps_experiment::checkpoint::open_for_reading(dir)?.ok_or_else(|| {
+        ExperimentError::NoCheckpoint {
+            dir: dir.to_path_buf(),
+        }
+    })?;
     for w in &found.warnings {
         eprintln!("warning: {w}; using the previous checkpoint");
     }
     Ok(found.dir)
-}
-
-/// Usage errors of the experiment layer (a changed config, a wrong directory) exit with 2.
-pub fn experiment_error(e: ExperimentError) -> anyhow::Error {
-    if e.is_usage() {
-        UsageError::from_error(&e).into()
-    } else {
-        anyhow::Error::new(e)
-    }
 }

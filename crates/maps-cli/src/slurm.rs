@@ -67,21 +67,54 @@ pub struct SlurmArgs {
 /// What can go wrong when submitting.
 #[derive(Debug, thiserror::Error)]
 pub enum SlurmError {
-    #[error("cannot run `{program}`: {source}\nhint: run this where Slurm's commands are installed, e.g. a login node (or start a local Slurm with scripts/slurm_local.sh start); `--no-submit` writes the scripts only")]
+    #[error("cannot run `{program}`")]
     NoSlurm {
         program: &'static str,
         source: std::io::Error,
     },
-    #[error("sbatch {} failed: {stderr}{}\nhint: check the resources (`--slurm-partition`, `--slurm-time`, …) against `sinfo`; the scripts are in {}", .script.display(), submitted_note(.submitted), .script.parent().map(|p| p.display().to_string()).unwrap_or_default())]
+    #[error("sbatch {} failed: {stderr}{}", .script.display(), submitted_note(.submitted))]
     Sbatch {
         script: PathBuf,
         stderr: String,
         submitted: Vec<String>,
     },
-    #[error("squeue failed: {stderr}\nhint: check that the Slurm controller answers (`sinfo`); `--no-submit` writes the scripts only")]
+    #[error("squeue failed: {stderr}")]
     Squeue { stderr: String },
-    #[error("jobs of this sweep are still queued or running: {}\nhint: wait for them (`squeue --me`) or cancel them (`scancel {}`); then submit again, which skips finished runs and resumes the others", .jobs.join(", "), .jobs.join(" "))]
+    #[error("jobs of this sweep are still queued or running: {}", .jobs.join(", "))]
     AlreadyQueued { jobs: Vec<String> },
+}
+
+/// Every submission error is a failure of the sweep (exit code 1): the experiment file and
+/// flags were right, Slurm was not there or refused.
+impl maps_error::Diagnostic for SlurmError {
+    fn hint(&self) -> Option<String> {
+        Some(match self {
+            SlurmError::NoSlurm { .. } => "run this where Slurm's commands are installed, e.g. a \
+                 login node (or start a local Slurm with scripts/slurm_local.sh start); \
+                 `--no-submit` writes the scripts only"
+                .into(),
+            SlurmError::Sbatch { script, .. } => format!(
+                "check the resources (`--slurm-partition`, `--slurm-time`, …) against `sinfo`; \
+                 the scripts are in {}",
+                script
+                    .parent()
+                    .map(|p| p.display().to_string())
+                    .unwrap_or_default()
+            ),
+            SlurmError::Squeue { .. } => "check that the Slurm controller answers (`sinfo`); \
+                 `--no-submit` writes the scripts only"
+                .into(),
+            SlurmError::AlreadyQueued { jobs } => format!(
+                "wait for them (`squeue --me`) or cancel them (`scancel {}`); then submit \
+                 again, which skips finished runs and resumes the others",
+                jobs.join(" ")
+            ),
+        })
+    }
+
+    fn exit_class(&self) -> maps_error::ExitClass {
+        maps_error::ExitClass::Failure
+    }
 }
 
 fn submitted_note(jobs: &[String]) -> String {

@@ -62,8 +62,7 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
     } else {
         args.root.clone()
     };
-    let sweep =
-        Sweep::load(&args.file, &args.scale, &root).map_err(|e| UsageError::from_error(&e))?;
+    let sweep = Sweep::load(&args.file, &args.scale, &root)?;
     if let Some(i) = args.index {
         let run = sweep.runs.get(i).ok_or_else(|| {
             UsageError::new(
@@ -128,8 +127,7 @@ fn run_local(sweep: &Sweep, jobs: usize) -> anyhow::Result<()> {
     let logs = sweep.dir.join("logs");
     std::fs::create_dir_all(&logs)?;
     // One local scheduler per experiment directory (each run also locks its own directory).
-    let _lock = maps_experiment::lock::WriterLock::acquire(&sweep.dir)
-        .map_err(crate::runner::experiment_error)?;
+    let _lock = maps_experiment::lock::WriterLock::acquire(&sweep.dir)?;
     let mut done: BTreeSet<usize> = BTreeSet::new();
     let mut failed: BTreeSet<usize> = BTreeSet::new();
     let mut skipped = 0;

@@ -6,32 +6,91 @@
 //! Several environments of a plain `gym:` task form a pool of worker processes stepped
 //! concurrently ([`maps_gym::VecEnv`]); everything else is stepped one by one in-process.
 
-use maps_augment::{wrap_task, AugmentParams, TaskId};
+use maps_augment::{wrap_task, AugmentError, AugmentParams, TaskError, TaskId};
 use maps_config::EnvConfig;
+use maps_env::registry::RegistryError;
 use maps_env::{Action, ActionSpace, Env, EnvError, Observation, ObservationSpace, Step};
-use maps_experiment::{EnvFactory, EnvPool, MakePoolError, SerialPool};
+use maps_error::{Diagnostic, DynError, ExitClass};
+use maps_experiment::{EnvFactory, EnvPool, PoolError, SerialPool};
 use maps_gym::{GymError, Transport, VecEnv};
 
-use crate::usage::UsageError;
+/// Why the environments of a task id could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum MakeError {
+    /// A group of several tasks where one task is taken.
+    #[error("`{group}` is a group of {} tasks ({}), where one task is taken", .members.len(), .members.join(", "))]
+    Group { group: String, members: Vec<String> },
+    /// A native id the registry does not know, or options it refuses.
+    #[error(transparent)]
+    Native(#[from] RegistryError),
+    /// An augmentation id that does not parse.
+    #[error(transparent)]
+    Augment(#[from] AugmentError),
+    /// Augmentations that do not fit the base environment.
+    #[error(transparent)]
+    Wrap(#[from] TaskError),
+    /// The Gymnasium bridge could not start the task.
+    #[error("cannot start task `{task}`")]
+    Gym {
+        task: String,
+        #[source]
+        source: GymError,
+    },
+    /// The environments do not form a pool.
+    #[error(transparent)]
+    Pool(#[from] PoolError),
+}
+
+/// A group, an id, an augmentation or a setting to fix is a usage error (exit code 2), and so
+/// is a Gymnasium task whose Python, package or ROM is missing ([`GymError`]'s class); a worker
+/// that could not start is a failure (exit code 1). The hint is the cause's.
+impl Diagnostic for MakeError {
+    fn hint(&self) -> Option<String> {
+        match self {
+            MakeError::Group { members, .. } => {
+                Some(format!("name one of them, e.g. `{}`", members[0]))
+            }
+            MakeError::Native(e) => e.hint(),
+            MakeError::Augment(e) => e.hint(),
+            MakeError::Wrap(e) => e.hint(),
+            MakeError::Gym { source, .. } => source.hint(),
+            MakeError::Pool(e) => e.hint(),
+        }
+    }
+
+    fn exit_class(&self) -> ExitClass {
+        match self {
+            MakeError::Group { .. } => ExitClass::Usage,
+            MakeError::Native(e) => e.exit_class(),
+            MakeError::Augment(e) => e.exit_class(),
+            MakeError::Wrap(e) => e.exit_class(),
+            MakeError::Gym { source, .. } => source.exit_class(),
+            MakeError::Pool(e) => e.exit_class(),
+        }
+    }
+}
 
 /// Makes the environment for `task`, seeded with `seed`, with the settings of `env` (whose
 /// own `task` is not used: a command may make other tasks than the run's).
-pub fn make_env(env: &EnvConfig, task: &str, seed: u64) -> anyhow::Result<Box<dyn Env>> {
+pub fn make_env(env: &EnvConfig, task: &str, seed: u64) -> Result<Box<dyn Env>, MakeError> {
     let parsed = parse(task)?;
     let base: Box<dyn Env> = if maps_gym::is_gym_task(&parsed.base) {
         let env = maps_gym::make(&parsed.base, &env.atari, seed).map_err(|e| gym_error(task, e))?;
         Box::new(env)
     } else {
-        maps_env::registry::make(&parsed.base, seed).map_err(|e| UsageError::from_error(&e))?
+        maps_env::registry::make(&parsed.base, seed)?
     };
-    Ok(wrap_task(task, base, seed, &AugmentParams::default())
-        .map_err(|e| UsageError::from_error(&e))?)
+    Ok(wrap_task(task, base, seed, &AugmentParams::default())?)
 }
 
 /// Makes `seeds.len()` environments of `task`, environment `i` seeded with `seeds[i]`, as one
 /// pool. A plain `gym:` task gets one worker process per environment, all stepped at once; an
 /// augmented or native task gets in-process environments stepped one by one.
-pub fn make_pool(env: &EnvConfig, task: &str, seeds: &[u64]) -> anyhow::Result<Box<dyn EnvPool>> {
+pub fn make_pool(
+    env: &EnvConfig,
+    task: &str,
+    seeds: &[u64],
+) -> Result<Box<dyn EnvPool>, MakeError> {
     let parsed = parse(task)?;
     if maps_gym::is_gym_task(&parsed.base) && parsed.augs.is_empty() {
         let tasks = vec![parsed.base.clone(); seeds.len()];
@@ -45,26 +104,19 @@ pub fn make_pool(env: &EnvConfig, task: &str, seeds: &[u64]) -> anyhow::Result<B
     let envs = seeds
         .iter()
         .map(|&seed| make_env(env, task, seed))
-        .collect::<anyhow::Result<Vec<_>>>()?;
+        .collect::<Result<Vec<_>, _>>()?;
     Ok(Box::new(SerialPool::new(envs)?))
 }
 
-/// The environment factory of a run: [`make_pool`] with the run's `[env]` settings. Usage
-/// errors (an unknown id, a missing package or ROM, a bad setting) become
-/// [`MakePoolError::Setup`], so that the run reports them with exit code 2; everything else (a
-/// worker that could not start or died) [`MakePoolError::Failed`], with its cause chain.
+/// The environment factory of a run: [`make_pool`] with the run's `[env]` settings. Its
+/// [`MakeError`] says whether the user must fix something (an unknown id, a missing package
+/// or ROM, a bad setting: exit code 2) or a worker could not start (exit code 1).
 #[derive(Debug)]
 pub struct TaskEnvs<'a>(pub &'a EnvConfig);
 
 impl EnvFactory for TaskEnvs<'_> {
-    fn make_pool(&self, task: &str, seeds: &[u64]) -> Result<Box<dyn EnvPool>, MakePoolError> {
-        make_pool(self.0, task, seeds).map_err(|e| match e.downcast::<UsageError>() {
-            Ok(usage) => MakePoolError::Setup {
-                message: usage.message,
-                hint: usage.hint,
-            },
-            Err(e) => MakePoolError::Failed(e),
-        })
+    fn make_pool(&self, task: &str, seeds: &[u64]) -> Result<Box<dyn EnvPool>, DynError> {
+        make_pool(self.0, task, seeds).map_err(DynError::new)
     }
 }
 
@@ -79,40 +131,27 @@ pub fn expand_tasks(tasks: &[String]) -> Vec<String> {
 
 /// Splits a task id, replacing a group of one task (`atari-target`) by that task; a group of
 /// several is refused where one task is taken.
-fn parse(task: &str) -> anyhow::Result<TaskId> {
-    let mut parsed = TaskId::parse(task).map_err(|e| UsageError::from_error(&e))?;
+fn parse(task: &str) -> Result<TaskId, MakeError> {
+    let mut parsed = TaskId::parse(task)?;
     if let Some(members) = maps_gym::task_group(&parsed.base) {
         match members.as_slice() {
             [one] => parsed.base = one.clone(),
-            many => {
-                return Err(UsageError::new(
-                    format!(
-                        "`{}` is a group of {} tasks ({}), where one task is taken",
-                        parsed.base,
-                        many.len(),
-                        many.join(", ")
-                    ),
-                    format!("name one of them, e.g. `{}`", many[0]),
-                )
-                .into())
+            _ => {
+                return Err(MakeError::Group {
+                    group: parsed.base,
+                    members,
+                })
             }
         }
     }
     Ok(parsed)
 }
 
-/// A bridge error: what the user must fix ([`GymError::is_usage`]: Python, a package, a ROM,
-/// an id, a setting) is a usage error; anything else (a worker that could not start or died)
-/// a failure with the task as context and the bridge's error as its cause.
-fn gym_error(task: &str, e: GymError) -> anyhow::Error {
-    if e.is_usage() {
-        UsageError::new(
-            format!("cannot start task `{task}`: {}", e.message()),
-            e.hint(),
-        )
-        .into()
-    } else {
-        anyhow::Error::new(e).context(format!("cannot start task `{task}`"))
+/// A bridge error with the task as context.
+fn gym_error(task: &str, source: GymError) -> MakeError {
+    MakeError::Gym {
+        task: task.to_string(),
+        source,
     }
 }
 
@@ -141,12 +180,12 @@ impl EnvPool for GymPool {
         self.envs.action_space()
     }
 
-    fn reset(&mut self, which: &[(usize, u64)]) -> anyhow::Result<Vec<Observation>> {
+    fn reset(&mut self, which: &[(usize, u64)]) -> Result<Vec<Observation>, PoolError> {
         let which: Vec<(usize, Option<u64>)> = which.iter().map(|&(i, s)| (i, Some(s))).collect();
         Ok(self.envs.reset_some(&which).map_err(EnvError::from)?)
     }
 
-    fn step(&mut self, actions: &[(usize, Action)]) -> anyhow::Result<Vec<Step>> {
+    fn step(&mut self, actions: &[(usize, Action)]) -> Result<Vec<Step>, PoolError> {
         Ok(self.envs.step_some(actions).map_err(EnvError::from)?)
     }
 }
@@ -186,23 +225,27 @@ mod tests {
     fn bad_task_ids_are_usage_errors() {
         for bad in ["microgird", "microgrid+hflp", "atari-similar-multi", "gym:"] {
             let err = make_env(&env_config(), bad, 0).err().unwrap();
-            assert!(err.downcast_ref::<UsageError>().is_some(), "{bad}: {err}");
+            assert!(err.is_usage(), "{bad}: {err}");
+            assert!(err.hint().is_some(), "{bad}: {err}");
         }
         let err = make_pool(&env_config(), "atari-similar-multi", &[0])
             .err()
             .unwrap();
-        let usage = err.downcast_ref::<UsageError>().unwrap();
-        assert!(usage.message.contains("group of 3 tasks"), "{usage}");
-        assert!(usage.hint.contains("gym:ALE/Galaxian-v5"), "{usage}");
+        assert!(err.to_string().contains("group of 3 tasks"), "{err}");
+        assert!(err.hint().unwrap().contains("gym:ALE/Galaxian-v5"), "{err}");
     }
 
     #[test]
     fn the_run_factory_keeps_usage_errors_apart() {
         let c = env_config();
         let e = TaskEnvs(&c).make_pool("microgird", &[0]).err().unwrap();
+        assert!(e.is_usage(), "{e}");
         assert!(
-            matches!(&e, MakePoolError::Setup { message, hint }
-                if message.contains("`microgird`") && hint.contains("did you mean `microgrid`")),
+            matches!(e.downcast_ref(), Some(MakeError::Native(RegistryError::UnknownId { id, .. })) if id == "microgird"),
+            "{e}"
+        );
+        assert!(
+            e.hint().unwrap().contains("did you mean `microgrid`"),
             "{e}"
         );
         assert!(TaskEnvs(&c).make_pool("microgrid", &[0, 1]).is_ok());

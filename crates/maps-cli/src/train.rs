@@ -111,10 +111,8 @@ mod tests {
         let mut changed = args.to_vec();
         changed.extend(["--set", "train.batch=8"]);
         let e = super::run(parse(&changed)).unwrap_err();
-        let usage = e
-            .downcast_ref::<crate::usage::UsageError>()
-            .expect("a usage error");
-        assert!(usage.message.contains("train.batch: 4 -> 8"), "{usage}");
+        let usage = crate::usage::usage_text(&e).expect("a usage error");
+        assert!(usage.contains("train.batch: 4 -> 8"), "{usage}");
 
         crate::eval::run(parse(&["--run-dir", d, "--episodes", "1"])).unwrap();
         std::fs::remove_dir_all(&dir).unwrap();

@@ -1,12 +1,19 @@
 //! Error reporting and exit codes.
+//!
+//! Every library error carries its message (`Display`), its hint and its exit class as data
+//! ([`maps_error::Diagnostic`]). [`report`] walks the cause chain of the error a command
+//! returned, finds each library error by its type ([`diagnostic`], one arm per type), and
+//! prints every message once and then the hint; the outermost library error decides the exit
+//! code.
 
+use std::error::Error;
 use std::fmt;
 use std::process::ExitCode;
 
-use maps_experiment::{ExperimentError, MakePoolError};
+use maps_error::{Diagnostic, DynError, ExitClass};
 
-/// A mistake in how the program was called (bad id, flag value, config key): exit code 2.
-/// The message is one line; the hint says how to fix it.
+/// A mistake in how the program was called that no library sees (a flag value, a task group
+/// where one task is taken): exit code 2. The message is one line; the hint says how to fix it.
 #[derive(Debug)]
 pub struct UsageError {
     pub message: String,
@@ -20,51 +27,175 @@ impl UsageError {
             hint: hint.into(),
         }
     }
-
-    /// Builds a usage error from a library error: from the message and hint of an error that
-    /// carries them apart (an environment pool's [`MakePoolError::Setup`]), else from a text
-    /// of the form `message\nhint: hint`.
-    pub fn from_error(err: &(dyn std::error::Error + 'static)) -> Self {
-        if let Some(ExperimentError::MakeEnv {
-            task,
-            source: MakePoolError::Setup { message, hint },
-        }) = err.downcast_ref::<ExperimentError>()
-        {
-            return UsageError::new(format!("cannot make environment `{task}`: {message}"), hint);
-        }
-        let text = err.to_string();
-        match text.split_once("\nhint: ") {
-            Some((message, hint)) => UsageError::new(message, hint),
-            None => UsageError::new(text, "see `maps --help`"),
-        }
-    }
 }
 
 impl fmt::Display for UsageError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{} (hint: {})", self.message, self.hint)
+        f.write_str(&self.message)
     }
 }
 
-impl std::error::Error for UsageError {}
+impl Error for UsageError {}
 
-/// Prints the error chain to stderr and picks the exit code: 2 for usage errors, 130 for a run
-/// stopped by a signal (its checkpoint written), 1 otherwise. A message of several lines (a
-/// worker's stderr tail, a traceback, a hint) keeps its lines under its own heading, indented.
+impl Diagnostic for UsageError {
+    fn hint(&self) -> Option<String> {
+        Some(self.hint.clone())
+    }
+
+    fn exit_class(&self) -> ExitClass {
+        ExitClass::Usage
+    }
+}
+
+/// `e` as the shared error shape when it is one of the maps error types, found by its type:
+/// one arm per type. `None` for anything else (a context line, a bare I/O error), which is a
+/// message without a hint or class of its own.
+pub fn diagnostic<'a>(e: &'a (dyn Error + 'static)) -> Option<&'a dyn Diagnostic> {
+    macro_rules! arms {
+        ($($t:ty),* $(,)?) => {
+            $(if let Some(d) = e.downcast_ref::<$t>() {
+                return Some(d);
+            })*
+        };
+    }
+    arms!(
+        // The binary's own.
+        UsageError,
+        crate::tasks::MakeError,
+        crate::slurm::SlurmError,
+        // An error of a type its holder does not name (the agent's, an environment factory's).
+        DynError,
+        // The library crates', from the bottom layer up.
+        maps_env::EnvError,
+        maps_env::registry::RegistryError,
+        maps_env::doorkey::DoorKeyConfigError,
+        maps_env::grid_aux::AuxError,
+        maps_env::fuzz::FuzzError,
+        maps_env::conformance::ConformanceError,
+        maps_replay::ReplayError,
+        maps_augment::AugmentError,
+        maps_augment::TaskError,
+        maps_config::ConfigError,
+        maps_gym::GymError,
+        maps_experiment::ExperimentError,
+        maps_experiment::PoolError,
+        maps_experiment::sweep::SweepError,
+        maps_agent::agent::AgentError,
+        maps_agent::checkpoint::CheckpointError,
+        maps_agent::device::DeviceError,
+        maps_eval::EvalError,
+    );
+    None
+}
+
+/// An error as it is reported: its class, each message of its cause chain once, and the hint.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Described {
+    /// The class of the outermost library error in the chain; a failure when there is none.
+    pub class: ExitClass,
+    /// The messages of the chain, outermost first, none repeating one before it.
+    pub messages: Vec<String>,
+    /// The hint of the outermost library error that has one: wrapping errors give none where
+    /// their cause knows better, so it is the hint of the operation that failed.
+    pub hint: Option<String>,
+}
+
+/// Describes `err` and its cause chain.
+pub fn describe(err: &anyhow::Error) -> Described {
+    let chain: Vec<&(dyn Error + 'static)> = err.chain().collect();
+    let class = chain
+        .iter()
+        .find_map(|e| diagnostic(*e))
+        .map_or(ExitClass::Failure, |d| d.exit_class());
+    let hint = chain
+        .iter()
+        .filter_map(|e| diagnostic(*e))
+        .find_map(|d| d.hint());
+    let mut messages: Vec<String> = Vec::new();
+    for e in chain {
+        let message = e.to_string();
+        // A cause whose text a message before it already shows (an error that prints its
+        // source) is not shown again.
+        if !messages.iter().any(|m| m.contains(&message)) {
+            messages.push(message);
+        }
+    }
+    Described {
+        class,
+        messages,
+        hint,
+    }
+}
+
+impl Described {
+    /// The text for stderr. A usage error is its messages joined by `: ` and the hint in
+    /// parentheses (a fallback pointing to `--help` when it has none):
+    ///
+    /// ```text
+    /// error: cannot make environment `x`: unknown environment id `x` (hint: did you mean …)
+    /// ```
+    ///
+    /// A failure is the outermost message, each cause on a `caused by:` line, then the hint;
+    /// the lines of a message of several (a worker's stderr tail, a traceback) are indented
+    /// under it:
+    ///
+    /// ```text
+    /// error: the agent could not save itself to …/checkpoint.tmp/agent
+    ///   caused by: cannot write …/agent.safetensors.tmp
+    ///   caused by: No space left on device (os error 28)
+    ///   hint: the disk is full: …
+    /// ```
+    pub fn render(&self) -> String {
+        match self.class {
+            ExitClass::Usage => format!(
+                "error: {} (hint: {})",
+                self.messages.join(": "),
+                self.hint.as_deref().unwrap_or("see `maps --help`")
+            ),
+            ExitClass::Failure => {
+                let mut out = String::new();
+                for (i, message) in self.messages.iter().enumerate() {
+                    if i == 0 {
+                        out.push_str(&format!("error: {}", indent(message, "  ")));
+                    } else {
+                        out.push_str(&format!("\n  caused by: {}", indent(message, "    ")));
+                    }
+                }
+                if let Some(hint) = &self.hint {
+                    out.push_str(&format!("\n  hint: {}", indent(hint, "    ")));
+                }
+                out
+            }
+        }
+    }
+
+    /// One line for a run's log.txt: the messages joined by `; caused by: `, then the hint.
+    pub fn log_line(&self) -> String {
+        let mut line = self.messages.join("; caused by: ");
+        if let Some(hint) = &self.hint {
+            line.push_str(&format!("; hint: {hint}"));
+        }
+        line.replace('\n', " ")
+    }
+}
+
+/// Prints the error to stderr ([`Described::render`]) and picks the exit code: 2 for usage
+/// errors, 1 for failures, 130 for a run stopped by a signal (its checkpoint written).
 pub fn report(err: &anyhow::Error) -> ExitCode {
     if let Some(stopped) = err.downcast_ref::<crate::runner::Stopped>() {
         eprintln!("{stopped}");
         return ExitCode::from(130);
     }
-    if let Some(usage) = err.downcast_ref::<UsageError>() {
-        eprintln!("error: {usage}");
-        return ExitCode::from(2);
-    }
-    eprintln!("error: {}", indent(&err.to_string(), "  "));
-    for cause in err.chain().skip(1) {
-        eprintln!("  caused by: {}", indent(&cause.to_string(), "    "));
-    }
-    ExitCode::from(1)
+    let described = describe(err);
+    eprintln!("{}", described.render());
+    ExitCode::from(described.class.code())
+}
+
+/// The text `maps` prints for `err` when it is a usage error (exit code 2), else `None`.
+#[cfg(test)]
+pub fn usage_text(err: &anyhow::Error) -> Option<String> {
+    let described = describe(err);
+    (described.class == ExitClass::Usage).then(|| described.render())
 }
 
 /// `text` with every line after the first indented by `by`.
@@ -76,21 +207,62 @@ fn indent(text: &str, by: &str) -> String {
 mod tests {
     use super::*;
 
+    use maps_experiment::ExperimentError;
+
     #[test]
-    fn a_pool_setup_error_gives_its_message_and_hint_as_they_are() {
-        let e = ExperimentError::MakeEnv {
-            task: "gym:ALE/Pong-v5".into(),
-            source: MakePoolError::Setup {
-                message: "Python package `ale-py` is missing".into(),
-                hint: "pip install ale-py".into(),
-            },
-        };
-        let usage = UsageError::from_error(&e);
-        assert_eq!(
-            usage.message,
-            "cannot make environment `gym:ALE/Pong-v5`: Python package `ale-py` is missing"
+    fn a_usage_error_is_one_line_of_its_messages_and_hint() {
+        let e = anyhow::Error::new(maps_env::registry::RegistryError::UnknownId {
+            id: "microgird".into(),
+            suggestion: Some("microgrid".into()),
+        })
+        .context("cannot make environment `microgird`");
+        let d = describe(&e);
+        assert_eq!(d.class, ExitClass::Usage);
+        let text = d.render();
+        assert!(
+            text.starts_with(
+                "error: cannot make environment `microgird`: unknown environment id \
+                 `microgird` (hint: did you mean `microgrid`? Known ids: microgrid"
+            ),
+            "{text}"
         );
-        assert_eq!(usage.hint, "pip install ale-py");
+        assert_eq!(text.lines().count(), 1, "{text}");
+    }
+
+    #[test]
+    fn a_failure_shows_each_cause_once_and_the_hint_of_the_failed_operation() {
+        let full = std::io::Error::from(std::io::ErrorKind::StorageFull);
+        let e = anyhow::Error::new(ExperimentError::Io {
+            action: "cannot write",
+            path: "/run/metrics.jsonl".into(),
+            source: full,
+        });
+        let d = describe(&e);
+        assert_eq!(d.class, ExitClass::Failure);
+        assert_eq!(d.messages.len(), 2, "{d:?}");
+        let text = d.render();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines[0], "error: cannot write /run/metrics.jsonl");
+        assert!(lines[1].starts_with("  caused by: "), "{text}");
+        assert!(lines[2].starts_with("  hint: the disk is full"), "{text}");
+        assert_eq!(lines.len(), 3, "{text}");
+    }
+
+    #[test]
+    fn a_cause_already_in_a_message_is_not_repeated() {
+        let e = anyhow::Error::new(std::io::Error::other("boom")).context("cannot go on: boom");
+        assert_eq!(
+            describe(&e).messages,
+            vec!["cannot go on: boom".to_string()]
+        );
+    }
+
+    #[test]
+    fn an_error_of_no_maps_type_is_a_failure_without_a_hint() {
+        let e = anyhow::anyhow!("something broke");
+        let d = describe(&e);
+        assert_eq!((d.class, d.hint.as_deref()), (ExitClass::Failure, None));
+        assert_eq!(d.render(), "error: something broke");
     }
 
     #[test]

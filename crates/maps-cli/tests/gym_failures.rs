@@ -94,7 +94,7 @@ fn train_and_kill_a_worker(task: &str, run_dir: &Path) -> Output {
 }
 
 /// The failure as `maps` prints it: exit code 1, the failed environment, the worker's cause,
-/// the end of its stderr (ALE's banner), and a hint.
+/// the end of its stderr (ALE's banner), and the worker's hint on the last line.
 fn assert_reported(out: &Output, task: &str) {
     let text = stderr(out);
     assert_eq!(out.status.code(), Some(1), "{text}");
@@ -111,7 +111,7 @@ fn assert_reported(out: &Output, task: &str) {
         "{text}"
     );
     assert!(
-        text.contains("    hint: a signal (the OOM killer, a scheduler) or the environment"),
+        text.contains("\n  hint: a signal (the OOM killer, a scheduler) or the environment"),
         "{text}"
     );
     assert!(!text.contains("panicked"), "{text}");

@@ -2,6 +2,8 @@
 
 use std::path::PathBuf;
 
+use maps_error::{Diagnostic, ExitClass};
+
 /// Where a piece of configuration came from, for error messages.
 pub(crate) fn origin_of_set(arg: &str) -> String {
     format!("--set {arg}")
@@ -11,7 +13,7 @@ pub(crate) fn origin_of_set(arg: &str) -> String {
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     /// A preset name that is neither built in nor a path to a TOML file.
-    #[error("unknown preset `{name}`{}\nhint: the built-in presets are {}; a path to a .toml file works too", did_you_mean(.suggestion), .available.join(", "))]
+    #[error("unknown preset `{name}`{}", did_you_mean(.suggestion))]
     UnknownPreset {
         name: String,
         suggestion: Option<String>,
@@ -19,7 +21,7 @@ pub enum ConfigError {
     },
 
     /// A preset file named by path could not be read.
-    #[error("cannot read preset file {}: {source}\nhint: check the path, or name a built-in preset", .path.display())]
+    #[error("cannot read preset file {}", .path.display())]
     PresetFile {
         path: PathBuf,
         #[source]
@@ -31,11 +33,11 @@ pub enum ConfigError {
     Parse { origin: String, message: String },
 
     /// A `--set` argument without `=` or without a key.
-    #[error("bad override `--set {arg}`: {reason}\nhint: write --set section.key=value, e.g. --set train.steps=10000")]
+    #[error("bad override `--set {arg}`: {reason}")]
     BadSet { arg: String, reason: String },
 
     /// A key that `configs/defaults.toml` does not have.
-    #[error("unknown key `{key}` in {section} (from {origin}){}\nhint: `maps config show` lists every key; configs/defaults.toml explains them", did_you_mean(.suggestion))]
+    #[error("unknown key `{key}` in {section} (from {origin}){}", did_you_mean(.suggestion))]
     UnknownKey {
         /// Full dotted path of the key.
         key: String,
@@ -46,9 +48,7 @@ pub enum ConfigError {
     },
 
     /// A value of the wrong TOML type.
-    #[error(
-        "`{key}` expects {expected}, but {origin} gives {found}\nhint: the default is {key} = {example}"
-    )]
+    #[error("`{key}` expects {expected}, but {origin} gives {found}")]
     TypeMismatch {
         key: String,
         expected: String,
@@ -58,14 +58,48 @@ pub enum ConfigError {
     },
 
     /// A value of the right type that is not allowed (an unknown variant, a value out of range).
-    #[error(
-        "`{key}` {message}\nhint: configs/defaults.toml explains the key and its allowed values"
-    )]
+    #[error("`{key}` {message}")]
     InvalidValue { key: String, message: String },
 
     /// A stored configuration (a run directory's config.toml) that does not describe a run.
-    #[error("{origin} is not a maps configuration: {message}\nhint: it should be a config.toml written by `maps train`")]
+    #[error("{origin} is not a maps configuration: {message}")]
     NotAConfig { origin: String, message: String },
+}
+
+/// Every configuration error is the user's to fix (exit code 2); a caller that reads a stored
+/// configuration (a run directory's) decides for itself.
+impl Diagnostic for ConfigError {
+    fn hint(&self) -> Option<String> {
+        match self {
+            ConfigError::UnknownPreset { available, .. } => Some(format!(
+                "the built-in presets are {}; a path to a .toml file works too",
+                available.join(", ")
+            )),
+            ConfigError::PresetFile { .. } => {
+                Some("check the path, or name a built-in preset".into())
+            }
+            ConfigError::Parse { .. } => None,
+            ConfigError::BadSet { .. } => {
+                Some("write --set section.key=value, e.g. --set train.steps=10000".into())
+            }
+            ConfigError::UnknownKey { .. } => Some(
+                "`maps config show` lists every key; configs/defaults.toml explains them".into(),
+            ),
+            ConfigError::TypeMismatch { key, example, .. } => {
+                Some(format!("the default is {key} = {example}"))
+            }
+            ConfigError::InvalidValue { .. } => {
+                Some("configs/defaults.toml explains the key and its allowed values".into())
+            }
+            ConfigError::NotAConfig { .. } => {
+                Some("it should be a config.toml written by `maps train`".into())
+            }
+        }
+    }
+
+    fn exit_class(&self) -> ExitClass {
+        ExitClass::Usage
+    }
 }
 
 fn did_you_mean(suggestion: &Option<String>) -> String {

@@ -618,7 +618,10 @@ mod tests {
             matches!(&e, ConfigError::UnknownPreset { suggestion: Some(s), .. } if s == "microgrid"),
             "{e}"
         );
-        assert!(e.to_string().contains("microgrid-release"), "{e}");
+        assert!(
+            maps_error::Diagnostic::hint(&e).is_some_and(|h| h.contains("microgrid-release")),
+            "{e}"
+        );
     }
 
     #[test]

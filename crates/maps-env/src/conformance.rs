@@ -1,6 +1,8 @@
 //! One conformance check, run over every registered environment: the Gymnasium contract that
 //! the replay, the agent and the augmentations rely on.
 
+use maps_error::{Diagnostic, ExitClass};
+
 use crate::env::{Env, EnvError};
 use crate::observation::Observation;
 use crate::seed::Rng;
@@ -48,6 +50,20 @@ pub enum ConformanceError {
         what: &'static str,
         error: Box<EnvError>,
     },
+}
+
+/// A broken promise is a failure (exit code 1); an environment that failed keeps its hint.
+impl Diagnostic for ConformanceError {
+    fn hint(&self) -> Option<String> {
+        match self {
+            ConformanceError::Env { error, .. } => error.hint(),
+            _ => None,
+        }
+    }
+
+    fn exit_class(&self) -> ExitClass {
+        ExitClass::Failure
+    }
 }
 
 fn env_failed(id: &str, what: &'static str, error: EnvError) -> ConformanceError {

@@ -10,6 +10,8 @@
 
 mod view;
 
+use maps_error::{Diagnostic, ExitClass};
+
 use crate::env::{Action, Env, EnvError, Step};
 use crate::grid::{code, Color, DoorState, Grid, Object};
 use crate::observation::{ObsKind, Observation};
@@ -111,16 +113,40 @@ impl DoorKeyConfig {
 /// A [`DoorKeyConfig`] that MiniGrid would not accept.
 #[derive(Debug, thiserror::Error, Clone, PartialEq, Eq)]
 pub enum DoorKeyConfigError {
-    #[error("DoorKey size {size} is too small\nhint: the room needs a splitting wall between two free columns; use size >= 5 (5, 6, 8 and 16 are registered)")]
+    #[error("DoorKey size {size} is too small")]
     SizeTooSmall { size: usize },
-    #[error("agent view size {size} is not allowed\nhint: MiniGrid needs an odd view size of at least 3 (default 7)")]
+    #[error("agent view size {size} is not allowed")]
     BadViewSize { size: usize },
-    #[error(
-        "max_steps is 0\nhint: leave it unset for MiniGrid's 10 * size^2, or give a positive limit"
-    )]
+    #[error("max_steps is 0")]
     ZeroMaxSteps,
-    #[error("tile size is 0\nhint: MiniGrid's wrappers use 8 pixels per cell")]
+    #[error("tile size is 0")]
     ZeroTileSize,
+}
+
+/// Every configuration error is the caller's to fix (exit code 2).
+impl Diagnostic for DoorKeyConfigError {
+    fn hint(&self) -> Option<String> {
+        Some(
+            match self {
+                DoorKeyConfigError::SizeTooSmall { .. } => {
+                    "the room needs a splitting wall between two free columns; use size >= 5 \
+                     (5, 6, 8 and 16 are registered)"
+                }
+                DoorKeyConfigError::BadViewSize { .. } => {
+                    "MiniGrid needs an odd view size of at least 3 (default 7)"
+                }
+                DoorKeyConfigError::ZeroMaxSteps => {
+                    "leave it unset for MiniGrid's 10 * size^2, or give a positive limit"
+                }
+                DoorKeyConfigError::ZeroTileSize => "MiniGrid's wrappers use 8 pixels per cell",
+            }
+            .into(),
+        )
+    }
+
+    fn exit_class(&self) -> ExitClass {
+        ExitClass::Usage
+    }
 }
 
 /// The DoorKey world. See the module docs.

@@ -1,5 +1,7 @@
 //! The Gymnasium-shaped environment interface.
 
+use maps_error::{Diagnostic, ExitClass};
+
 use crate::observation::Observation;
 use crate::space::{ActionSpace, ObservationSpace};
 
@@ -31,13 +33,14 @@ impl Step {
 /// worker process died, the simulator raised an exception) and cannot be used again.
 #[derive(Debug, thiserror::Error, Clone, PartialEq, Eq)]
 pub enum EnvError {
-    #[error("action {action} is out of range for this environment's {n} actions\nhint: valid actions are 0..={max}", max = .n.saturating_sub(1))]
+    #[error("action {action} is out of range for this environment's {n} actions")]
     InvalidAction { action: Action, n: usize },
-    #[error("step called before reset\nhint: call reset() once before stepping")]
+    #[error("step called before reset")]
     NotReset,
     /// The environment failed: what happened, the end of its worker process's stderr when it
-    /// runs in one (what a dying process printed last is usually the reason), and what to do.
-    #[error("{cause}{}\nhint: {hint}", stderr_block(.stderr_tail.as_deref()))]
+    /// runs in one (what a dying process printed last is usually the reason), and what to do
+    /// (the hint, [`Diagnostic::hint`]).
+    #[error("{cause}{}", stderr_block(.stderr_tail.as_deref()))]
     Failed {
         /// The id of the environment that failed.
         id: String,
@@ -55,6 +58,24 @@ impl EnvError {
     /// True when the environment broke ([`EnvError::Failed`]) rather than refused a call.
     pub fn is_failure(&self) -> bool {
         matches!(self, EnvError::Failed { .. })
+    }
+}
+
+/// Every environment error is a failure of the run (exit code 1): a refused call is a bug of
+/// the caller, a broken environment ends the run, and the same command resumes it.
+impl Diagnostic for EnvError {
+    fn hint(&self) -> Option<String> {
+        Some(match self {
+            EnvError::InvalidAction { n, .. } => {
+                format!("valid actions are 0..={}", n.saturating_sub(1))
+            }
+            EnvError::NotReset => "call reset() once before stepping".into(),
+            EnvError::Failed { hint, .. } => hint.clone(),
+        })
+    }
+
+    fn exit_class(&self) -> ExitClass {
+        ExitClass::Failure
     }
 }
 
@@ -144,7 +165,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_failure_prints_its_cause_stderr_tail_and_hint() {
+    fn a_failure_prints_its_cause_and_stderr_tail_and_gives_its_hint_apart() {
         let e = EnvError::Failed {
             id: "gym:ALE/Pong-v5".into(),
             cause: "the worker died (signal: 9)".into(),
@@ -154,8 +175,10 @@ mod tests {
         assert_eq!(
             e.to_string(),
             "the worker died (signal: 9)\nthe end of its stderr:\n  | A.L.E: Arcade Learning \
-             Environment\n  | last words\nhint: run it in Python"
+             Environment\n  | last words"
         );
+        assert_eq!(e.hint().as_deref(), Some("run it in Python"));
+        assert_eq!(e.exit_class(), ExitClass::Failure);
         assert!(e.is_failure() && !EnvError::NotReset.is_failure());
         let quiet = EnvError::Failed {
             id: "x".into(),
@@ -163,6 +186,6 @@ mod tests {
             stderr_tail: Some(String::new()),
             hint: "h".into(),
         };
-        assert_eq!(quiet.to_string(), "gone\nits stderr was empty\nhint: h");
+        assert_eq!(quiet.to_string(), "gone\nits stderr was empty");
     }
 }

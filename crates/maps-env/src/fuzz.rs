@@ -21,6 +21,8 @@
 //! A panic anywhere is a failure of the caller's test. An environment that fails
 //! ([`EnvError::Failed`]) fails the fuzz with its error.
 
+use maps_error::{Diagnostic, ExitClass};
+
 use crate::env::{Action, Env, EnvError, Step};
 use crate::observation::Observation;
 use crate::seed::Rng;
@@ -126,6 +128,20 @@ pub enum FuzzError {
     },
     #[error("{id}: the action space is empty")]
     NoActions { id: String },
+}
+
+/// A broken promise is a failure (exit code 1); an environment that failed keeps its hint.
+impl Diagnostic for FuzzError {
+    fn hint(&self) -> Option<String> {
+        match self {
+            FuzzError::StepRefused { error, .. } | FuzzError::Failed { error, .. } => error.hint(),
+            _ => None,
+        }
+    }
+
+    fn exit_class(&self) -> ExitClass {
+        ExitClass::Failure
+    }
 }
 
 /// How often each kind of call is made, in calls per 10 000.

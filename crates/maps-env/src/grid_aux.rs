@@ -16,6 +16,8 @@
 //! (`width × height` bits), each packed little-endian into bytes. 8×8 DoorKey: 223 bytes,
 //! 5×5: 102.
 
+use maps_error::{Diagnostic, ExitClass};
+
 use crate::grid::{code, Color, DoorState, Grid, Object};
 
 const MAGIC: u8 = 0xA7;
@@ -61,12 +63,35 @@ impl AuxObs {
 /// Why an auxiliary record could not be read.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum AuxError {
-    #[error("auxiliary record is not a grid record (magic/version {magic:#x}/{version}, {len} bytes)\nhint: grid augmentations need a replay filled from a grid world (microgrid, macrogrid) that stores env.aux()")]
+    #[error(
+        "auxiliary record is not a grid record (magic/version {magic:#x}/{version}, {len} bytes)"
+    )]
     NotGridAux { magic: u8, version: u8, len: usize },
-    #[error("grid auxiliary record has {got} bytes, its header says {expected}\nhint: the record was truncated or written by another version")]
+    #[error("grid auxiliary record has {got} bytes, its header says {expected}")]
     Length { got: usize, expected: usize },
     #[error("grid auxiliary record has an invalid cell encoding {encoding:?}")]
     BadCell { encoding: [u8; 3] },
+}
+
+/// A record that does not read is a failure of the run that stored it (exit code 1).
+impl Diagnostic for AuxError {
+    fn hint(&self) -> Option<String> {
+        match self {
+            AuxError::NotGridAux { .. } => Some(
+                "grid augmentations need a replay filled from a grid world (microgrid, \
+                 macrogrid) that stores env.aux()"
+                    .into(),
+            ),
+            AuxError::Length { .. } => {
+                Some("the record was truncated or written by another version".into())
+            }
+            AuxError::BadCell { .. } => None,
+        }
+    }
+
+    fn exit_class(&self) -> ExitClass {
+        ExitClass::Failure
+    }
 }
 
 /// One step's grid world state: everything needed to redraw its observation.

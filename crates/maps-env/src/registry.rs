@@ -3,6 +3,8 @@
 //! Higher layers add composite ids on top of this one (augmented tasks such as
 //! `microgrid+hflip`, Gymnasium tasks `gym:<id>`); this registry knows the native worlds only.
 
+use maps_error::{Diagnostic, ExitClass};
+
 use crate::doorkey::{DoorKey, DoorKeyConfig, GridObs};
 use crate::env::Env;
 use crate::suggest::closest;
@@ -82,15 +84,32 @@ pub struct EnvOptions {
 /// Errors from [`make`].
 #[derive(Debug, thiserror::Error, Clone, PartialEq, Eq)]
 pub enum RegistryError {
-    #[error("unknown environment id `{id}`\nhint: {}", hint_for(.suggestion))]
+    #[error("unknown environment id `{id}`")]
     UnknownId {
         id: String,
         suggestion: Option<String>,
     },
-    #[error("tile size {0} is invalid\nhint: use a tile size between 1 and 256 pixels, e.g. 8")]
+    #[error("tile size {0} is invalid")]
     BadTileSize(usize),
-    #[error("max_steps must be at least 1\nhint: leave it unset to use MiniGrid's 10 * size^2")]
+    #[error("max_steps must be at least 1")]
     BadMaxSteps,
+}
+
+/// Every registry error is the caller's to fix (exit code 2).
+impl Diagnostic for RegistryError {
+    fn hint(&self) -> Option<String> {
+        Some(match self {
+            RegistryError::UnknownId { suggestion, .. } => hint_for(suggestion),
+            RegistryError::BadTileSize(_) => {
+                "use a tile size between 1 and 256 pixels, e.g. 8".into()
+            }
+            RegistryError::BadMaxSteps => "leave it unset to use MiniGrid's 10 * size^2".into(),
+        })
+    }
+
+    fn exit_class(&self) -> ExitClass {
+        ExitClass::Usage
+    }
 }
 
 fn hint_for(suggestion: &Option<String>) -> String {

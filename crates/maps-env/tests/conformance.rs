@@ -3,6 +3,7 @@
 use maps_env::conformance::check;
 use maps_env::doorkey::GridObs;
 use maps_env::registry::{self, EnvOptions};
+use maps_error::Diagnostic;
 
 #[test]
 fn every_registered_id_conforms() {
@@ -57,11 +58,13 @@ fn alias_and_full_id_give_the_same_episode() {
 
 #[test]
 fn unknown_ids_suggest_the_closest() {
-    let err = registry::make("microgird", 0).err().unwrap().to_string();
-    assert!(err.contains("unknown environment id `microgird`"), "{err}");
-    assert!(err.contains("did you mean `microgrid`?"), "{err}");
-    let err = registry::make("cartpole", 0).err().unwrap().to_string();
-    assert!(err.contains("known ids: microgrid, macrogrid"), "{err}");
+    let err = registry::make("microgird", 0).err().unwrap();
+    assert_eq!(err.to_string(), "unknown environment id `microgird`");
+    let hint = err.hint().unwrap();
+    assert!(hint.starts_with("did you mean `microgrid`?"), "{hint}");
+    assert!(err.is_usage());
+    let hint = registry::make("cartpole", 0).err().unwrap().hint().unwrap();
+    assert!(hint.contains("known ids: microgrid, macrogrid"), "{hint}");
 }
 
 #[test]

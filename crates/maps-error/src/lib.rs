@@ -127,6 +127,25 @@ pub fn io_cause<'a>(error: &'a (dyn Error + 'static)) -> Option<&'a std::io::Err
     None
 }
 
+/// `error`'s message and those of its causes, joined by `: ` on one line of text (a message of
+/// several lines keeps them), each message once: the form of an error inside another text, e.g.
+/// a warning that a run was skipped.
+pub fn chain_message(error: &(dyn Error + 'static)) -> String {
+    let mut text = String::new();
+    let mut next = Some(error);
+    while let Some(e) = next {
+        let message = e.to_string();
+        if !text.contains(&message) {
+            if !text.is_empty() {
+                text.push_str(": ");
+            }
+            text.push_str(&message);
+        }
+        next = e.source();
+    }
+    text
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -169,5 +188,6 @@ mod tests {
         assert_eq!(kind, Some(std::io::ErrorKind::StorageFull));
         assert_eq!(io_cause(&e).map(|io| io.kind()), kind);
         assert_eq!(ExitClass::Usage.code(), 2);
+        assert_eq!(chain_message(&e), "cannot write x: no storage space");
     }
 }

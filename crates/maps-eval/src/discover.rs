@@ -42,7 +42,7 @@ pub fn discover(roots: &[PathBuf]) -> Result<Discovery, EvalError> {
     for dir in dirs {
         match Run::read(&dir) {
             Ok(run) => found.runs.push(run),
-            Err(e) => found.skipped.push((dir, e.to_string())),
+            Err(e) => found.skipped.push((dir, crate::error::skipped_reason(&e))),
         }
     }
     if found.runs.is_empty() && found.skipped.is_empty() {

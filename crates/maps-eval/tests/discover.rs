@@ -5,6 +5,7 @@ mod common;
 use std::path::PathBuf;
 
 use common::FakeRun;
+use maps_error::Diagnostic;
 use maps_eval::{discover, EvalError, Groups};
 
 fn temp_dir(name: &str) -> PathBuf {
@@ -118,10 +119,13 @@ fn errors_name_the_folder() {
     let e = discover(std::slice::from_ref(&root)).unwrap_err();
     assert!(matches!(e, EvalError::NoRuns { .. }));
     let text = e.to_string();
+    assert!(text.contains(&root.display().to_string()), "{text}");
     assert!(
-        text.contains(&root.display().to_string()) && text.contains("\nhint: "),
+        e.hint()
+            .is_some_and(|h| h.contains("config.toml and metrics.jsonl")),
         "{text}"
     );
+    assert!(e.is_usage());
     assert!(matches!(
         discover(&[root.join("missing")]),
         Err(EvalError::NoSuchFolder { .. })

@@ -3,6 +3,7 @@
 use std::path::Path;
 
 use maps_env::{Action, Observation};
+use maps_error::DynError;
 use maps_replay::SequenceBatch;
 use serde::{Deserialize, Serialize};
 
@@ -35,6 +36,11 @@ pub struct UpdateReport {
 }
 
 /// A learning agent as the loops see it.
+///
+/// What can fail (saving, loading, Reptile's interpolation) fails with the agent's own typed
+/// error behind [`DynError`] (maps-agent's `CheckpointError` or `AgentError`): the loops stay
+/// free of the agent's types, and the error keeps its message, hint, exit class and causes
+/// (the binary finds the concrete type with [`DynError::downcast_ref`]).
 pub trait Agent {
     /// One action per environment. The agent keeps one recurrent state per (mode, env index);
     /// `is_first[i]` resets env i's state (and previous action) before observing.
@@ -43,12 +49,13 @@ pub trait Agent {
     fn update(&mut self, batch: &SequenceBatch, kind: UpdateKind) -> UpdateReport;
     /// Everything needed to resume exactly (weights, optimizer moments, counters, RNG states),
     /// as files written atomically into `dir`.
-    fn save(&self, dir: &Path) -> anyhow::Result<()>;
-    fn load(&mut self, dir: &Path) -> anyhow::Result<()>;
+    fn save(&self, dir: &Path) -> Result<(), DynError>;
+    /// Restores what [`Agent::save`] wrote into `dir`.
+    fn load(&mut self, dir: &Path) -> Result<(), DynError>;
     /// Reptile: remembers the parameters an update of `kind` trains (θ), replacing any earlier
     /// snapshot.
     fn snapshot(&mut self, kind: UpdateKind);
     /// Reptile's outer step: with θ the snapshot and θ' the parameters now,
     /// `θ ← θ + ε (θ' − θ)`; the snapshot is then dropped. An error when there is none.
-    fn interpolate(&mut self, epsilon: f64) -> anyhow::Result<()>;
+    fn interpolate(&mut self, epsilon: f64) -> Result<(), DynError>;
 }

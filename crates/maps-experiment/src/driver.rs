@@ -19,7 +19,7 @@ use maps_replay::{StepRecord, StreamKey};
 use serde::{Deserialize, Serialize};
 
 use crate::error::ExperimentError;
-use crate::pool::EnvPool;
+use crate::pool::{EnvPool, PoolError};
 
 /// A finished training episode.
 #[derive(Clone, Debug, PartialEq)]
@@ -386,7 +386,10 @@ fn reset(
 ) -> Result<Vec<Observation>, ExperimentError> {
     let obs = pool.reset(which).map_err(|e| env_error(task, e))?;
     if obs.len() != which.len() {
-        let e = anyhow::anyhow!("{} observations for {} resets", obs.len(), which.len());
+        let e = PoolError::Count {
+            got: obs.len(),
+            expected: which.len(),
+        };
         return Err(env_error(task, e));
     }
     Ok(obs)
@@ -400,13 +403,16 @@ fn step(
 ) -> Result<Vec<Step>, ExperimentError> {
     let steps = pool.step(actions).map_err(|e| env_error(task, e))?;
     if steps.len() != actions.len() {
-        let e = anyhow::anyhow!("{} steps for {} actions", steps.len(), actions.len());
+        let e = PoolError::Count {
+            got: steps.len(),
+            expected: actions.len(),
+        };
         return Err(env_error(task, e));
     }
     Ok(steps)
 }
 
-fn env_error(task: &str, source: anyhow::Error) -> ExperimentError {
+fn env_error(task: &str, source: PoolError) -> ExperimentError {
     ExperimentError::Env {
         task: task.to_string(),
         source,

@@ -3,14 +3,17 @@
 use std::path::PathBuf;
 
 use maps_config::Difference;
+use maps_error::{io_cause, Diagnostic, DynError, ExitClass};
 
-use crate::pool::MakePoolError;
+use crate::pool::PoolError;
 
-/// Everything that can stop an experiment, with what the caller needs to explain it.
+/// Everything that can stop an experiment, with what the caller needs to explain it. The
+/// message (`Display`) leaves each cause to the error chain, so that it is printed once; the
+/// hint ([`Diagnostic::hint`]) is the one of the operation that failed.
 #[derive(Debug, thiserror::Error)]
 pub enum ExperimentError {
     /// A file operation failed.
-    #[error("{action} {}: {source}", .path.display())]
+    #[error("{action} {}", .path.display())]
     Io {
         /// What was being done, e.g. "cannot write".
         action: &'static str,
@@ -20,26 +23,26 @@ pub enum ExperimentError {
     },
 
     /// The run directory holds a run with a different configuration.
-    #[error("{} holds a run with a different configuration:\n{}\nhint: re-run with the same presets and --set values to resume, or pass a new --run-dir to start another run", .dir.display(), format_diff(.differences))]
+    #[error("{} holds a run with a different configuration:\n{}", .dir.display(), format_diff(.differences))]
     ConfigChanged {
         dir: PathBuf,
         differences: Vec<Difference>,
     },
 
     /// A run directory that does not exist.
-    #[error("there is no run directory at {}\nhint: pass the --run-dir of a run that `maps train` wrote", .dir.display())]
+    #[error("there is no run directory at {}", .dir.display())]
     NoRunDir { dir: PathBuf },
 
     /// Another process is writing the run directory.
-    #[error("{} is being written by another process ({holder})\nhint: wait for that run to finish, or stop it (Ctrl-C or kill; it checkpoints and resumes later); pass another --run-dir for a separate run", .dir.display())]
+    #[error("{} is being written by another process ({holder})", .dir.display())]
     Locked { dir: PathBuf, holder: String },
 
     /// A non-empty directory that is not a run directory.
-    #[error("{} is not empty and is not a maps run directory (it has no config.toml)\nhint: pass a new or empty directory as --run-dir", .dir.display())]
+    #[error("{} is not empty and is not a maps run directory (it has no config.toml)", .dir.display())]
     NotARunDir { dir: PathBuf },
 
     /// A run directory whose config.toml does not load.
-    #[error("the configuration stored in {} does not load: {source}", .path.display())]
+    #[error("the configuration stored in {} does not load", .path.display())]
     StoredConfig {
         path: PathBuf,
         #[source]
@@ -47,7 +50,7 @@ pub enum ExperimentError {
     },
 
     /// A checkpoint that is damaged or belongs to something else.
-    #[error("checkpoint {} is unusable: {reason}\nhint: {hint}", .path.display())]
+    #[error("checkpoint {} is unusable: {reason}", .path.display())]
     BadCheckpoint {
         path: PathBuf,
         reason: String,
@@ -55,52 +58,51 @@ pub enum ExperimentError {
     },
 
     /// Every checkpoint of a run fails verification.
-    #[error("the run's checkpoints are damaged: {} ({reason})\nhint: restore that file from a copy of the run, or delete the run's checkpoint/ and checkpoint.prev/ to start it over (its other files are kept)", .file.display())]
+    #[error("the run's checkpoints are damaged: {} ({reason})", .file.display())]
     Damaged { file: PathBuf, reason: String },
 
     /// A run directory without a checkpoint where one is needed (e.g. `maps eval`).
-    #[error("{} has no checkpoint yet\nhint: a run writes its first checkpoint after train.save_every steps; wait for it or train longer", .dir.display())]
+    #[error("{} has no checkpoint yet", .dir.display())]
     NoCheckpoint { dir: PathBuf },
 
-    /// The environment factory failed: a usage error when the user must fix something
-    /// ([`MakePoolError::Setup`], whose message and hint this one repeats), else a run
-    /// failure whose cause is left to the error chain.
-    #[error("cannot make environment `{task}`{}", setup_detail(.source))]
+    /// The environment factory failed. Its error decides the class: a usage error when the
+    /// user must fix something (an unknown id, a missing Python package or ROM), else a run
+    /// failure (a worker that could not start).
+    #[error("cannot make environment `{task}`")]
     MakeEnv {
         task: String,
         #[source]
-        source: MakePoolError,
+        source: DynError,
     },
 
-    /// An environment rejected a step or failed (e.g. its worker process died). The message
-    /// leaves the cause to the error chain (`{:#}`, or `maps`' "caused by" lines), so that it
-    /// is printed once.
+    /// An environment rejected a step or failed (e.g. its worker process died).
     #[error("environment `{task}` failed")]
     Env {
         task: String,
         #[source]
-        source: anyhow::Error,
+        source: PoolError,
     },
 
     /// The replay rejected a step or a sample.
     #[error(transparent)]
     Replay(#[from] maps_replay::ReplayError),
 
-    /// The agent failed to save or load.
-    #[error("the agent could not {action} {}: {source:#}", .path.display())]
+    /// The agent failed to save or load (the agent's own error, e.g. maps-agent's
+    /// `CheckpointError`, is the source).
+    #[error("the agent could not {action} {}", .path.display())]
     Agent {
         action: &'static str,
         path: PathBuf,
         #[source]
-        source: anyhow::Error,
+        source: DynError,
     },
 
     /// The tasks of a run cannot share one replay and agent.
-    #[error("the run's tasks do not fit together: {reason}\nhint: pre-train on tasks with the same observation and action spaces (e.g. all MicroGrid, or all Atari at one frame size)")]
+    #[error("the run's tasks do not fit together: {reason}")]
     Tasks { reason: String },
 
     /// Pre-training found no full sequence in its replay.
-    #[error("the replay holds no sequence of train.length = {length} steps after the prefill ({prefill} steps per task, {envs} environments each)\nhint: raise pretrain.prefill to at least train.length × train.envs, or lower train.length")]
+    #[error("the replay holds no sequence of train.length = {length} steps after the prefill ({prefill} steps per task, {envs} environments each)")]
     NoSequences {
         length: usize,
         prefill: u64,
@@ -112,15 +114,15 @@ pub enum ExperimentError {
     Augment(maps_augment::AugmentError),
 
     /// An agent operation (Reptile's interpolation) failed.
-    #[error("the agent could not {action}: {source:#}")]
+    #[error("the agent could not {action}")]
     AgentOp {
         action: &'static str,
         #[source]
-        source: anyhow::Error,
+        source: DynError,
     },
 
     /// A loss or gradient norm became NaN or infinite.
-    #[error("update {update} (step {step}) gave {term} = {value}; the run stopped without writing a checkpoint{}\nhint: the updates diverged: lower the learning rates (agent.optim.model_lr, actor_lr, critic_lr) or the gradient clips, or use agent.precision = \"f32\" if it is \"bf16\"; a changed configuration is a new run (--run-dir), so start one, e.g. by fine-tuning from this run's checkpoint", .last_checkpoint.map(|s| format!(" (its last checkpoint, from step {s}, is intact)")).unwrap_or_default())]
+    #[error("update {update} (step {step}) gave {term} = {value}; the run stopped without writing a checkpoint{}", .last_checkpoint.map(|s| format!(" (its last checkpoint, from step {s}, is intact)")).unwrap_or_default())]
     NonFinite {
         term: String,
         value: f64,
@@ -134,35 +136,105 @@ pub enum ExperimentError {
     AgentContract { got: usize, expected: usize },
 }
 
-impl ExperimentError {
-    /// True for errors the user causes with arguments or configuration (exit code 2), as
-    /// opposed to a run that failed.
-    pub fn is_usage(&self) -> bool {
-        use maps_augment::AugmentError as A;
-        if let ExperimentError::Augment(e) = self {
-            return matches!(
-                e,
-                A::UnknownAugmentation { .. }
-                    | A::Unsupported { .. }
-                    | A::BadSet { .. }
-                    | A::BadParam { .. }
-            );
+/// The errors the user causes with arguments or configuration (a changed config, a wrong or
+/// busy directory, tasks that do not fit, an augmentation or environment to fix) are usage
+/// errors (exit code 2); a run that failed is a failure (exit code 1).
+impl Diagnostic for ExperimentError {
+    fn hint(&self) -> Option<String> {
+        match self {
+            ExperimentError::Io { source, .. } => disk_hint(source),
+            ExperimentError::ConfigChanged { .. } => Some(
+                "re-run with the same presets and --set values to resume, or pass a new \
+                 --run-dir to start another run"
+                    .into(),
+            ),
+            ExperimentError::NoRunDir { .. } => {
+                Some("pass the --run-dir of a run that `maps train` wrote".into())
+            }
+            ExperimentError::Locked { .. } => Some(
+                "wait for that run to finish, or stop it (Ctrl-C or kill; it checkpoints and \
+                 resumes later); pass another --run-dir for a separate run"
+                    .into(),
+            ),
+            ExperimentError::NotARunDir { .. } => {
+                Some("pass a new or empty directory as --run-dir".into())
+            }
+            ExperimentError::StoredConfig { source, .. } => source.hint(),
+            ExperimentError::BadCheckpoint { hint, .. } => Some(hint.clone()),
+            ExperimentError::Damaged { .. } => Some(
+                "restore that file from a copy of the run, or delete the run's checkpoint/ and \
+                 checkpoint.prev/ to start it over (its other files are kept)"
+                    .into(),
+            ),
+            ExperimentError::NoCheckpoint { .. } => Some(
+                "a run writes its first checkpoint after train.save_every steps; wait for it or \
+                 train longer"
+                    .into(),
+            ),
+            ExperimentError::MakeEnv { source, .. } => source.hint(),
+            ExperimentError::Env { source, .. } => source.hint(),
+            ExperimentError::Replay(e) => e.hint(),
+            // A full disk is the run's problem, whatever the agent was writing; any other
+            // failure is the agent's to explain.
+            ExperimentError::Agent { source, .. } => io_cause(source)
+                .and_then(disk_hint)
+                .or_else(|| source.hint()),
+            ExperimentError::Tasks { .. } => Some(
+                "pre-train on tasks with the same observation and action spaces (e.g. all \
+                 MicroGrid, or all Atari at one frame size)"
+                    .into(),
+            ),
+            ExperimentError::NoSequences { .. } => Some(
+                "raise pretrain.prefill to at least train.length × train.envs, or lower \
+                 train.length"
+                    .into(),
+            ),
+            ExperimentError::Augment(e) => e.hint(),
+            ExperimentError::AgentOp { source, .. } => source.hint(),
+            ExperimentError::NonFinite { .. } => Some(
+                "the updates diverged: lower the learning rates (agent.optim.model_lr, \
+                 actor_lr, critic_lr) or the gradient clips, or use agent.precision = \"f32\" if \
+                 it is \"bf16\"; a changed configuration is a new run (--run-dir), so start one, \
+                 e.g. by fine-tuning from this run's checkpoint"
+                    .into(),
+            ),
+            ExperimentError::AgentContract { .. } => None,
         }
-        matches!(
-            self,
-            ExperimentError::ConfigChanged { .. }
-                | ExperimentError::Locked { .. }
-                | ExperimentError::NoRunDir { .. }
-                | ExperimentError::NotARunDir { .. }
-                | ExperimentError::NoCheckpoint { .. }
-                | ExperimentError::MakeEnv {
-                    source: MakePoolError::Setup { .. },
-                    ..
-                }
-                | ExperimentError::Tasks { .. }
-                | ExperimentError::NoSequences { .. }
-        )
     }
+
+    fn exit_class(&self) -> ExitClass {
+        match self {
+            ExperimentError::ConfigChanged { .. }
+            | ExperimentError::Locked { .. }
+            | ExperimentError::NoRunDir { .. }
+            | ExperimentError::NotARunDir { .. }
+            | ExperimentError::NoCheckpoint { .. }
+            | ExperimentError::Tasks { .. }
+            | ExperimentError::NoSequences { .. } => ExitClass::Usage,
+            ExperimentError::MakeEnv { source, .. } => source.exit_class(),
+            ExperimentError::Augment(e) => e.exit_class(),
+            ExperimentError::Io { .. }
+            | ExperimentError::StoredConfig { .. }
+            | ExperimentError::BadCheckpoint { .. }
+            | ExperimentError::Damaged { .. }
+            | ExperimentError::Env { .. }
+            | ExperimentError::Replay(_)
+            | ExperimentError::Agent { .. }
+            | ExperimentError::AgentOp { .. }
+            | ExperimentError::NonFinite { .. }
+            | ExperimentError::AgentContract { .. } => ExitClass::Failure,
+        }
+    }
+}
+
+/// The hint of a file operation that failed for want of space: the run can go on once there is
+/// room. `None` for other failures, whose message and cause say enough.
+fn disk_hint(source: &std::io::Error) -> Option<String> {
+    (source.kind() == std::io::ErrorKind::StorageFull).then(|| {
+        "the disk is full: free space on it (or move the run directory to a disk with room), \
+         then run the same command again; it resumes from the last complete checkpoint"
+            .into()
+    })
 }
 
 /// `path` and `source` as an [`ExperimentError::Io`].
@@ -175,15 +247,6 @@ pub(crate) fn io_err(
         action,
         path,
         source,
-    }
-}
-
-/// The part of [`ExperimentError::MakeEnv`]'s message after the task: the setup problem and
-/// its hint, or nothing for a failure (its cause follows in the chain).
-fn setup_detail(source: &MakePoolError) -> String {
-    match source {
-        MakePoolError::Setup { message, hint } => format!(": {message}\nhint: {hint}"),
-        MakePoolError::Failed(_) => String::new(),
     }
 }
 

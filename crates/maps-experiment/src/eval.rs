@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::agent::{ActMode, Agent};
 use crate::error::ExperimentError;
-use crate::pool::EnvPool;
+use crate::pool::{EnvPool, PoolError};
 
 /// One finished evaluation episode.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -63,13 +63,14 @@ pub fn evaluate(
 }
 
 /// The single result of a one-environment pool call.
-fn one<T>(results: anyhow::Result<Vec<T>>) -> anyhow::Result<T> {
+fn one<T>(results: Result<Vec<T>, PoolError>) -> Result<T, PoolError> {
     let mut results = results?;
-    anyhow::ensure!(
-        results.len() == 1,
-        "the pool returned {} results for one environment",
-        results.len()
-    );
+    if results.len() != 1 {
+        return Err(PoolError::Count {
+            got: results.len(),
+            expected: 1,
+        });
+    }
     Ok(results.pop().expect("one result"))
 }
 

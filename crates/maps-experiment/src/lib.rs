@@ -30,7 +30,7 @@ pub mod train;
 pub use agent::{ActMode, Agent, UpdateKind, UpdateReport};
 pub use error::ExperimentError;
 pub use eval::{evaluate, ReturnStats};
-pub use pool::{EnvFactory, EnvPool, MakePoolError, SerialPool};
+pub use pool::{EnvFactory, EnvPool, PoolError, SerialPool};
 pub use pretrain::pretrain;
 pub use run_dir::{Provenance, RunDir, RunStart};
 pub use session::{Hooks, LoopState, Phase, Progress, Session, Summary, Unit};

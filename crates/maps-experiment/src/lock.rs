@@ -110,6 +110,7 @@ pub(crate) fn hostname() -> Option<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use maps_error::Diagnostic;
 
     #[test]
     fn a_second_writer_fails_at_once_and_a_released_lock_is_free() {
@@ -122,7 +123,7 @@ mod tests {
             text.contains(&format!("pid {}", std::process::id())),
             "{text}"
         );
-        assert!(text.contains("hint:"), "{text}");
+        assert!(e.hint().is_some_and(|h| h.contains("--run-dir")), "{text}");
         assert!(e.is_usage());
         assert!(holder(&dir).is_some());
         drop(first);

@@ -6,15 +6,16 @@
 //! worker processes before reading any reply, so the emulators run in parallel. The loop only
 //! sees this trait, so both are driven by the same code, including resume.
 
-use maps_env::{Action, ActionSpace, Env, Observation, ObservationSpace, Step};
+use maps_env::{Action, ActionSpace, Env, EnvError, Observation, ObservationSpace, Step};
+use maps_error::{Diagnostic, DynError, ExitClass};
 
 /// `len()` environments of one task, addressed by index.
 ///
 /// Every call names the environments it concerns, `(index, …)` with distinct indices below
 /// `len()`, so that a pool can serve them all at once and the caller can reset just the
 /// environments whose episodes ended. There is no auto-reset: an environment whose episode
-/// ended must be reset before its next step. Failures (a worker process that died) are errors,
-/// never panics.
+/// ended must be reset before its next step. Failures (a worker process that died) are errors
+/// ([`PoolError`]), never panics.
 pub trait EnvPool {
     /// The task id of the environments, for messages.
     fn id(&self) -> &str;
@@ -34,17 +35,56 @@ pub trait EnvPool {
 
     /// Starts a new episode in environment `i`, reseeded with `seed`, for each `(i, seed)`;
     /// returns the first observations in the same order.
-    fn reset(&mut self, which: &[(usize, u64)]) -> anyhow::Result<Vec<Observation>>;
+    fn reset(&mut self, which: &[(usize, u64)]) -> Result<Vec<Observation>, PoolError>;
 
     /// Applies action `a` to environment `i` for each `(i, a)`; returns the steps in the same
     /// order.
-    fn step(&mut self, actions: &[(usize, Action)]) -> anyhow::Result<Vec<Step>>;
+    fn step(&mut self, actions: &[(usize, Action)]) -> Result<Vec<Step>, PoolError>;
 
     /// The auxiliary record of environment `i`'s current state ([`Env::aux`]: a grid world's
     /// [`maps_env::grid_aux::GridAux`]), which the replay stores beside the observation so
     /// that sequence-form augmentations can redraw it. `None` for environments without one.
     fn aux(&self, _i: usize) -> Option<Vec<u8>> {
         None
+    }
+}
+
+/// Why a pool call, or building a pool, failed.
+#[derive(Debug, thiserror::Error)]
+pub enum PoolError {
+    /// An environment refused the call or broke (a worker process that died:
+    /// [`EnvError::Failed`], with its cause, stderr tail and hint).
+    #[error(transparent)]
+    Env(#[from] EnvError),
+    /// A call named an environment the pool does not have.
+    #[error("environment index {index} is out of range for a pool of {len}")]
+    Index { index: usize, len: usize },
+    /// A pool answered with another number of results than the call had entries.
+    #[error("the pool returned {got} results for {expected} environments")]
+    Count { got: usize, expected: usize },
+    /// A pool of no environments.
+    #[error("a pool needs at least one environment")]
+    Empty,
+    /// Environments whose spaces differ.
+    #[error("`{a}` and `{b}` have different spaces and cannot share a pool")]
+    Spaces { a: String, b: String },
+}
+
+/// A pool that fails is a failure of the run (exit code 1); an environment's error keeps its
+/// hint.
+impl Diagnostic for PoolError {
+    fn hint(&self) -> Option<String> {
+        match self {
+            PoolError::Env(e) => e.hint(),
+            PoolError::Spaces { .. } => {
+                Some("the environments of one pool must be of one task".into())
+            }
+            PoolError::Index { .. } | PoolError::Count { .. } | PoolError::Empty => None,
+        }
+    }
+
+    fn exit_class(&self) -> ExitClass {
+        ExitClass::Failure
     }
 }
 
@@ -62,27 +102,28 @@ impl std::fmt::Debug for SerialPool {
 
 impl SerialPool {
     /// A pool of `envs`, which must be at least one and share their spaces.
-    pub fn new(envs: Vec<Box<dyn Env>>) -> anyhow::Result<Self> {
+    pub fn new(envs: Vec<Box<dyn Env>>) -> Result<Self, PoolError> {
         let Some(first) = envs.first() else {
-            anyhow::bail!("a pool needs at least one environment");
+            return Err(PoolError::Empty);
         };
         for e in &envs[1..] {
-            anyhow::ensure!(
-                e.observation_space() == first.observation_space()
-                    && e.action_space() == first.action_space(),
-                "`{}` and `{}` have different spaces and cannot share a pool",
-                e.id(),
-                first.id()
-            );
+            if e.observation_space() != first.observation_space()
+                || e.action_space() != first.action_space()
+            {
+                return Err(PoolError::Spaces {
+                    a: e.id().to_string(),
+                    b: first.id().to_string(),
+                });
+            }
         }
         Ok(SerialPool { envs })
     }
 
-    fn env(&mut self, i: usize) -> anyhow::Result<&mut Box<dyn Env>> {
-        let n = self.envs.len();
+    fn env(&mut self, index: usize) -> Result<&mut Box<dyn Env>, PoolError> {
+        let len = self.envs.len();
         self.envs
-            .get_mut(i)
-            .ok_or_else(|| anyhow::anyhow!("environment index {i} is out of range for {n}"))
+            .get_mut(index)
+            .ok_or(PoolError::Index { index, len })
     }
 }
 
@@ -103,14 +144,14 @@ impl EnvPool for SerialPool {
         self.envs[0].action_space()
     }
 
-    fn reset(&mut self, which: &[(usize, u64)]) -> anyhow::Result<Vec<Observation>> {
+    fn reset(&mut self, which: &[(usize, u64)]) -> Result<Vec<Observation>, PoolError> {
         which
             .iter()
             .map(|&(i, seed)| Ok(self.env(i)?.reset(Some(seed))?))
             .collect()
     }
 
-    fn step(&mut self, actions: &[(usize, Action)]) -> anyhow::Result<Vec<Step>> {
+    fn step(&mut self, actions: &[(usize, Action)]) -> Result<Vec<Step>, PoolError> {
         actions
             .iter()
             .map(|&(i, a)| Ok(self.env(i)?.step(a)?))
@@ -122,50 +163,40 @@ impl EnvPool for SerialPool {
     }
 }
 
-/// Why an [`EnvFactory`] could not build a pool, and so how the run reports it.
-#[derive(Debug, thiserror::Error)]
-pub enum MakePoolError {
-    /// Something the user must fix before the task can be made: an unknown id, a missing
-    /// Python package or ROM, a bad setting. The run reports it as a usage error (exit code 2)
-    /// with the hint.
-    #[error("{message}\nhint: {hint}")]
-    Setup { message: String, hint: String },
-    /// The environments could not start: a worker process that could not start or died, a
-    /// pool that refused them. The run fails (exit code 1) with the whole cause chain.
-    #[error(transparent)]
-    Failed(#[from] anyhow::Error),
-}
-
 /// Builds the pools a run needs: one of `train.envs` environments for training, one of a
 /// single environment for evaluation.
 ///
-/// Any environment constructor `Fn(task, seed) -> anyhow::Result<Box<dyn Env>>` is a
-/// factory; its pools are [`SerialPool`]s and its errors [`MakePoolError::Failed`]. A caller
-/// with a faster way to step several environments of a task (worker processes stepped
-/// concurrently), or that knows which of its errors are the user's to fix, implements this
-/// trait itself.
+/// Any environment constructor `Fn(task, seed) -> Result<Box<dyn Env>, E>` with a library
+/// error `E` is a factory (e.g. [`maps_env::registry::make`]); its pools are [`SerialPool`]s.
+/// A caller with a faster way to step several environments of a task (worker processes
+/// stepped concurrently) implements this trait itself.
+///
+/// The error is the factory's own, kept whole behind [`DynError`]: its class says how the run
+/// reports it (an unknown id or a missing package is the user's to fix, exit code 2; a worker
+/// that died while starting a failure, exit code 1), its hint what to do.
 pub trait EnvFactory {
     /// `seeds.len()` environments of `task`, environment `i` built with `seeds[i]`.
-    fn make_pool(&self, task: &str, seeds: &[u64]) -> Result<Box<dyn EnvPool>, MakePoolError>;
+    fn make_pool(&self, task: &str, seeds: &[u64]) -> Result<Box<dyn EnvPool>, DynError>;
 }
 
-impl<F> EnvFactory for F
+impl<F, E> EnvFactory for F
 where
-    F: Fn(&str, u64) -> anyhow::Result<Box<dyn Env>>,
+    F: Fn(&str, u64) -> Result<Box<dyn Env>, E>,
+    E: Diagnostic + Send + Sync + 'static,
 {
-    fn make_pool(&self, task: &str, seeds: &[u64]) -> Result<Box<dyn EnvPool>, MakePoolError> {
+    fn make_pool(&self, task: &str, seeds: &[u64]) -> Result<Box<dyn EnvPool>, DynError> {
         let envs = seeds
             .iter()
             .map(|&seed| self(task, seed))
-            .collect::<anyhow::Result<Vec<_>>>()?;
-        Ok(Box::new(SerialPool::new(envs)?))
+            .collect::<Result<Vec<_>, E>>()
+            .map_err(DynError::new)?;
+        Ok(Box::new(SerialPool::new(envs).map_err(DynError::new)?))
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use maps_env::EnvError;
     use maps_env::ObsKind;
 
     /// Counts its steps; the observation is the count, the seed of the last reset its base.
@@ -211,7 +242,7 @@ mod tests {
         }
     }
 
-    fn make(_task: &str, seed: u64) -> anyhow::Result<Box<dyn Env>> {
+    fn make(_task: &str, seed: u64) -> Result<Box<dyn Env>, EnvError> {
         Ok(Box::new(Counter {
             base: seed as u8,
             t: 0,
@@ -231,9 +262,17 @@ mod tests {
         assert_eq!((steps[0].obs.data[0], steps[0].reward), (11, 1.0));
         assert_eq!((steps[1].obs.data[0], steps[1].reward), (21, 0.0));
         // Failures are errors: a bad action, an index out of range.
-        assert!(pool.step(&[(0, 5)]).is_err());
-        assert!(pool.step(&[(3, 0)]).is_err());
+        assert!(matches!(
+            pool.step(&[(0, 5)]),
+            Err(PoolError::Env(EnvError::InvalidAction { action: 5, n: 2 }))
+        ));
+        assert!(matches!(
+            pool.step(&[(3, 0)]),
+            Err(PoolError::Index { index: 3, len: 3 })
+        ));
         assert!(pool.reset(&[(3, 0)]).is_err());
-        assert!(make.make_pool("counter", &[]).is_err());
+        let e = make.make_pool("counter", &[]).err().unwrap();
+        assert!(matches!(e.downcast_ref(), Some(PoolError::Empty)), "{e}");
+        assert_eq!(e.exit_class(), ExitClass::Failure);
     }
 }

@@ -9,6 +9,7 @@ use std::path::Path;
 use common::*;
 use maps_config::{resolve, Config};
 use maps_env::{Action, Env, Observation};
+use maps_error::{Diagnostic, DynError};
 use maps_experiment::{
     pretrain, ActMode, Agent, ExperimentError, Hooks, RunDir, Summary, UpdateKind, UpdateReport,
 };
@@ -16,10 +17,10 @@ use maps_replay::SequenceBatch;
 
 /// Native environments by id, and two corridors (`corridor-a`, `corridor-b`) for the toy
 /// tests.
-fn make_any(task: &str, seed: u64) -> anyhow::Result<Box<dyn Env>> {
+fn make_any(task: &str, seed: u64) -> Result<Box<dyn Env>, maps_augment::TaskError> {
     match task {
-        "corridor-a" | "corridor-b" => make_env("corridor", seed),
-        _ => Ok(maps_augment::make_task(task, seed)?),
+        "corridor-a" | "corridor-b" => Ok(make_env("corridor", seed)?),
+        _ => maps_augment::make_task(task, seed),
     }
 }
 
@@ -220,22 +221,23 @@ impl Agent for ToyAgent {
         self.theta -= ALPHA * 2.0 * (self.theta - c);
         UpdateReport::default()
     }
-    fn save(&self, dir: &Path) -> anyhow::Result<()> {
-        std::fs::write(dir.join("toy.json"), serde_json::to_vec(self)?)?;
-        Ok(())
+    fn save(&self, dir: &Path) -> Result<(), DynError> {
+        let bytes = serde_json::to_vec(self).map_err(fake)?;
+        std::fs::write(dir.join("toy.json"), bytes).map_err(fake)
     }
-    fn load(&mut self, dir: &Path) -> anyhow::Result<()> {
-        *self = serde_json::from_slice(&std::fs::read(dir.join("toy.json"))?)?;
+    fn load(&mut self, dir: &Path) -> Result<(), DynError> {
+        let bytes = std::fs::read(dir.join("toy.json")).map_err(fake)?;
+        *self = serde_json::from_slice(&bytes).map_err(fake)?;
         Ok(())
     }
     fn snapshot(&mut self, _kind: UpdateKind) {
         self.snapshot = Some(self.theta);
     }
-    fn interpolate(&mut self, epsilon: f64) -> anyhow::Result<()> {
+    fn interpolate(&mut self, epsilon: f64) -> Result<(), DynError> {
         let theta = self
             .snapshot
             .take()
-            .ok_or_else(|| anyhow::anyhow!("no snapshot"))?;
+            .ok_or_else(|| fake(FakeError::NoSnapshot))?;
         self.theta = theta + epsilon * (self.theta - theta);
         Ok(())
     }
@@ -311,7 +313,10 @@ fn a_prefill_too_short_for_a_sequence_is_a_clear_error() {
     let e = run_pretrain(&c, &dir, &mut CountingAgent::new()).unwrap_err();
     assert!(matches!(e, ExperimentError::NoSequences { .. }), "{e}");
     assert!(e.is_usage());
-    assert!(e.to_string().contains("pretrain.prefill"), "{e}");
+    assert!(
+        e.hint().is_some_and(|h| h.contains("pretrain.prefill")),
+        "{e}"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

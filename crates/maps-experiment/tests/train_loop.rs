@@ -9,8 +9,9 @@ use std::sync::atomic::AtomicBool;
 
 use common::*;
 use maps_config::Config;
-use maps_env::{Action, ActionSpace, Observation, ObservationSpace, Step};
-use maps_experiment::{train, EnvFactory, EnvPool, ExperimentError, Hooks, MakePoolError, RunDir};
+use maps_env::{Action, ActionSpace, EnvError, Observation, ObservationSpace, Step};
+use maps_error::{Diagnostic, DynError, ExitClass};
+use maps_experiment::{train, EnvFactory, EnvPool, ExperimentError, Hooks, PoolError, RunDir};
 
 #[test]
 fn counts_steps_updates_and_evaluations() {
@@ -231,7 +232,7 @@ fn a_changed_config_is_refused_with_the_difference() {
     );
     assert!(text.contains("train.batch: 3 -> 4"), "{text}");
     assert!(text.contains("seed: 0 -> 3"), "{text}");
-    assert!(text.contains("hint:"), "{text}");
+    assert!(e.hint().is_some_and(|h| h.contains("--run-dir")), "{text}");
     assert!(e.is_usage());
 
     // A directory that is not a run is refused too.
@@ -395,7 +396,7 @@ impl EnvPool for Watched {
     fn action_space(&self) -> ActionSpace {
         self.inner.action_space()
     }
-    fn reset(&mut self, which: &[(usize, u64)]) -> anyhow::Result<Vec<Observation>> {
+    fn reset(&mut self, which: &[(usize, u64)]) -> Result<Vec<Observation>, PoolError> {
         for &(i, _) in which {
             assert_ne!(
                 self.phases[i],
@@ -407,10 +408,15 @@ impl EnvPool for Watched {
         self.calls.borrow_mut().push(('r', which.len()));
         self.inner.reset(which)
     }
-    fn step(&mut self, actions: &[(usize, Action)]) -> anyhow::Result<Vec<Step>> {
+    fn step(&mut self, actions: &[(usize, Action)]) -> Result<Vec<Step>, PoolError> {
         self.steps += 1;
         if Some(self.steps) == self.fail_at_step {
-            anyhow::bail!("the worker died (simulated)");
+            return Err(PoolError::Env(EnvError::Failed {
+                id: "corridor".into(),
+                cause: "the worker died (simulated)".into(),
+                stderr_tail: None,
+                hint: "run it again".into(),
+            }));
         }
         let steps = self.inner.step(actions)?;
         for (&(i, _), s) in actions.iter().zip(&steps) {
@@ -432,7 +438,7 @@ struct WatchedFactory {
 }
 
 impl EnvFactory for WatchedFactory {
-    fn make_pool(&self, task: &str, seeds: &[u64]) -> Result<Box<dyn EnvPool>, MakePoolError> {
+    fn make_pool(&self, task: &str, seeds: &[u64]) -> Result<Box<dyn EnvPool>, DynError> {
         let first = self.made.replace(self.made.get() + 1) == 0;
         Ok(Box::new(Watched {
             inner: make_env.make_pool(task, seeds)?,
@@ -504,6 +510,7 @@ fn a_failing_environment_is_a_run_error_not_a_panic() {
     );
     let cause = std::error::Error::source(&e).unwrap().to_string();
     assert_eq!(cause, "the worker died (simulated)");
+    assert_eq!(e.hint().as_deref(), Some("run it again"));
     assert!(!e.is_usage());
     drop(run_dir);
     // The failure came at step 152, before the first checkpoint (save_every = 200): a re-run
@@ -538,7 +545,7 @@ fn a_nan_loss_stops_the_run_and_keeps_the_last_checkpoint() {
         "{text}"
     );
     assert!(
-        text.contains("hint:") && text.contains("learning rates"),
+        e.hint().is_some_and(|h| h.contains("learning rates")),
         "{text}"
     );
     assert!(!e.is_usage());
@@ -558,16 +565,39 @@ struct FailingFactory {
 }
 
 impl EnvFactory for FailingFactory {
-    fn make_pool(&self, _task: &str, _seeds: &[u64]) -> Result<Box<dyn EnvPool>, MakePoolError> {
-        Err(if self.setup {
-            MakePoolError::Setup {
-                message: "Python package `ale-py` is missing".into(),
-                hint: "pip install ale-py".into(),
+    fn make_pool(&self, _task: &str, _seeds: &[u64]) -> Result<Box<dyn EnvPool>, DynError> {
+        Err(DynError::new(if self.setup {
+            StartError {
+                class: ExitClass::Usage,
+                cause: "Python package `ale-py` is missing".into(),
+                hint: Some("pip install ale-py".into()),
             }
         } else {
-            let died = std::io::Error::other("the worker died (exit status: 1); its stderr: boom");
-            MakePoolError::Failed(anyhow::Error::new(died).context("cannot start task `corridor`"))
-        })
+            StartError {
+                class: ExitClass::Failure,
+                cause: "the worker died (exit status: 1); its stderr: boom".into(),
+                hint: None,
+            }
+        }))
+    }
+}
+
+/// What [`FailingFactory`] fails with: a task that cannot start, for the reason `cause`.
+#[derive(Debug, thiserror::Error)]
+#[error("cannot start task `corridor`")]
+struct StartError {
+    class: ExitClass,
+    #[source]
+    cause: Box<dyn std::error::Error + Send + Sync>,
+    hint: Option<String>,
+}
+
+impl Diagnostic for StartError {
+    fn hint(&self) -> Option<String> {
+        self.hint.clone()
+    }
+    fn exit_class(&self) -> ExitClass {
+        self.class
     }
 }
 
@@ -588,25 +618,26 @@ fn a_pool_that_cannot_be_made_keeps_its_exit_class_and_cause() {
         .unwrap_err()
     };
 
-    // What the user must fix: a usage error whose own message carries the problem and hint.
+    // What the user must fix: a usage error with the factory's hint, its cause in the chain.
     let e = fail(true);
     assert!(matches!(e, ExperimentError::MakeEnv { .. }), "{e}");
     assert!(e.is_usage());
+    assert_eq!(e.hint().as_deref(), Some("pip install ale-py"));
     assert_eq!(
-        e.to_string(),
-        "cannot make environment `corridor`: Python package `ale-py` is missing\nhint: pip install ale-py"
+        maps_error::chain_message(&e),
+        "cannot make environment `corridor`: cannot start task `corridor`: Python package \
+         `ale-py` is missing"
     );
 
     // A worker that died: a run failure, and the whole cause chain survives.
     let e = fail(false);
     assert!(!e.is_usage());
     assert_eq!(e.to_string(), "cannot make environment `corridor`");
-    let chain = format!("{:#}", anyhow::Error::new(e));
-    assert!(
-        chain.contains(
-            "cannot start task `corridor`: the worker died (exit status: 1); its stderr: boom"
-        ),
-        "{chain}"
+    assert_eq!(e.hint(), None);
+    assert_eq!(
+        maps_error::chain_message(&e),
+        "cannot make environment `corridor`: cannot start task `corridor`: the worker died \
+         (exit status: 1); its stderr: boom"
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }

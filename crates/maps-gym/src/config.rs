@@ -95,8 +95,10 @@ mod tests {
             sticky: 1.5,
             ..AtariConfig::default()
         };
-        let msg = validate(&c).unwrap_err().to_string();
-        assert!(msg.contains("1.5") && msg.contains("hint:"), "{msg}");
+        let e = validate(&c).unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.contains("1.5"), "{msg}");
+        assert!(maps_error::Diagnostic::hint(&e).is_some(), "{msg}");
         let c = AtariConfig {
             frameskip: 0,
             ..AtariConfig::default()

@@ -4,14 +4,15 @@ use std::io;
 
 use maps_env::env::stderr_block;
 use maps_env::EnvError;
+use maps_error::{Diagnostic, ExitClass};
 
 use crate::task::TASK_PREFIX;
 
 /// The pinned packages the bridge is tested with (python/requirements-atari.txt).
 pub const PIP_INSTALL: &str = "pip install gymnasium==1.4.0 ale-py==0.12.1";
 
-/// Errors of the Gymnasium bridge. Each message ends with a `hint:` line saying what to do;
-/// [`GymError::message`] and [`GymError::hint`] give the two parts apart.
+/// Errors of the Gymnasium bridge. Each has a hint saying what to do ([`Diagnostic::hint`]);
+/// the message (`Display`) is what went wrong.
 #[derive(Debug, thiserror::Error)]
 pub enum GymError {
     /// The interpreter could not be started.
@@ -76,13 +77,41 @@ pub enum GymError {
 
 impl std::fmt::Display for GymError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}\nhint: {}", self.message(), self.hint())
+        f.write_str(&self.text())
+    }
+}
+
+/// What the user must fix before the environment can be made (a missing interpreter, package
+/// or ROM, an unknown id, unsupported spaces, a bad setting or task list) is a usage error
+/// (exit code 2); failures of a running or starting worker (a crash, an exception, a protocol
+/// error) and refused calls are failures (exit code 1).
+impl Diagnostic for GymError {
+    fn hint(&self) -> Option<String> {
+        Some(self.hint_text())
+    }
+
+    fn exit_class(&self) -> ExitClass {
+        match self {
+            GymError::PythonNotFound { .. }
+            | GymError::MissingPackage { .. }
+            | GymError::UnknownId { .. }
+            | GymError::RomUnavailable { .. }
+            | GymError::UnsupportedSpace { .. }
+            | GymError::InvalidTask { .. }
+            | GymError::InvalidConfig { .. }
+            | GymError::VecMismatch { .. } => ExitClass::Usage,
+            GymError::WorkerCrashed { .. }
+            | GymError::WorkerFailed { .. }
+            | GymError::Protocol { .. }
+            | GymError::InvalidAction { .. }
+            | GymError::NotReset { .. } => ExitClass::Failure,
+        }
     }
 }
 
 impl GymError {
-    /// What went wrong (one or more lines, without the hint).
-    pub fn message(&self) -> String {
+    /// What went wrong (one or more lines, without the hint): the `Display` text.
+    fn text(&self) -> String {
         match self {
             GymError::PythonNotFound { python, source } => {
                 format!("cannot start the Python interpreter `{python}`: {source}")
@@ -143,8 +172,8 @@ impl GymError {
         }
     }
 
-    /// What to do about it.
-    pub fn hint(&self) -> String {
+    /// What to do about it (every variant knows).
+    fn hint_text(&self) -> String {
         match self {
             GymError::PythonNotFound { .. } => format!(
                 "install Python 3.10 or newer and then `{PIP_INSTALL}`, or set MAPS_PYTHON to an \
@@ -219,28 +248,6 @@ impl GymError {
             GymError::PythonNotFound { .. } | GymError::MissingPackage { .. }
         )
     }
-
-    /// True for what the user must fix before the environment can be made: a missing
-    /// interpreter, package or ROM, an unknown id, unsupported spaces, a bad setting or task
-    /// list (a usage error, exit code 2). False for failures of a running or starting worker
-    /// (a crash, an exception, a protocol error; exit code 1) and for refused calls.
-    pub fn is_usage(&self) -> bool {
-        match self {
-            GymError::PythonNotFound { .. }
-            | GymError::MissingPackage { .. }
-            | GymError::UnknownId { .. }
-            | GymError::RomUnavailable { .. }
-            | GymError::UnsupportedSpace { .. }
-            | GymError::InvalidTask { .. }
-            | GymError::InvalidConfig { .. }
-            | GymError::VecMismatch { .. } => true,
-            GymError::WorkerCrashed { .. }
-            | GymError::WorkerFailed { .. }
-            | GymError::Protocol { .. }
-            | GymError::InvalidAction { .. }
-            | GymError::NotReset { .. } => false,
-        }
-    }
 }
 
 /// The [`maps_env::Env`] form of a bridge error: refused calls stay refused calls, and every
@@ -260,13 +267,13 @@ impl From<GymError> for EnvError {
                 id: format!("{TASK_PREFIX}{id}"),
                 cause: format!("the Python worker for `{id}` (pid {pid}) died ({status})"),
                 stderr_tail: Some(stderr_tail.clone()),
-                hint: e.hint(),
+                hint: e.hint_text(),
             },
             other => EnvError::Failed {
                 id: other.task_id(),
-                cause: other.message(),
+                cause: other.text(),
                 stderr_tail: None,
-                hint: other.hint(),
+                hint: other.hint_text(),
             },
         }
     }
@@ -298,7 +305,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn every_message_has_a_hint() {
+    fn every_error_has_a_hint_apart_from_its_message() {
         let errors = [
             GymError::UnknownId {
                 id: "ALE/SpaceInvader-v5".into(),
@@ -320,7 +327,8 @@ mod tests {
             },
         ];
         for e in errors {
-            assert!(e.to_string().contains("\nhint: "), "{e}");
+            assert!(!e.to_string().contains("hint:"), "{e}");
+            assert!(e.hint().is_some_and(|h| !h.is_empty()), "{e}");
         }
     }
 
@@ -330,9 +338,9 @@ mod tests {
             id: "ALE/SpaceInvader-v5".into(),
             suggestions: vec!["ALE/SpaceInvaders-v5".into()],
         };
-        assert!(
-            e.to_string()
-                .contains("did you mean gym:ALE/SpaceInvaders-v5?"),
+        assert_eq!(
+            e.hint().as_deref(),
+            Some("did you mean gym:ALE/SpaceInvaders-v5?"),
             "{e}"
         );
     }
@@ -345,8 +353,9 @@ mod tests {
             detail: String::new(),
         };
         assert!(e
-            .to_string()
+            .hint()
+            .unwrap()
             .contains("python3 -m pip install gymnasium==1.4.0 ale-py==0.12.1"));
-        assert!(e.is_missing_dependency());
+        assert!(e.is_missing_dependency() && e.is_usage());
     }
 }

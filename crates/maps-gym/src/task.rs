@@ -62,10 +62,8 @@ mod tests {
         assert!(!is_gym_task("microgrid"));
         assert_eq!(gym_id("gym:my_pkg:Pepsi-v0").unwrap(), "my_pkg:Pepsi-v0");
         assert!(gym_id("gym:").is_err());
-        assert!(gym_id("ALE/Pong-v5")
-            .unwrap_err()
-            .to_string()
-            .contains("hint:"));
+        let e = gym_id("ALE/Pong-v5").unwrap_err();
+        assert!(maps_error::Diagnostic::hint(&e).is_some_and(|h| h.contains("gym:ALE/")));
         assert!(make("microgrid", &AtariConfig::default(), 0).is_err());
     }
 

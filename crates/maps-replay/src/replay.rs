@@ -16,6 +16,7 @@
 use std::collections::VecDeque;
 
 use maps_env::{ObsKind, ObservationSpace};
+use maps_error::{Diagnostic, ExitClass};
 
 use crate::batch::SequenceBatch;
 use crate::rng::Rng;
@@ -86,21 +87,21 @@ impl StreamKey {
 /// Errors the replay reports.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum ReplayError {
-    #[error("replay capacity must be between 1 and {max} steps, got {capacity}\nhint: set replay.capacity to a positive number of steps", max = u32::MAX)]
+    #[error("replay capacity must be between 1 and {max} steps, got {capacity}", max = u32::MAX)]
     BadCapacity { capacity: usize },
-    #[error("a replay needs at least one task\nhint: pass the task ids the replay will hold")]
+    #[error("a replay needs at least one task")]
     NoTasks,
-    #[error("observation has {got} bytes but this replay stores {expected}-byte observations of shape {shape:?}\nhint: one replay holds one observation space; use one replay per space")]
+    #[error("observation has {got} bytes but this replay stores {expected}-byte observations of shape {shape:?}")]
     ObsLen {
         got: usize,
         expected: usize,
         shape: [usize; 3],
     },
-    #[error("step carries {got} auxiliary bytes but this replay stores {expected} per step\nhint: build the replay with aux_len = the length of env.aux() (0 for environments without one)")]
+    #[error("step carries {got} auxiliary bytes but this replay stores {expected} per step")]
     AuxLen { got: usize, expected: usize },
     #[error("task index {task} is out of range for this replay's {n} tasks")]
     UnknownTask { task: u16, n: usize },
-    #[error("no stream of {task} holds {length} consecutive steps yet (longest: {longest})\nhint: prefill the replay with at least {length} steps per task, or sample shorter sequences")]
+    #[error("no stream of {task} holds {length} consecutive steps yet (longest: {longest})")]
     NotEnoughData {
         task: String,
         length: usize,
@@ -108,6 +109,35 @@ pub enum ReplayError {
     },
     #[error("sequence length must be at least 1")]
     ZeroLength,
+}
+
+/// A replay error is a failure of the run that built or fed the replay (exit code 1).
+impl Diagnostic for ReplayError {
+    fn hint(&self) -> Option<String> {
+        match self {
+            ReplayError::BadCapacity { .. } => {
+                Some("set train.replay_size to a positive number of steps".into())
+            }
+            ReplayError::NoTasks => Some("pass the task ids the replay will hold".into()),
+            ReplayError::ObsLen { .. } => {
+                Some("one replay holds one observation space; use one replay per space".into())
+            }
+            ReplayError::AuxLen { .. } => Some(
+                "build the replay with aux_len = the length of env.aux() (0 for environments \
+                 without one)"
+                    .into(),
+            ),
+            ReplayError::NotEnoughData { length, .. } => Some(format!(
+                "prefill the replay with at least {length} steps per task, or sample shorter \
+                 sequences"
+            )),
+            ReplayError::UnknownTask { .. } | ReplayError::ZeroLength => None,
+        }
+    }
+
+    fn exit_class(&self) -> ExitClass {
+        ExitClass::Failure
+    }
 }
 
 /// One stream's slots, oldest first.

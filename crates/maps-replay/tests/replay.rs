@@ -1,6 +1,7 @@
 //! Replay behaviour: boundaries, eviction, reproducibility, streams, prioritised ends, memory.
 
 use maps_env::{ObsKind, ObservationSpace};
+use maps_error::Diagnostic;
 use maps_replay::{
     Replay, ReplayConfig, ReplayError, Rng, Sequence, StepRecord, StreamKey, TaskSampling,
 };
@@ -252,7 +253,7 @@ fn wrong_shapes_are_refused_with_a_hint() {
             shape: [1, 4, 1]
         }
     );
-    assert!(e.to_string().contains("hint:"));
+    assert!(e.hint().is_some_and(|h| h.contains("one replay per space")));
     let e = r
         .add(
             StreamKey::task(0),

@@ -4,7 +4,9 @@
 use std::path::{Path, PathBuf};
 
 use maps_config::{resolve, Config};
+use maps_env::registry::RegistryError;
 use maps_env::{Action, ActionSpace, Env, EnvError, ObsKind, Observation, ObservationSpace, Step};
+use maps_error::{Diagnostic, DynError, ExitClass};
 use maps_experiment::{
     train, ActMode, Agent, ExperimentError, Hooks, Provenance, RunDir, Summary, UpdateKind,
     UpdateReport,
@@ -72,13 +74,43 @@ impl Env for Corridor {
     }
 }
 
-pub fn make_env(task: &str, seed: u64) -> anyhow::Result<Box<dyn Env>> {
-    anyhow::ensure!(task == "corridor", "unknown task {task}");
+pub fn make_env(task: &str, seed: u64) -> Result<Box<dyn Env>, RegistryError> {
+    if task != "corridor" {
+        return Err(RegistryError::UnknownId {
+            id: task.to_string(),
+            suggestion: Some("corridor".into()),
+        });
+    }
     Ok(Box::new(Corridor {
         pos: 0,
         t: 0,
         rng: Rng::new(seed),
     }))
+}
+
+/// What the fake agents' save, load and interpolate fail with.
+#[derive(Debug, thiserror::Error)]
+pub enum FakeError {
+    #[error("cannot access the fake agent's file")]
+    Io(#[from] std::io::Error),
+    #[error("the fake agent's file is not valid JSON")]
+    Json(#[from] serde_json::Error),
+    #[error("no snapshot to interpolate from")]
+    NoSnapshot,
+}
+
+impl Diagnostic for FakeError {
+    fn hint(&self) -> Option<String> {
+        None
+    }
+    fn exit_class(&self) -> ExitClass {
+        ExitClass::Failure
+    }
+}
+
+/// `e` as an agent's error.
+pub fn fake(e: impl Into<FakeError>) -> DynError {
+    DynError::new(e.into())
 }
 
 /// The test agent: random actions from its own saved generator, counts its calls, and
@@ -183,22 +215,22 @@ impl Agent for CountingAgent {
             per_sequence: vec![("obs_sum".into(), rows)],
         }
     }
-    fn save(&self, dir: &Path) -> anyhow::Result<()> {
-        std::fs::write(dir.join("agent.json"), serde_json::to_vec(self)?)?;
-        Ok(())
+    fn save(&self, dir: &Path) -> Result<(), DynError> {
+        let bytes = serde_json::to_vec(self).map_err(fake)?;
+        std::fs::write(dir.join("agent.json"), bytes).map_err(fake)
     }
-    fn load(&mut self, dir: &Path) -> anyhow::Result<()> {
-        *self = serde_json::from_slice(&std::fs::read(dir.join("agent.json"))?)?;
+    fn load(&mut self, dir: &Path) -> Result<(), DynError> {
+        let bytes = std::fs::read(dir.join("agent.json")).map_err(fake)?;
+        *self = serde_json::from_slice(&bytes).map_err(fake)?;
         Ok(())
     }
     fn snapshot(&mut self, _kind: UpdateKind) {
         self.snapshots += 1;
     }
-    fn interpolate(&mut self, epsilon: f64) -> anyhow::Result<()> {
-        anyhow::ensure!(
-            self.snapshots > self.epsilons.len() as u64,
-            "no snapshot to interpolate from"
-        );
+    fn interpolate(&mut self, epsilon: f64) -> Result<(), DynError> {
+        if self.snapshots <= self.epsilons.len() as u64 {
+            return Err(fake(FakeError::NoSnapshot));
+        }
         self.epsilons.push(epsilon);
         Ok(())
     }
