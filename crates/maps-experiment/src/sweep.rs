@@ -281,7 +281,7 @@ enum Text {
 }
 
 impl FieldType for Text {
-    const EXPECTED: &'static str = "a string or a list of strings";
+    const EXPECTED: &'static str = "a string, a number or a list of them";
     const EXAMPLE: &'static str =
         "e.g. task = \"microgrid\", tasks = [\"microgrid\", \"microgrid+hflip\"]";
 }
@@ -313,11 +313,6 @@ impl fmt::Display for Word {
             Word::Int(i) => i.fmt(f),
         }
     }
-}
-
-impl FieldType for Command {
-    const EXPECTED: &'static str = "train, pretrain or finetune";
-    const EXAMPLE: &'static str = "command is one of train, pretrain, finetune";
 }
 
 /// `seeds`: the scale's (`"all"`), the scale's first (`"first"`), or a list.
@@ -380,6 +375,11 @@ impl Command {
             Command::Finetune => "finetune",
         }
     }
+}
+
+impl FieldType for Command {
+    const EXPECTED: &'static str = "train, pretrain or finetune";
+    const EXAMPLE: &'static str = "command is one of train, pretrain, finetune";
 }
 
 /// One run of an expanded experiment.
@@ -1848,7 +1848,7 @@ task = "microgrid"
             (
                 "task = \"microgrid\"\nsteps",
                 "task = true\nsteps",
-                "run `source` has task = true, not a string or a list of strings",
+                "run `source` has task = true, not a string, a number or a list of them",
             ),
             (
                 "sets = { cpu = [\"train.prefill=10\"], paper = [] }",
