@@ -183,6 +183,46 @@ fn loading_a_checkpoint_of_another_architecture_names_the_tensor_and_both_shapes
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// A save on a full disk (`/dev/full` where the checkpoint's temporary file goes: every write
+/// fails with ENOSPC) is the write's I/O error with the full-disk hint and a failure's class,
+/// not a checkpoint that does not load ("is this a maps agent checkpoint?").
+#[cfg(target_os = "linux")]
+#[test]
+fn a_save_on_a_full_disk_is_an_io_error_of_the_write() {
+    use maps_error::{Diagnostic, ExitClass};
+    let dir = std::env::temp_dir().join(format!("maps-agent-full-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    std::os::unix::fs::symlink("/dev/full", dir.join("agent.safetensors.tmp")).unwrap();
+    let err = agent(&[], 0).save_to(&dir).unwrap_err();
+    match &err {
+        CheckpointError::Io { action, source, .. } => {
+            assert_eq!(*action, "write");
+            assert_eq!(source.kind(), std::io::ErrorKind::StorageFull);
+        }
+        e => panic!("expected the write's I/O error, got {e:?}"),
+    }
+    assert_eq!(
+        err.to_string(),
+        format!(
+            "cannot write {}",
+            dir.join("agent.safetensors.tmp").display()
+        )
+    );
+    assert_eq!(
+        err.hint().as_deref(),
+        Some("the disk is full: free space on it")
+    );
+    assert_eq!(err.exit_class(), ExitClass::Failure);
+    // Through the `Agent` trait: the same error, whole.
+    let dynamic = Agent::save(&agent(&[], 0), &dir).unwrap_err();
+    assert!(
+        matches!(dynamic.downcast_ref(), Some(CheckpointError::Io { .. })),
+        "{dynamic}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 #[test]
 fn component_transfer_loads_only_the_chosen_prefixes() {
     let dir = std::env::temp_dir().join(format!("maps-agent-transfer-{}", std::process::id()));

@@ -258,3 +258,61 @@ fn format_diff(differences: &[Difference]) -> String {
     }
     s
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An agent's write error: its own hint, an I/O error as its cause.
+    #[derive(Debug, thiserror::Error)]
+    #[error("cannot write agent.bin")]
+    struct Write {
+        source: std::io::Error,
+        hint: &'static str,
+    }
+
+    impl Diagnostic for Write {
+        fn hint(&self) -> Option<String> {
+            Some(self.hint.into())
+        }
+        fn exit_class(&self) -> ExitClass {
+            ExitClass::Failure
+        }
+    }
+
+    fn save(kind: std::io::ErrorKind, hint: &'static str) -> ExperimentError {
+        ExperimentError::Agent {
+            action: "save itself to",
+            path: "ckpt/agent".into(),
+            source: DynError::new(Write {
+                source: kind.into(),
+                hint,
+            }),
+        }
+    }
+
+    #[test]
+    fn a_failed_save_gets_the_disk_hint_on_a_full_disk_and_the_agents_otherwise() {
+        let full = save(std::io::ErrorKind::StorageFull, "is this a checkpoint?");
+        assert_eq!(
+            full.to_string(),
+            "the agent could not save itself to ckpt/agent"
+        );
+        assert_eq!(
+            maps_error::chain_message(&full),
+            "the agent could not save itself to ckpt/agent: cannot write agent.bin: no storage \
+             space"
+        );
+        assert!(
+            full.hint()
+                .is_some_and(|h| h.starts_with("the disk is full")),
+            "{full:?}"
+        );
+        assert_eq!(full.exit_class(), ExitClass::Failure);
+        let denied = save(
+            std::io::ErrorKind::PermissionDenied,
+            "check the permissions",
+        );
+        assert_eq!(denied.hint().as_deref(), Some("check the permissions"));
+    }
+}

@@ -10,6 +10,7 @@ use std::process::Command;
 
 use common::{ale_available, temp_path};
 use maps_env::{Env, EnvError, ObsKind};
+use maps_error::Diagnostic;
 use maps_gym::{AtariConfig, GymEnv, GymError};
 
 /// A user package with a generic image env and two ALE subclasses, one with a ROM ALE lacks.
@@ -94,7 +95,7 @@ fn error_cases_and_user_environments() {
     std::env::set_var("MAPS_PYTHON", "/nonexistent/python3");
     let e = make_err("gym:ALE/Pong-v5");
     assert!(matches!(e, GymError::PythonNotFound { .. }), "{e}");
-    assert!(e.to_string().contains("MAPS_PYTHON"), "{e}");
+    assert!(e.hint().unwrap().contains("MAPS_PYTHON"), "{e}");
 
     // No gymnasium: -S hides site-packages.
     std::env::set_var(
@@ -107,7 +108,8 @@ fn error_cases_and_user_environments() {
         "{e}"
     );
     assert!(
-        e.to_string()
+        e.hint()
+            .unwrap()
             .contains("pip install gymnasium==1.4.0 ale-py==0.12.1"),
         "{e}"
     );
@@ -154,7 +156,8 @@ fn error_cases_and_user_environments() {
         "{e}"
     );
     assert!(
-        e.to_string()
+        e.hint()
+            .unwrap()
             .contains("did you mean gym:ALE/SpaceInvaders-v5"),
         "{e}"
     );
