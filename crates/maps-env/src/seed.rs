@@ -65,6 +65,15 @@ pub mod purpose {
     pub const RECONSTRUCT_EPISODE: &str = "reconstruct-episode";
     /// The gallery's actions.
     pub const GALLERY_ACTIONS: &str = "gallery-actions";
+
+    /// The purpose `purpose` for the run's task `task`: `purpose` itself for the first task
+    /// (as before runs had several), `purpose-K` for task K > 0.
+    pub fn for_task(purpose: &str, task: usize) -> String {
+        match task {
+            0 => purpose.to_string(),
+            k => format!("{purpose}-{k}"),
+        }
+    }
 }
 
 /// A seed derived from a parent seed, a purpose and an index: the project-wide rule
@@ -193,6 +202,12 @@ impl Rng {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_purpose_names_its_task_after_the_first() {
+        assert_eq!(purpose::for_task(purpose::EVAL_ENV, 0), "eval-env");
+        assert_eq!(purpose::for_task(purpose::EVAL_ENV, 2), "eval-env-2");
+    }
 
     #[test]
     fn same_seed_same_stream() {

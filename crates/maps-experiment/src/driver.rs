@@ -96,11 +96,8 @@ impl std::fmt::Debug for Driver {
 /// The seed of episode `episode` of training environment `worker` of the run's task
 /// `task_index` (the first task's purpose names have no task index, as before multi-task runs).
 pub fn episode_seed(seed: u64, task_index: u16, worker: usize, episode: u64) -> u64 {
-    let purpose = match task_index {
-        0 => format!("{}-{worker}", purpose::TRAIN_ENV),
-        k => format!("{}-{k}-{worker}", purpose::TRAIN_ENV),
-    };
-    derive_seed(seed, &purpose, episode)
+    let purpose = purpose::for_task(purpose::TRAIN_ENV, usize::from(task_index));
+    derive_seed(seed, &format!("{purpose}-{worker}"), episode)
 }
 
 type Sink<'a> = dyn FnMut(StreamKey, &StepRecord<'_>) -> Result<(), ExperimentError> + 'a;
@@ -159,49 +156,8 @@ impl Driver {
             aux,
         } = spec;
         let n = pool.len();
-        if state.slots.len() != n {
-            return Err(ExperimentError::BadCheckpoint {
-                path: "checkpoint/state.json".into(),
-                reason: format!(
-                    "it has {} environments, the configuration {n}",
-                    state.slots.len(),
-                ),
-                hint: "train.envs must not change between a run and its resume".into(),
-            });
-        }
-        let actions = state
-            .slots
-            .iter()
-            .enumerate()
-            .map(|(w, saved)| {
-                decode_actions(&saved.actions).ok_or_else(|| ExperimentError::BadCheckpoint {
-                    path: "checkpoint/state.json".into(),
-                    reason: format!("the actions of environment {w} are not hex"),
-                    hint: "the checkpoint is damaged; delete checkpoint/ to restart the run".into(),
-                })
-            })
-            .collect::<Result<Vec<_>, _>>()?;
-
-        // Replay: reset every environment with its episode's seed, then apply the saved
-        // actions, round by round, to the environments that have actions left.
-        let resets: Vec<_> = (0..n)
-            .map(|w| (w, episode_seed(seed, task_index, w, state.slots[w].episode)))
-            .collect();
-        let mut obs = reset(pool.as_mut(), &resets, task)?;
-        let mut ended_early = vec![false; n];
-        let longest = actions.iter().map(Vec::len).max().unwrap_or(0);
-        for i in 0..longest {
-            let round: Vec<(usize, Action)> = (0..n)
-                .filter(|&w| !ended_early[w] && i < actions[w].len())
-                .map(|w| (w, actions[w][i] as Action))
-                .collect();
-            let steps = step(pool.as_mut(), &round, task)?;
-            for (&(w, _), s) in round.iter().zip(steps) {
-                // An episode that ends before its last saved action did not replay.
-                ended_early[w] = s.done() && i + 1 < actions[w].len();
-                obs[w] = s.obs;
-            }
-        }
+        let actions = saved_actions(state, n)?;
+        let (mut obs, ended_early) = replay(pool.as_mut(), spec, state, &actions)?;
 
         let mut warnings = Vec::new();
         let mut slots = Vec::with_capacity(n);
@@ -376,6 +332,65 @@ fn key(task_index: u16, worker: usize) -> StreamKey {
         task: task_index,
         worker: worker as u32,
     }
+}
+
+/// The running episodes' actions of a checkpoint's `n` environments, decoded.
+fn saved_actions(state: &DriverState, n: usize) -> Result<Vec<Vec<u16>>, ExperimentError> {
+    if state.slots.len() != n {
+        return Err(ExperimentError::BadCheckpoint {
+            path: "checkpoint/state.json".into(),
+            reason: format!(
+                "it has {} environments, the configuration {n}",
+                state.slots.len(),
+            ),
+            hint: "train.envs must not change between a run and its resume".into(),
+        });
+    }
+    state
+        .slots
+        .iter()
+        .enumerate()
+        .map(|(w, saved)| {
+            decode_actions(&saved.actions).ok_or_else(|| ExperimentError::BadCheckpoint {
+                path: "checkpoint/state.json".into(),
+                reason: format!("the actions of environment {w} are not hex"),
+                hint: "the checkpoint is damaged; delete checkpoint/ to restart the run".into(),
+            })
+        })
+        .collect()
+}
+
+/// Replays the running episodes: resets every environment with its episode's seed, then
+/// applies the saved `actions`, round by round, to the environments that have actions left.
+/// Returns the observations reached and, per environment, whether its episode ended before
+/// its last saved action (it did not replay).
+fn replay(
+    pool: &mut dyn EnvPool,
+    spec: DriverSpec<'_>,
+    state: &DriverState,
+    actions: &[Vec<u16>],
+) -> Result<(Vec<Observation>, Vec<bool>), ExperimentError> {
+    let n = pool.len();
+    let (task, task_index, seed) = (spec.task, spec.task_index, spec.seed);
+    let resets: Vec<_> = (0..n)
+        .map(|w| (w, episode_seed(seed, task_index, w, state.slots[w].episode)))
+        .collect();
+    let mut obs = reset(pool, &resets, task)?;
+    let mut ended_early = vec![false; n];
+    let longest = actions.iter().map(Vec::len).max().unwrap_or(0);
+    for i in 0..longest {
+        let round: Vec<(usize, Action)> = (0..n)
+            .filter(|&w| !ended_early[w] && i < actions[w].len())
+            .map(|w| (w, actions[w][i] as Action))
+            .collect();
+        let steps = step(pool, &round, task)?;
+        for (&(w, _), s) in round.iter().zip(steps) {
+            // An episode that ends before its last saved action did not replay.
+            ended_early[w] = s.done() && i + 1 < actions[w].len();
+            obs[w] = s.obs;
+        }
+    }
+    Ok((obs, ended_early))
 }
 
 /// [`EnvPool::reset`], its failure (or a wrong number of observations) as a run error.

@@ -27,7 +27,8 @@ use crate::clock::Every;
 use crate::error::ExperimentError;
 use crate::pool::{EnvFactory, EnvPool};
 use crate::run_dir::RunDir;
-use crate::session::{Clocks, Hooks, Phase, Policy, Session, SessionSpec, Summary, Unit};
+use crate::session::{Hooks, Phase, Policy, Session, SessionSpec, Summary, Unit};
+use crate::state::Clocks;
 
 /// Pre-trains `agent` on `config.pretrain.tasks` in the run directory `run`, resuming from its
 /// last checkpoint if it has one (see the module docs). Returns after `pretrain.updates`
@@ -64,25 +65,9 @@ pub fn pretrain<'a>(
         UpdateKind::WorldModel
     };
 
-    // Algorithm 4.1, lines 3-5: a random-policy prefill of every task (all tasks together,
-    // `pretrain.prefill` steps each), then a checkpoint so that it is never redone.
     let prefill = p.prefill * s.drivers().len() as u64;
-    while s.state.step < prefill {
-        s.collect(Policy::Random)?;
-        s.report(Phase::Prefill, false);
-        if s.stop_requested() {
-            s.stop()?;
-            return Ok(s.stopped());
-        }
-    }
-    if !s.state.prefilled {
-        s.state.prefilled = true;
-        s.log(&format!(
-            "prefill done: {} random steps, {} in the replay",
-            s.state.step,
-            s.replay().len()
-        ))?;
-        s.save()?;
+    if run_prefill(&mut s, prefill)? {
+        return Ok(s.stopped());
     }
 
     // Lines 7-14: the updates. Reptile groups them into outer steps of `inner_steps`.
@@ -90,21 +75,21 @@ pub fn pretrain<'a>(
         PretrainMethod::Reptile => p.reptile.inner_steps,
         PretrainMethod::Maps | PretrainMethod::Naive => 1,
     };
+    let reptile = p.method == PretrainMethod::Reptile;
     let outer_total = p.updates.div_ceil(inner);
-    while s.state.updates < p.updates {
-        let at = s.state.updates;
+    while s.updates() < p.updates {
+        let at = s.updates();
         s.maybe_evaluate(at)?;
-        let reptile = p.method == PretrainMethod::Reptile;
         if reptile {
             let Batches::Augmented { builder, plan } = &mut batches else {
                 unreachable!("pre-training batches are augmented batches")
             };
-            *plan = reptile_plan(config.seed, s.state.outer_steps, builder);
-            s.agent.snapshot(kind);
+            *plan = reptile_plan(config.seed, s.outer_steps(), builder);
+            s.snapshot(kind);
         }
         for _ in 0..inner.min(p.updates - at) {
             if p.collect == PretrainCollect::Online {
-                while s.state.step < prefill + (s.state.updates + 1) * t.train_every {
+                while s.step() < prefill + (s.updates() + 1) * t.train_every {
                     s.collect(Policy::Agent)?;
                 }
             }
@@ -118,27 +103,39 @@ pub fn pretrain<'a>(
         }
         if reptile {
             let r = &p.reptile;
-            let epsilon = reptile_epsilon(
-                s.state.outer_steps,
-                outer_total,
-                r.epsilon_start,
-                r.epsilon_end,
-            );
-            s.agent
-                .interpolate(epsilon)
-                .map_err(|source| ExperimentError::AgentOp {
-                    action: "make Reptile's outer step",
-                    source,
-                })?;
-            s.state.outer_steps += 1;
-            s.note("reptile_epsilon", epsilon);
+            let epsilon =
+                reptile_epsilon(s.outer_steps(), outer_total, r.epsilon_start, r.epsilon_end);
+            s.outer_step(epsilon)?;
         }
-        if s.tick(s.state.updates, Phase::Pretrain)? {
+        if s.tick(s.updates(), Phase::Pretrain)? {
             return Ok(s.stopped());
         }
     }
-    let at = s.state.updates;
+    let at = s.updates();
     s.finish(at, p.eval_every > 0)
+}
+
+/// Algorithm 4.1, lines 3-5: a random-policy prefill of every task (all tasks together,
+/// `steps` in all), then a checkpoint so that it is never redone. True when a stop request
+/// ended it (after writing a checkpoint).
+fn run_prefill(s: &mut Session<'_>, steps: u64) -> Result<bool, ExperimentError> {
+    while s.step() < steps {
+        s.collect(Policy::Random)?;
+        s.report(Phase::Prefill, false);
+        if s.stop_requested() {
+            s.stop()?;
+            return Ok(true);
+        }
+    }
+    if !s.prefill_saved() {
+        let line = format!(
+            "prefill done: {} random steps, {} in the replay",
+            s.step(),
+            s.replay().len()
+        );
+        s.save_prefill(&line)?;
+    }
+    Ok(false)
 }
 
 /// Reptile's step size at outer step `outer` of `total`: linear from `start` at the first to

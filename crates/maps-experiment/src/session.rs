@@ -6,9 +6,16 @@
 //!
 //! Opening a session on a run directory with a checkpoint resumes it: the agent, the replay,
 //! the record files, the environments' running episodes and every counter and clock come back
-//! as they were, so the phase continues exactly as an uninterrupted run would.
+//! as they were, so the phase continues exactly as an uninterrupted run would. [`Session::open`]
+//! goes in steps: the environment pools (`Pools`), the replay and its log (`Store`), then
+//! `resume` from the checkpoint or `start` afresh.
+//!
+//! The loop state ([`LoopState`], `checkpoint/state.json`) is the session's own: a phase reads
+//! its counters ([`Session::step`], [`Session::updates`], [`Session::outer_steps`]), asks what
+//! is due ([`Session::train_due`], [`Session::prefill_updates_due`],
+//! [`Session::prefill_saved`]) and has the agent take Reptile's steps
+//! ([`Session::snapshot`], [`Session::outer_step`]) through methods.
 
-use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
@@ -20,16 +27,16 @@ use serde::{Deserialize, Serialize};
 
 use crate::agent::{ActMode, Agent, UpdateKind};
 use crate::batches::Batches;
-use crate::checkpoint::{self, agent_dir};
-use crate::clock::Every;
+use crate::checkpoint::{self, agent_dir, Found};
 use crate::driver::{Driver, DriverSpec, DriverState, EpisodeEnd};
 use crate::error::ExperimentError;
 use crate::eval::{evaluate, ReturnStats};
 use crate::meter::Meter;
-use crate::metrics::{FileOffsets, Recorder};
+use crate::metrics::Recorder;
 use crate::pool::{EnvFactory, EnvPool};
 use crate::replay_log::ReplayLog;
 use crate::run_dir::RunDir;
+use crate::state::{Clocks, LoopState, Pending};
 
 /// What the loop is doing, for a progress display.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -88,7 +95,8 @@ impl Progress {
 /// Optional connections of the loop to its caller.
 #[derive(Default)]
 pub struct Hooks<'a> {
-    /// Called often (at most every 50 ms, and at each phase change) with the loop's state.
+    /// Called with the loop's state at most every 50 ms while it runs, and always when an
+    /// evaluation starts and when the phase ends.
     pub progress: Option<&'a mut dyn FnMut(&Progress)>,
     /// When this becomes true the loop writes a checkpoint and returns (Ctrl-C, SIGTERM).
     pub stop: Option<&'a AtomicBool>,
@@ -116,16 +124,6 @@ pub struct Summary {
     pub stopped: bool,
 }
 
-/// The named clocks of a phase, all part of the checkpoint. They fire on the phase's unit
-/// (agent steps for `train`, updates for `pretrain`).
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Clocks {
-    pub train: Every,
-    pub eval: Every,
-    pub log: Every,
-    pub save: Every,
-}
-
 /// How a phase opens its session.
 #[derive(Clone, Debug)]
 pub struct SessionSpec {
@@ -143,59 +141,6 @@ pub struct SessionSpec {
     pub unit: Unit,
 }
 
-/// Metric sums since the last log line.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-struct Pending {
-    /// Agent metric name → (sum, count).
-    agent: BTreeMap<String, (f64, u64)>,
-    /// `aug/<augmentation>/<term>` → (sum over sequences, sequences).
-    #[serde(default)]
-    per_aug: BTreeMap<String, (f64, u64)>,
-    episodes: u64,
-    return_sum: f64,
-    length_sum: u64,
-    updates: u64,
-    /// Updates skipped because the replay held no full sequence yet.
-    skipped: u64,
-}
-
-/// Everything a phase needs to continue exactly; `checkpoint/state.json`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct LoopState {
-    pub format: u32,
-    pub phase: String,
-    pub tasks: Vec<String>,
-    /// The tasks' spaces, so that a fine-tuning run can say why a component cannot transfer.
-    pub obs_kind: String,
-    pub obs_shape: [usize; 3],
-    pub actions: usize,
-    /// Agent steps taken, all tasks and environments together.
-    pub step: u64,
-    pub updates: u64,
-    /// Batches drawn so far (updates and skipped ones); indexes the batch generators.
-    pub batches_drawn: u64,
-    pub train_episodes: u64,
-    /// Evaluation episodes run on each task (they index the evaluation seeds).
-    pub eval_episodes: Vec<u64>,
-    /// `train`: the updates after the prefill are done; `pretrain`: the prefill is done.
-    pub prefilled: bool,
-    /// Reptile: outer steps done.
-    pub outer_steps: u64,
-    /// The phase ended at its budget and wrote its final checkpoint (raising the budget
-    /// continues it).
-    #[serde(default)]
-    pub finished: bool,
-    /// Where (in the session's unit) the last evaluation ran.
-    pub last_eval_at: Option<u64>,
-    pub last_return: Option<f64>,
-    pub last_eval: Option<ReturnStats>,
-    pub clocks: Clocks,
-    pub drivers: Vec<DriverState>,
-    pub replay_added: u64,
-    pub files: FileOffsets,
-    pending: Pending,
-}
-
 /// How the environments act in [`Session::collect`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Policy {
@@ -209,12 +154,12 @@ pub enum Policy {
 pub struct Session<'a> {
     config: &'a Config,
     run: &'a RunDir,
-    pub agent: &'a mut dyn Agent,
+    agent: &'a mut dyn Agent,
     drivers: Vec<Driver>,
     eval_pools: Vec<Box<dyn EnvPool>>,
     store: Store,
     rec: Recorder,
-    pub state: LoopState,
+    state: LoopState,
     meter: Meter,
     hooks: Hooks<'a>,
     spec: SessionSpec,
@@ -237,7 +182,7 @@ impl std::fmt::Debug for Session<'_> {
 
 impl<'a> Session<'a> {
     /// Opens the session of `run`: builds `train.envs` environments per task (and one per task
-    /// for evaluation), then resumes from the run's checkpoint or starts afresh.
+    /// for evaluation) and the replay, then resumes from the run's checkpoint or starts afresh.
     pub fn open(
         config: &'a Config,
         run: &'a RunDir,
@@ -246,217 +191,112 @@ impl<'a> Session<'a> {
         spec: SessionSpec,
         hooks: Hooks<'a>,
     ) -> Result<Self, ExperimentError> {
-        let t = &config.train;
-        let seed = config.seed;
-        if spec.tasks.is_empty() || spec.tasks.len() > usize::from(u16::MAX) {
-            return Err(ExperimentError::Tasks {
-                reason: format!("{} tasks", spec.tasks.len()),
-            });
-        }
-        let make = |task: &str, purpose: &str, count: u64| {
-            let seeds: Vec<u64> = (0..count).map(|i| derive_seed(seed, purpose, i)).collect();
-            envs.make_pool(task, &seeds)
-                .map_err(|source| ExperimentError::MakeEnv {
-                    task: task.to_string(),
-                    source,
-                })
+        let pools = Pools::make(config, envs, &spec)?;
+        let mut store = Store::new(config, run, &spec.tasks, pools.space, pools.aux_len)?;
+        let train = TrainPools {
+            pools: pools.train,
+            tasks: &spec.tasks,
+            seed: config.seed,
+            aux: pools.aux_len > 0,
         };
-        let mut train_pools = Vec::new();
-        let mut eval_pools = Vec::new();
-        for (k, task) in spec.tasks.iter().enumerate() {
-            let suffix = if k == 0 {
-                String::new()
-            } else {
-                format!("-{k}")
-            };
-            train_pools.push(make(
-                task,
-                &format!("{}{suffix}", purpose::MAKE_TRAIN_ENV),
-                t.envs as u64,
-            )?);
-            eval_pools.push(make(
-                task,
-                &format!("{}{suffix}", purpose::MAKE_EVAL_ENV),
-                1,
-            )?);
-        }
-        let space = train_pools[0].observation_space();
-        let actions = train_pools[0].action_space().n;
-        for pool in &train_pools[1..] {
-            if pool.observation_space() != space || pool.action_space().n != actions {
-                return Err(ExperimentError::Tasks {
-                    reason: format!(
-                        "`{}` has observations {:?} {:?} and {} actions, `{}` {:?} {:?} and {}; one replay and one agent need the same spaces",
-                        spec.tasks[0], space.kind, space.shape, actions,
-                        pool.id(), pool.observation_space().kind, pool.observation_space().shape, pool.action_space().n,
-                    ),
-                });
-            }
-        }
-        // One replay stores one record length: the tasks' grid records must agree (grids of
-        // one size), or none has one.
-        let mut aux_len = 0;
-        if spec.aux {
-            let lengths = train_pools
-                .iter_mut()
-                .zip(&spec.tasks)
-                .map(|(pool, task)| Ok((task, record_len(pool, task)?)))
-                .collect::<Result<Vec<_>, ExperimentError>>()?;
-            if let Some((task, len)) = lengths.iter().find(|(_, len)| *len != lengths[0].1) {
-                return Err(ExperimentError::Tasks {
-                    reason: format!(
-                        "`{}` has grid records of {} bytes and `{task}` of {len}: augmentations that redraw frames need grid worlds of one size in one run",
-                        lengths[0].0, lengths[0].1
-                    ),
-                });
-            }
-            aux_len = lengths[0].1;
-        }
-
-        // The replay, and its copy on disk for resuming.
-        let replay_config = ReplayConfig {
-            capacity: t.replay_size,
-            ends_offset: if t.prioritize_ends { t.length - 1 } else { 0 },
-            task_sampling: TaskSampling::Uniform,
-        };
-        let replay = Replay::new(replay_config, space, aux_len, spec.tasks.clone())?;
-        let log = ReplayLog::new(&run.replay_dir(), space, aux_len)?;
-        let mut store = Store { replay, log };
-        let driver_spec = |k: usize| DriverSpec {
-            task: &spec.tasks[k],
-            task_index: k as u16,
-            seed,
-            aux: aux_len > 0,
-        };
-
-        let found = checkpoint::find(run.root())?;
-        let (state, drivers, mut rec, resumed_from, warnings) = match found {
-            Some(found) => {
-                let ckpt = found.dir;
-                let mut state: LoopState = checkpoint::read_state(&ckpt)?;
-                // Going on again: only `finish` marks the run finished.
-                state.finished = false;
-                if state.phase != spec.phase || state.tasks != spec.tasks {
-                    return Err(ExperimentError::BadCheckpoint {
-                        path: ckpt,
-                        reason: format!(
-                            "it was written by `{}` on {:?}, this run is `{}` on {:?}",
-                            state.phase, state.tasks, spec.phase, spec.tasks
-                        ),
-                        hint: "use a new --run-dir for another phase or other tasks".into(),
-                    });
-                }
-                if state.drivers.len() != train_pools.len() {
-                    return Err(ExperimentError::BadCheckpoint {
-                        path: ckpt,
-                        reason: format!("it has {} drivers", state.drivers.len()),
-                        hint: "the checkpoint is damaged; delete checkpoint/ to restart the run"
-                            .into(),
-                    });
-                }
-                let dir = agent_dir(&ckpt);
-                agent.load(&dir).map_err(|source| ExperimentError::Agent {
-                    action: "load itself from",
-                    path: dir,
-                    source,
-                })?;
-                store.log.restore(state.replay_added, &mut store.replay)?;
-                let rec = Recorder::open(run.root(), Some(&state.files))?;
-                let mut drivers = Vec::new();
-                let mut warnings: Vec<String> = found
-                    .warnings
-                    .into_iter()
-                    .map(|w| format!("warning: {w}; resuming from the previous checkpoint"))
-                    .collect();
-                for (k, pool) in train_pools.into_iter().enumerate() {
-                    let (driver, w) = Driver::resume(
-                        pool,
-                        driver_spec(k),
-                        &state.drivers[k],
-                        &mut |key, step| store.add(key, step),
-                    )?;
-                    drivers.push(driver);
-                    warnings.extend(w);
-                }
-                let from = match spec.unit {
-                    Unit::Steps => state.step,
-                    Unit::Updates => state.updates,
-                };
-                (state, drivers, rec, Some(from), warnings)
-            }
+        let mut opened = match checkpoint::find(run.root())? {
+            Some(found) => resume(found, run, agent, &spec, train, &mut store)?,
             None => {
-                store.log.clear()?;
-                let rec = Recorder::open(run.root(), None)?;
-                let mut drivers = Vec::new();
-                for (k, pool) in train_pools.into_iter().enumerate() {
-                    drivers.push(Driver::start(pool, driver_spec(k), &mut |key, step| {
-                        store.add(key, step)
-                    })?);
-                }
-                let state = LoopState {
-                    format: checkpoint::FORMAT,
-                    phase: spec.phase.to_string(),
-                    tasks: spec.tasks.clone(),
-                    obs_kind: space.kind.name().to_string(),
-                    obs_shape: space.shape,
-                    actions,
-                    step: 0,
-                    updates: 0,
-                    batches_drawn: 0,
-                    train_episodes: 0,
-                    eval_episodes: vec![0; spec.tasks.len()],
-                    prefilled: false,
-                    outer_steps: 0,
-                    finished: false,
-                    last_eval_at: None,
-                    last_return: None,
-                    last_eval: None,
-                    clocks: spec.clocks.clone(),
-                    drivers: Vec::new(),
-                    replay_added: 0,
-                    files: FileOffsets::default(),
-                    pending: Pending::default(),
-                };
-                (state, drivers, rec, None, Vec::new())
+                let state = LoopState::fresh(
+                    spec.phase,
+                    &spec.tasks,
+                    pools.space.kind.name(),
+                    pools.space.shape,
+                    pools.actions,
+                    spec.clocks.clone(),
+                );
+                start(run, state, train, &mut store)?
             }
         };
-        let unit = unit_name(spec.unit);
-        match (resumed_from, spec.unit) {
-            (Some(_), Unit::Steps) => rec.log(&format!(
-                "resumed at step {} of {} ({} updates)",
-                state.step, spec.total, state.updates
-            ))?,
-            (Some(_), Unit::Updates) => rec.log(&format!(
-                "resumed at update {} of {} (step {})",
-                state.updates, spec.total, state.step
-            ))?,
-            (None, _) => rec.log(&format!(
-                "started {}: tasks {}, {} {unit}, seed {seed}",
-                spec.phase,
-                spec.tasks.join(", "),
-                spec.total,
-            ))?,
-        }
-        for w in warnings {
-            rec.log(&w)?;
-        }
-        let meter = Meter::new(state.step, state.updates);
-        let state_step = state.step;
+        opened.log_start(&spec, config.seed)?;
+        let Opened {
+            state,
+            drivers,
+            rec,
+            resumed_from,
+            ..
+        } = opened;
         Ok(Session {
             config,
             run,
             agent,
             drivers,
-            eval_pools,
+            eval_pools: pools.eval,
             store,
             rec,
+            meter: Meter::new(state.step, state.updates),
+            last_saved_step: resumed_from.map(|_| state.step),
             state,
-            meter,
             hooks,
             spec,
             resumed_from,
-            last_saved_step: resumed_from.map(|_| state_step),
         })
+    }
+
+    /// Agent steps taken, all tasks and environments together.
+    pub fn step(&self) -> u64 {
+        self.state.step
+    }
+
+    /// Updates done.
+    pub fn updates(&self) -> u64 {
+        self.state.updates
+    }
+
+    /// Training's first updates: true once in a run, the first time it is asked (when the
+    /// prefill is over and `train.prefill_updates` updates are due); the checkpoint remembers
+    /// it.
+    pub fn prefill_updates_due(&mut self) -> bool {
+        !std::mem::replace(&mut self.state.prefill_updates_done, true)
+    }
+
+    /// Whether the train clock fires at the current step (then `train.train_steps` updates
+    /// are due).
+    pub fn train_due(&mut self) -> bool {
+        self.state.clocks.train.fire(self.state.step)
+    }
+
+    /// Whether pre-training's prefill has been logged and checkpointed
+    /// ([`Self::save_prefill`]).
+    pub fn prefill_saved(&self) -> bool {
+        self.state.prefill_saved
+    }
+
+    /// Closes pre-training's prefill: marks it done, logs `line` and writes a checkpoint, so
+    /// that a resumed run never redoes it.
+    pub fn save_prefill(&mut self, line: &str) -> Result<(), ExperimentError> {
+        self.state.prefill_saved = true;
+        self.log(line)?;
+        self.save()
+    }
+
+    /// Reptile's outer steps done.
+    pub fn outer_steps(&self) -> u64 {
+        self.state.outer_steps
+    }
+
+    /// Reptile: the agent remembers the parameters an update of `kind` trains (θ).
+    pub fn snapshot(&mut self, kind: UpdateKind) {
+        self.agent.snapshot(kind);
+    }
+
+    /// Reptile's outer step: θ ← θ + ε(θ' − θ) from the snapshot, counted, and ε noted for
+    /// the next metrics line as `train/reptile_epsilon`.
+    pub fn outer_step(&mut self, epsilon: f64) -> Result<(), ExperimentError> {
+        self.agent
+            .interpolate(epsilon)
+            .map_err(|source| ExperimentError::AgentOp {
+                action: "make Reptile's outer step",
+                source,
+            })?;
+        self.state.outer_steps += 1;
+        self.note("reptile_epsilon", epsilon);
+        Ok(())
     }
 
     /// Where the run is in its unit (steps or updates).
@@ -571,27 +411,16 @@ impl<'a> Session<'a> {
         }
         let pending = &mut self.state.pending;
         for (name, value) in report.scalars {
-            let entry = pending.agent.entry(name).or_insert((0.0, 0));
-            entry.0 += value;
-            entry.1 += 1;
+            pending.agent.add(name, value);
         }
         if let Some(labels) = &drawn.labels {
             for (term, values) in &report.per_sequence {
                 for (label, value) in labels.iter().zip(values) {
-                    let entry = pending
-                        .per_aug
-                        .entry(format!("aug/{label}/{term}"))
-                        .or_insert((0.0, 0));
-                    entry.0 += value;
-                    entry.1 += 1;
+                    pending.per_aug.add(format!("aug/{label}/{term}"), *value);
                 }
             }
             for label in labels {
-                let entry = pending
-                    .per_aug
-                    .entry(format!("aug/{label}/sequences"))
-                    .or_insert((0.0, 0));
-                entry.0 += 1.0;
+                pending.per_aug.add(format!("aug/{label}/sequences"), 1.0);
             }
         }
         self.state.updates += 1;
@@ -618,11 +447,7 @@ impl<'a> Session<'a> {
         let mut scalars = Vec::new();
         for (k, pool) in self.eval_pools.iter_mut().enumerate() {
             let task = &self.spec.tasks[k];
-            let purpose = if k == 0 {
-                purpose::EVAL_ENV.to_string()
-            } else {
-                format!("{}-{k}", purpose::EVAL_ENV)
-            };
+            let purpose = purpose::for_task(purpose::EVAL_ENV, k);
             let episodes = evaluate(
                 self.agent,
                 pool.as_mut(),
@@ -727,14 +552,7 @@ impl<'a> Session<'a> {
     /// Adds a scalar of the phase's own (Reptile's ε) to the next metrics line, averaged like
     /// the agent's as `train/<name>`.
     pub fn note(&mut self, name: &str, value: f64) {
-        let entry = self
-            .state
-            .pending
-            .agent
-            .entry(name.to_string())
-            .or_insert((0.0, 0));
-        entry.0 += value;
-        entry.1 += 1;
+        self.state.pending.agent.add(name.to_string(), value);
     }
 
     /// The end of a phase: an evaluation at `at` (when evaluations are on and none ran there),
@@ -779,14 +597,14 @@ impl<'a> Session<'a> {
         let mut scalars: Vec<(String, f64)> = p
             .agent
             .iter()
-            .map(|(name, (sum, n))| (format!("train/{name}"), sum / *n as f64))
+            .map(|(name, sum, n)| (format!("train/{name}"), sum / n as f64))
             .collect();
-        for (name, (sum, n)) in &p.per_aug {
+        for (name, sum, n) in p.per_aug.iter() {
             // Sequence counts are sums; loss terms are means over the sequences.
             let value = if name.ends_with("/sequences") {
-                *sum
+                sum
             } else {
-                sum / (*n).max(1) as f64
+                sum / n.max(1) as f64
             };
             scalars.push((name.clone(), value));
         }
@@ -868,24 +686,117 @@ impl<'a> Session<'a> {
         &self.store.replay
     }
 
-    /// The first training environment of task `k` (for what augmentations need to know).
+    /// The training environments of task `k` (for what augmentations need to know).
     pub fn pool(&self, k: usize) -> &dyn EnvPool {
         self.drivers[k].pool()
     }
 }
 
-/// The replay and its copy on disk: every step goes to both.
-#[derive(Debug)]
-struct Store {
-    replay: Replay,
-    log: ReplayLog,
+// Opening a session, step by step: the environment pools, the replay and its log (the store),
+// then either a resumed or a fresh start of the drivers, the recorder and the loop state.
+
+/// A session's environments before their drivers start: `train.envs` per task for training,
+/// one per task for evaluation, and the spaces and record length the tasks share.
+struct Pools {
+    train: Vec<Box<dyn EnvPool>>,
+    eval: Vec<Box<dyn EnvPool>>,
+    space: ObservationSpace,
+    actions: usize,
+    /// The length of every step's auxiliary record (0: none is stored).
+    aux_len: usize,
 }
 
-impl Store {
-    fn add(&mut self, key: StreamKey, step: &StepRecord<'_>) -> Result<(), ExperimentError> {
-        self.replay.add(key, step)?;
-        self.log.append(key, step)
+impl Pools {
+    /// Makes the pools of `spec.tasks`, environment `i` of task K seeded from (run seed,
+    /// [`purpose::for_task`] of the purpose and K, `i`), and checks that the tasks share one
+    /// observation space and action count (one replay, one agent) and, when `spec.aux`, one
+    /// grid-record length.
+    fn make(
+        config: &Config,
+        envs: &dyn EnvFactory,
+        spec: &SessionSpec,
+    ) -> Result<Pools, ExperimentError> {
+        if spec.tasks.is_empty() || spec.tasks.len() > usize::from(u16::MAX) {
+            return Err(ExperimentError::Tasks {
+                reason: format!("{} tasks", spec.tasks.len()),
+            });
+        }
+        let make = |task: &str, base: &str, k: usize, count: u64| {
+            let purpose = purpose::for_task(base, k);
+            let seeds: Vec<u64> = (0..count)
+                .map(|i| derive_seed(config.seed, &purpose, i))
+                .collect();
+            envs.make_pool(task, &seeds)
+                .map_err(|source| ExperimentError::MakeEnv {
+                    task: task.to_string(),
+                    source,
+                })
+        };
+        let mut train = Vec::new();
+        let mut eval = Vec::new();
+        for (k, task) in spec.tasks.iter().enumerate() {
+            let envs = config.train.envs as u64;
+            train.push(make(task, purpose::MAKE_TRAIN_ENV, k, envs)?);
+            eval.push(make(task, purpose::MAKE_EVAL_ENV, k, 1)?);
+        }
+        let (space, actions) = shared_spaces(&train, &spec.tasks)?;
+        let aux_len = if spec.aux {
+            shared_record_len(&mut train, &spec.tasks)?
+        } else {
+            0
+        };
+        Ok(Pools {
+            train,
+            eval,
+            space,
+            actions,
+            aux_len,
+        })
     }
+}
+
+/// The observation space and action count of the first task's pool, which every other task's
+/// must have.
+fn shared_spaces(
+    pools: &[Box<dyn EnvPool>],
+    tasks: &[String],
+) -> Result<(ObservationSpace, usize), ExperimentError> {
+    let space = pools[0].observation_space();
+    let actions = pools[0].action_space().n;
+    for pool in &pools[1..] {
+        if pool.observation_space() != space || pool.action_space().n != actions {
+            return Err(ExperimentError::Tasks {
+                reason: format!(
+                    "`{}` has observations {:?} {:?} and {} actions, `{}` {:?} {:?} and {}; one replay and one agent need the same spaces",
+                    tasks[0], space.kind, space.shape, actions,
+                    pool.id(), pool.observation_space().kind, pool.observation_space().shape, pool.action_space().n,
+                ),
+            });
+        }
+    }
+    Ok((space, actions))
+}
+
+/// One replay stores one record length: the tasks' grid records must agree (grids of one
+/// size), or none has one.
+fn shared_record_len(
+    pools: &mut [Box<dyn EnvPool>],
+    tasks: &[String],
+) -> Result<usize, ExperimentError> {
+    let lengths = pools
+        .iter_mut()
+        .zip(tasks)
+        .map(|(pool, task)| Ok((task, record_len(pool, task)?)))
+        .collect::<Result<Vec<_>, ExperimentError>>()?;
+    if let Some((task, len)) = lengths.iter().find(|(_, len)| *len != lengths[0].1) {
+        return Err(ExperimentError::Tasks {
+            reason: format!(
+                "`{}` has grid records of {} bytes and `{task}` of {len}: augmentations that redraw frames need grid worlds of one size in one run",
+                lengths[0].0, lengths[0].1
+            ),
+        });
+    }
+    Ok(lengths[0].1)
 }
 
 /// The length of a task's auxiliary records, read from its first environment after a reset (a
@@ -897,6 +808,213 @@ fn record_len(pool: &mut Box<dyn EnvPool>, task: &str) -> Result<usize, Experime
             source,
         })?;
     Ok(pool.aux(0).map_or(0, |a| a.len()))
+}
+
+/// The replay and its copy on disk: every step goes to both.
+#[derive(Debug)]
+struct Store {
+    replay: Replay,
+    log: ReplayLog,
+}
+
+impl Store {
+    /// The run's replay of `tasks` (`train.replay_size` steps of `space` with records of
+    /// `aux_len` bytes) and its log in the run's `replay/`.
+    fn new(
+        config: &Config,
+        run: &RunDir,
+        tasks: &[String],
+        space: ObservationSpace,
+        aux_len: usize,
+    ) -> Result<Store, ExperimentError> {
+        let t = &config.train;
+        let replay_config = ReplayConfig {
+            capacity: t.replay_size,
+            ends_offset: if t.prioritize_ends { t.length - 1 } else { 0 },
+            task_sampling: TaskSampling::Uniform,
+        };
+        let replay = Replay::new(replay_config, space, aux_len, tasks.to_vec())?;
+        let log = ReplayLog::new(&run.replay_dir(), space, aux_len)?;
+        Ok(Store { replay, log })
+    }
+
+    fn add(&mut self, key: StreamKey, step: &StepRecord<'_>) -> Result<(), ExperimentError> {
+        self.replay.add(key, step)?;
+        self.log.append(key, step)
+    }
+}
+
+/// The training pools with what their drivers need to know of the run.
+struct TrainPools<'s> {
+    pools: Vec<Box<dyn EnvPool>>,
+    tasks: &'s [String],
+    seed: u64,
+    aux: bool,
+}
+
+impl<'s> TrainPools<'s> {
+    /// What the driver of task `k` needs to know.
+    fn specs(&self) -> Vec<DriverSpec<'s>> {
+        let tasks: &'s [String] = self.tasks;
+        (0..self.pools.len())
+            .map(|k| DriverSpec {
+                task: &tasks[k],
+                task_index: k as u16,
+                seed: self.seed,
+                aux: self.aux,
+            })
+            .collect()
+    }
+
+    /// Starts every task's driver on its first episodes, their reset steps into `store`.
+    fn start(self, store: &mut Store) -> Result<Vec<Driver>, ExperimentError> {
+        let specs = self.specs();
+        let mut drivers = Vec::new();
+        for (pool, spec) in self.pools.into_iter().zip(specs) {
+            drivers.push(Driver::start(pool, spec, &mut |key, step| {
+                store.add(key, step)
+            })?);
+        }
+        Ok(drivers)
+    }
+
+    /// Puts every task's driver back where `states` left them ([`Driver::resume`]), with a
+    /// warning for each environment that did not replay.
+    fn resume(
+        self,
+        states: &[DriverState],
+        store: &mut Store,
+    ) -> Result<(Vec<Driver>, Vec<String>), ExperimentError> {
+        let specs = self.specs();
+        let mut drivers = Vec::new();
+        let mut warnings = Vec::new();
+        for ((pool, spec), state) in self.pools.into_iter().zip(specs).zip(states) {
+            let (driver, w) =
+                Driver::resume(pool, spec, state, &mut |key, step| store.add(key, step))?;
+            drivers.push(driver);
+            warnings.extend(w);
+        }
+        Ok((drivers, warnings))
+    }
+}
+
+/// What opening a run found or made: the loop state, the drivers, the recorder, and where it
+/// resumed from (in the session's unit) with the warnings of the way there.
+struct Opened {
+    state: LoopState,
+    drivers: Vec<Driver>,
+    rec: Recorder,
+    resumed_from: Option<u64>,
+    warnings: Vec<String>,
+}
+
+impl Opened {
+    /// The first lines of this opening in log.txt: where the run resumed or what it starts,
+    /// then the warnings.
+    fn log_start(&mut self, spec: &SessionSpec, seed: u64) -> Result<(), ExperimentError> {
+        let (state, rec) = (&self.state, &mut self.rec);
+        match (self.resumed_from, spec.unit) {
+            (Some(_), Unit::Steps) => rec.log(&format!(
+                "resumed at step {} of {} ({} updates)",
+                state.step, spec.total, state.updates
+            ))?,
+            (Some(_), Unit::Updates) => rec.log(&format!(
+                "resumed at update {} of {} (step {})",
+                state.updates, spec.total, state.step
+            ))?,
+            (None, _) => rec.log(&format!(
+                "started {}: tasks {}, {} {}, seed {seed}",
+                spec.phase,
+                spec.tasks.join(", "),
+                spec.total,
+                unit_name(spec.unit),
+            ))?,
+        }
+        for w in &self.warnings {
+            rec.log(w)?;
+        }
+        Ok(())
+    }
+}
+
+/// Resumes from the checkpoint `found`: its loop state (of this phase and these tasks), the
+/// agent, the replay from its log, the record files cut back to the checkpoint, and the
+/// drivers' running episodes.
+fn resume(
+    found: Found,
+    run: &RunDir,
+    agent: &mut dyn Agent,
+    spec: &SessionSpec,
+    train: TrainPools<'_>,
+    store: &mut Store,
+) -> Result<Opened, ExperimentError> {
+    let ckpt = found.dir;
+    let mut state = LoopState::read(&ckpt)?;
+    // Going on again: only `finish` marks the run finished.
+    state.finished = false;
+    if state.phase != spec.phase || state.tasks != spec.tasks {
+        return Err(ExperimentError::BadCheckpoint {
+            path: ckpt,
+            reason: format!(
+                "it was written by `{}` on {:?}, this run is `{}` on {:?}",
+                state.phase, state.tasks, spec.phase, spec.tasks
+            ),
+            hint: "use a new --run-dir for another phase or other tasks".into(),
+        });
+    }
+    if state.drivers.len() != train.pools.len() {
+        return Err(ExperimentError::BadCheckpoint {
+            path: ckpt,
+            reason: format!("it has {} drivers", state.drivers.len()),
+            hint: "the checkpoint is damaged; delete checkpoint/ to restart the run".into(),
+        });
+    }
+    let dir = agent_dir(&ckpt);
+    agent.load(&dir).map_err(|source| ExperimentError::Agent {
+        action: "load itself from",
+        path: dir,
+        source,
+    })?;
+    store.log.restore(state.replay_added, &mut store.replay)?;
+    let rec = Recorder::open(run.root(), Some(&state.files))?;
+    let mut warnings: Vec<String> = found
+        .warnings
+        .into_iter()
+        .map(|w| format!("warning: {w}; resuming from the previous checkpoint"))
+        .collect();
+    let (drivers, replayed) = train.resume(&state.drivers, store)?;
+    warnings.extend(replayed);
+    let from = match spec.unit {
+        Unit::Steps => state.step,
+        Unit::Updates => state.updates,
+    };
+    Ok(Opened {
+        state,
+        drivers,
+        rec,
+        resumed_from: Some(from),
+        warnings,
+    })
+}
+
+/// Starts afresh from `state`: an empty replay log and record files, the drivers on their
+/// first episodes.
+fn start(
+    run: &RunDir,
+    state: LoopState,
+    train: TrainPools<'_>,
+    store: &mut Store,
+) -> Result<Opened, ExperimentError> {
+    store.log.clear()?;
+    let rec = Recorder::open(run.root(), None)?;
+    let drivers = train.start(store)?;
+    Ok(Opened {
+        state,
+        drivers,
+        rec,
+        resumed_from: None,
+        warnings: Vec::new(),
+    })
 }
 
 fn unit_name(unit: Unit) -> &'static str {

@@ -58,10 +58,10 @@ use serde::de::DeserializeOwned;
 use serde::{Deserialize, Deserializer};
 use toml::Value;
 
-use crate::checkpoint::{locate, read_state};
+use crate::checkpoint::locate;
 use crate::error::ExperimentError;
 use crate::run_dir::RunDir;
-use crate::session::LoopState;
+use crate::state::LoopState;
 
 /// Errors in an experiment file: the user's to fix (exit code 2).
 #[derive(Debug, thiserror::Error)]
@@ -1105,7 +1105,7 @@ pub fn status(dir: &Path, budget: Option<u64>) -> RunStatus {
         let Some(ckpt) = locate(dir) else {
             return Ok(false);
         };
-        let state: LoopState = read_state(&ckpt)?;
+        let state = LoopState::read(&ckpt)?;
         let (config, _) = RunDir::read_config(dir)?;
         let (reached, configured) = match state.phase.as_str() {
             "pretrain" => (state.updates, config.pretrain.updates),

@@ -13,14 +13,16 @@ use crate::clock::Every;
 use crate::error::ExperimentError;
 use crate::pool::EnvFactory;
 use crate::run_dir::RunDir;
-use crate::session::{Clocks, Hooks, Phase, Policy, Session, SessionSpec, Summary, Unit};
+use crate::session::{Hooks, Phase, Policy, Session, SessionSpec, Summary, Unit};
+use crate::state::Clocks;
 
 /// Trains `agent` on `config.env.task` in the run directory `run`, resuming from its last
 /// checkpoint if it has one. Returns when `config.train.steps` agent steps are done (or when
 /// [`Hooks::stop`] is set), after a final evaluation and checkpoint.
 ///
 /// `envs` builds the environments: a pool of `train.envs` for training, stepped together, and
-/// a pool of one for evaluation. Any `Fn(task, seed) -> Box<dyn Env>` will do.
+/// a pool of one for evaluation. Any `Fn(task, seed) -> Result<Box<dyn Env>, E>` with a
+/// library error `E` ([`maps_error::Diagnostic`]) will do.
 pub fn train<'a>(
     config: &'a Config,
     run: &'a RunDir,
@@ -46,12 +48,12 @@ pub fn train<'a>(
     let mut s = Session::open(config, run, agent, envs, spec, hooks)?;
     let mut batches = Batches::Replay { seed: config.seed };
 
-    while s.state.step < t.steps {
+    while s.step() < t.steps {
         // The greedy policy at step 0 and every `eval_every` steps.
-        s.maybe_evaluate(s.state.step)?;
+        s.maybe_evaluate(s.step())?;
 
         // Act: uniformly random during the prefill, then the agent's sampled policy.
-        let prefill = s.state.step < t.prefill;
+        let prefill = s.step() < t.prefill;
         s.collect(if prefill {
             Policy::Random
         } else {
@@ -60,11 +62,10 @@ pub fn train<'a>(
 
         // Train: `prefill_updates` updates when the prefill is done, then `train_steps`
         // updates every `train_every` steps.
-        if s.state.step >= t.prefill {
-            let updates = if !s.state.prefilled {
-                s.state.prefilled = true;
+        if s.step() >= t.prefill {
+            let updates = if s.prefill_updates_due() {
                 t.prefill_updates
-            } else if s.state.clocks.train.fire(s.state.step) {
+            } else if s.train_due() {
                 t.train_steps
             } else {
                 0
@@ -79,10 +80,10 @@ pub fn train<'a>(
         } else {
             Phase::Train
         };
-        if s.tick(s.state.step, phase)? {
+        if s.tick(s.step(), phase)? {
             return Ok(s.stopped());
         }
     }
-    let at = s.state.step;
+    let at = s.step();
     s.finish(at, t.eval_every > 0)
 }
