@@ -11,7 +11,8 @@ use crate::error::AugmentError;
 use crate::seqform::{apply_to_sequence, SequenceWorkspace};
 use crate::set::AugmentationSet;
 
-/// The metric name under which the identity is counted.
+/// The label of clean sequences (no augmentation): a key of [`AugmentCounts`] and the `<id>` of
+/// the `aug/identity/*` metrics.
 pub const IDENTITY: &str = "identity";
 
 /// How many sequences of a batch each augmentation (or the identity) was applied to, and which
@@ -117,8 +118,10 @@ impl MapsBatchBuilder {
         self.built
     }
 
-    /// Continues a run that had built `built` batches (after a resume), so that the next batch
-    /// is the one an uninterrupted run would build.
+    /// Makes the next batch number `built`: it draws from (seed, "maps-batch", `built`). The
+    /// loop sets it before every batch to the number of batches it has drawn (a count in its
+    /// checkpoint; `maps_experiment`'s `Batches`), so batch `k` is the same whether the run was
+    /// resumed or not.
     pub fn set_built(&mut self, built: u64) {
         self.built = built;
     }

@@ -3,8 +3,9 @@
 
 use serde::{Deserialize, Serialize};
 
-/// Fires every `every` agent steps. Its state is part of the checkpoint, so a resumed run
-/// fires exactly where an uninterrupted one would.
+/// Fires every `every` counts of whatever the loop counts in: agent steps in training, updates
+/// in pre-training (its log, save and evaluation clocks are fed the update count). Its state is
+/// part of the checkpoint, so a resumed run fires exactly where an uninterrupted one would.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Every {
     every: u64,
@@ -13,10 +14,10 @@ pub struct Every {
 }
 
 impl Every {
-    /// A clock that fires first at step `first`, then every `every` steps; `every == 0`
+    /// A clock that fires first at count `first`, then every `every` counts; `every == 0`
     /// never fires.
     ///
-    /// With `catch_up`, a call that finds the step past several firing points fires once and
+    /// With `catch_up`, a call that finds the count past several firing points fires once and
     /// owes the rest to the following calls (the update ratio stays exact when several
     /// environments advance the step by more than one). Without it the missed points are
     /// skipped (an evaluation is not repeated back to back).
@@ -28,7 +29,7 @@ impl Every {
         }
     }
 
-    /// True when the clock fires at `step`.
+    /// True when the clock fires at `step` (a step or an update count, as above).
     pub fn fire(&mut self, step: u64) -> bool {
         if self.every == 0 || step < self.next {
             return false;
