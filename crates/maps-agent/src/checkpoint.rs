@@ -39,12 +39,9 @@ pub enum CheckpointError {
     Unexpected { path: PathBuf, name: String },
     #[error("no parameter of this agent starts with {prefix:?}")]
     UnknownPrefix { prefix: String },
-    #[error("unknown component `{name}`")]
-    UnknownComponent { name: String },
 }
 
-/// A checkpoint that is not this agent's, a file that does not exist and a component name
-/// that is not one are the user's to fix (exit code 2); a file system that fails otherwise
+/// A checkpoint that is not this agent's and a file that does not exist are the user's to fix (exit code 2); a file system that fails otherwise
 /// (a full disk, no permission) is a failure (exit code 1). The hints belong to the
 /// operation: a write never gets a hint about what is being read.
 impl Diagnostic for CheckpointError {
@@ -76,12 +73,6 @@ impl Diagnostic for CheckpointError {
             CheckpointError::UnknownPrefix { .. } => {
                 Some("component prefixes look like \"world_model.rssm.gru.\" or \"actor.\"".into())
             }
-            CheckpointError::UnknownComponent { .. } => Some(
-                "components are S (representation), P (transition), R (reward), decoder, \
-                 discount, actor, critic, world-model (S+P+R+decoder+discount), all, none; join \
-                 them with `+` or `,`, e.g. S+P+R"
-                    .into(),
-            ),
         }
     }
 
@@ -209,14 +200,9 @@ pub fn copy_checked(
     Ok(())
 }
 
-/// What [`load_components`] did.
-#[derive(Clone, Debug, Default, PartialEq, Eq)]
-pub struct LoadReport {
-    /// Parameters taken from the source checkpoint.
-    pub loaded: Vec<String>,
-    /// Parameters left at their fresh initialisation.
-    pub fresh: Vec<String>,
-}
+/// What [`load_components`] did (the experiment crate's type: the fine-tuning run records it
+/// in `transfer.json`).
+pub use maps_experiment::component::LoadReport;
 
 /// Loads the parameters (`param.<name>` in the file) whose names start with one of `prefixes`
 /// into `vars`, and leaves the others fresh. Fails with the tensor's name when a selected
@@ -250,27 +236,19 @@ pub fn load_components(
     Ok(report)
 }
 
-/// The components of spec §6 and the parameter prefixes each one covers.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Component {
-    /// Ŝ: encoder and posterior layers.
-    Representation,
-    /// P̂: img_in layer, GRU and prior layers.
-    Transition,
-    /// R̂: the reward head.
-    Reward,
-    Decoder,
-    Discount,
-    Actor,
-    /// The critic and its slow copy.
-    Critic,
-    /// Ŝ + P̂ + R̂ + decoder + discount head (the thesis code's "load wm").
-    WorldModel,
+/// The components of spec §6 (named, parsed and checked against a task's spaces in
+/// maps-experiment), re-exported beside their parameter prefixes here.
+pub use maps_experiment::component::Component;
+
+/// The component table: which parameters make up each component of spec §6, by the prefixes
+/// of their names (the module tree of [`crate::agent::Dreamer`]).
+pub trait ComponentPrefixes {
+    /// Parameter-name prefixes of this component.
+    fn prefixes(self) -> &'static [&'static str];
 }
 
-impl Component {
-    /// Parameter-name prefixes of this component.
-    pub fn prefixes(self) -> &'static [&'static str] {
+impl ComponentPrefixes for Component {
+    fn prefixes(self) -> &'static [&'static str] {
         match self {
             Component::Representation => &["world_model.encoder.", "world_model.rssm.posterior."],
             Component::Transition => &[
@@ -286,97 +264,13 @@ impl Component {
             Component::WorldModel => &["world_model."],
         }
     }
+}
 
-    /// Every component once, the world model's parts first.
-    pub const ALL: [Component; 7] = [
-        Component::Representation,
-        Component::Transition,
-        Component::Reward,
-        Component::Decoder,
-        Component::Discount,
-        Component::Actor,
-        Component::Critic,
-    ];
-
-    /// The short name used in configs, `transfer.json` and reports (`S`, `P`, `R`, …).
-    pub fn label(self) -> &'static str {
-        match self {
-            Component::Representation => "S",
-            Component::Transition => "P",
-            Component::Reward => "R",
-            Component::Decoder => "decoder",
-            Component::Discount => "discount",
-            Component::Actor => "actor",
-            Component::Critic => "critic",
-            Component::WorldModel => "world-model",
-        }
-    }
-
-    /// Whether the component's tensors depend on the observation's shape (the encoder's
-    /// input layer, the decoder's output layer).
-    pub fn reads_observations(self) -> bool {
-        matches!(
-            self,
-            Component::Representation | Component::Decoder | Component::WorldModel
-        )
-    }
-
-    /// Whether the component's tensors depend on the number of actions (the transition's
-    /// input takes the previous action, the actor's output is one logit per action).
-    pub fn reads_actions(self) -> bool {
-        matches!(
-            self,
-            Component::Transition | Component::Actor | Component::WorldModel
-        )
-    }
-
-    /// Parses a list of components as the command line and configs write them: items
-    /// separated by `,` or `+`, each a component name, `all` (every component) or `none`.
-    /// Duplicates are dropped; `world-model` expands to its five parts so that lists compare
-    /// by what they load.
-    pub fn parse_list<S: AsRef<str>>(items: &[S]) -> Result<Vec<Component>, CheckpointError> {
-        let mut out: Vec<Component> = Vec::new();
-        for name in items
-            .iter()
-            .flat_map(|i| i.as_ref().split([',', '+']))
-            .map(str::trim)
-            .filter(|n| !n.is_empty())
-        {
-            let add: Vec<Component> = match name.to_ascii_lowercase().as_str() {
-                "none" => vec![],
-                "all" => Component::ALL.to_vec(),
-                _ => match Component::parse(name) {
-                    Some(Component::WorldModel) => Component::ALL[..5].to_vec(),
-                    Some(c) => vec![c],
-                    None => {
-                        return Err(CheckpointError::UnknownComponent {
-                            name: name.to_string(),
-                        })
-                    }
-                },
-            };
-            for c in add {
-                if !out.contains(&c) {
-                    out.push(c);
-                }
-            }
-        }
-        out.sort_by_key(|c| Component::ALL.iter().position(|a| a == c));
-        Ok(out)
-    }
-
-    /// Parses the names used in configs and on the command line (`representation` or `S`, …).
-    pub fn parse(name: &str) -> Option<Self> {
-        Some(match name.to_ascii_lowercase().as_str() {
-            "representation" | "s" => Component::Representation,
-            "transition" | "p" => Component::Transition,
-            "reward" | "r" => Component::Reward,
-            "decoder" => Component::Decoder,
-            "discount" => Component::Discount,
-            "actor" => Component::Actor,
-            "critic" => Component::Critic,
-            "world_model" | "world-model" | "wm" => Component::WorldModel,
-            _ => return None,
-        })
-    }
+/// The parameter prefixes of `components`, in order.
+pub fn prefixes_of(components: &[Component]) -> Vec<&'static str> {
+    components
+        .iter()
+        .flat_map(|c| c.prefixes())
+        .copied()
+        .collect()
 }

@@ -13,4 +13,5 @@ pub mod nets;
 pub mod optim;
 pub mod reconstruct;
 pub mod rssm;
+pub mod transfer;
 pub mod world_model;

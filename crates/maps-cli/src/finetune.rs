@@ -2,28 +2,16 @@
 //! architecture takes the chosen components' tensors from the source's last checkpoint and is
 //! trained with the DreamerV2 loop on the downstream task, from an empty replay (no
 //! pre-training data, augmented or not, reaches it). `transfer.json` records what was loaded.
-//! Any `maps train` or `maps pretrain` run directory is a source.
+//! Any `maps train` or `maps pretrain` run directory is a source. The command parses its
+//! flags; the transfer itself is [`maps_experiment::transfer`].
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-use anyhow::Context;
 use clap::Args;
-use maps_agent::agent::{Dreamer, CHECKPOINT_FILE};
-use maps_agent::checkpoint::{Component, LoadReport};
-use maps_config::{resolve, resolve_over, to_toml_string, Config};
-use maps_env::{ActionSpace, ObservationSpace};
-use maps_experiment::checkpoint::{agent_dir, locate, read_state};
-use maps_experiment::{LoopState, RunDir};
-use serde_json::json;
+use maps_experiment::transfer::{Request, Spaces, Transfer};
 
-use crate::runner::{
-    announce, build_agent, default_run_dir, readable_checkpoint, run_phase, Job, RunArgs,
-};
+use crate::runner::{announce, build_agent, default_run_dir, open_source, run_phase, Job, RunArgs};
 use crate::train::spaces;
-use crate::usage::UsageError;
-
-/// `transfer.json` in the fine-tuning run directory.
-pub const TRANSFER_JSON: &str = "transfer.json";
 
 #[derive(Args)]
 pub struct FinetuneArgs {
@@ -52,33 +40,29 @@ pub struct FinetuneArgs {
 
 /// Runs `maps finetune …`.
 pub fn run(args: FinetuneArgs) -> anyhow::Result<()> {
-    let source = Source::open(&args.from)?;
-    let components = Component::parse_list(&args.components)?;
-    let frozen = Component::parse_list(&args.freeze)?;
-    let config = config(&args, &source, &components, &frozen)?;
-    let (obs_space, action_space) = spaces(&config)?;
-    source.check_spaces(&config.env.task, &obs_space, &action_space, &components)?;
+    let request = Request {
+        components: args.components,
+        freeze: args.freeze,
+        task: args.task,
+        steps: args.steps,
+        presets: args.run.preset.clone(),
+        sets: args.run.sets(),
+    };
+    let transfer = Transfer::new(open_source(&args.from)?, &request)?;
+    let config = transfer.config();
+    let (obs_space, action_space) = spaces(config)?;
+    transfer.check_spaces(&Spaces::of_task(&obs_space, &action_space))?;
 
     let run_dir = args.run.run_dir.clone().unwrap_or_else(|| {
-        let what = format!("{}-{}", config.env.task, labels(&components).join("+"));
-        default_run_dir("finetune", &args.run.preset, &what, config.seed)
+        default_run_dir("finetune", &args.run.preset, &transfer.run_name(), config.seed)
     });
-    let (mut agent, device) = build_agent(&config, obs_space, action_space)?;
+    let (mut agent, device) = build_agent(config, obs_space, action_space, transfer.frozen())?;
     // A run without a checkpoint of its own (new, or killed before its first) starts from the
     // source's components; later its own checkpoint has everything.
-    let report = match locate(&run_dir) {
-        None => Some(source.load_into(agent.as_mut(), &components)?),
-        Some(_) => None,
-    };
-    let what = format!(
-        "fine-tuning on {} from {} ({}), {} steps",
-        config.env.task,
-        source.dir.display(),
-        describe(&components),
-        config.train.steps
-    );
+    let report = transfer.load(&run_dir, agent.as_mut())?;
+    let what = transfer.description();
     run_phase(
-        &config,
+        config,
         &run_dir,
         agent.as_mut(),
         &device,
@@ -86,217 +70,12 @@ pub fn run(args: FinetuneArgs) -> anyhow::Result<()> {
         &mut |run| {
             announce(run, &what, &device);
             if let Some(report) = &report {
-                write_transfer(run.root(), &source, &components, &frozen, report)?;
+                transfer.record(run.root(), report)?;
+                eprintln!("{}", transfer.summary(report));
             }
             Ok(())
         },
     )
-}
-
-/// The source run: its directory, configuration and last checkpoint's loop state.
-struct Source {
-    dir: PathBuf,
-    config: Config,
-    checkpoint: PathBuf,
-    state: LoopState,
-}
-
-impl Source {
-    fn open(dir: &Path) -> anyhow::Result<Self> {
-        let (config, _) = RunDir::read_config(dir)?;
-        let checkpoint = readable_checkpoint(dir)?;
-        let state: LoopState = read_state(&checkpoint)?;
-        Ok(Source {
-            dir: dir.to_path_buf(),
-            config,
-            checkpoint,
-            state,
-        })
-    }
-
-    /// A component that reads observations (or actions) cannot transfer to a task whose
-    /// observations (or action count) differ from the source's: say which and why.
-    fn check_spaces(
-        &self,
-        task: &str,
-        obs: &ObservationSpace,
-        actions: &ActionSpace,
-        components: &[Component],
-    ) -> anyhow::Result<()> {
-        let s = &self.state;
-        for &c in components {
-            if c.reads_observations() && (obs.kind.name() != s.obs_kind || obs.shape != s.obs_shape)
-            {
-                return Err(UsageError::new(
-                    format!(
-                        "component {} cannot transfer from {} to `{task}`: the source saw {} observations of shape {:?}, `{task}` gives {} {:?}, so its {} layers have other shapes",
-                        c.label(), self.dir.display(), s.obs_kind, s.obs_shape, obs.kind.name(), obs.shape,
-                        if c == Component::Decoder { "output" } else { "input" },
-                    ),
-                    "transfer only components that do not read observations (P, R, discount, actor, critic), or fine-tune on a task with the source's observations",
-                )
-                .into());
-            }
-            if c.reads_actions() && actions.n != s.actions {
-                return Err(UsageError::new(
-                    format!(
-                        "component {} cannot transfer from {} to `{task}`: the source has {} actions, `{task}` {}, and the {} has one input or output per action",
-                        c.label(), self.dir.display(), s.actions, actions.n,
-                        if c == Component::Actor { "actor" } else { "transition's input layer" },
-                    ),
-                    "transfer only components that do not read actions (S, R, decoder, discount, critic), or use a task with the same action set (env.atari.full_action_space = true gives every Atari game 18)",
-                )
-                .into());
-            }
-        }
-        Ok(())
-    }
-
-    /// Loads the components' tensors from the source checkpoint into the fresh agent.
-    fn load_into(
-        &self,
-        agent: &mut Dreamer,
-        components: &[Component],
-    ) -> anyhow::Result<LoadReport> {
-        let prefixes: Vec<&str> = components
-            .iter()
-            .flat_map(|c| c.prefixes())
-            .copied()
-            .collect();
-        let dir = agent_dir(&self.checkpoint);
-        if prefixes.is_empty() {
-            // `none`: every tensor stays fresh (the scratch arm of an ablation).
-            let mut fresh: Vec<String> = agent.vs.variables().into_keys().collect();
-            fresh.sort();
-            return Ok(LoadReport {
-                loaded: vec![],
-                fresh,
-            });
-        }
-        agent.load_components(&dir, &prefixes).with_context(|| {
-            format!(
-                "cannot transfer from {}",
-                dir.join(CHECKPOINT_FILE).display()
-            )
-        })
-    }
-}
-
-/// The fine-tuning configuration: the source run's, with the presets and `--set`s on top, a
-/// fresh `[pretrain]` and label, and `[finetune]` from the flags. The architecture must stay
-/// the source's.
-fn config(
-    args: &FinetuneArgs,
-    source: &Source,
-    components: &[Component],
-    frozen: &[Component],
-) -> anyhow::Result<Config> {
-    let defaults = resolve(&[], &[]).expect("the defaults resolve").0;
-    let mut base = source.config.clone();
-    base.label = String::new();
-    base.pretrain = defaults.pretrain;
-    base.finetune = defaults.finetune;
-    let strings = |items: Vec<&str>| {
-        toml::Value::Array(
-            items
-                .into_iter()
-                .map(|s| toml::Value::String(s.into()))
-                .collect(),
-        )
-    };
-    let mut sets = args.run.sets();
-    sets.push(format!(
-        "env.task={}",
-        toml::Value::String(args.task.clone())
-    ));
-    if let Some(steps) = args.steps {
-        sets.push(format!("train.steps={steps}"));
-    }
-    let from = std::fs::canonicalize(&source.dir).unwrap_or_else(|_| source.dir.clone());
-    sets.push(format!(
-        "finetune.from={}",
-        toml::Value::String(from.display().to_string())
-    ));
-    sets.push(format!(
-        "finetune.components={}",
-        strings(labels(components))
-    ));
-    sets.push(format!("finetune.freeze={}", strings(labels(frozen))));
-    let presets: Vec<&str> = args.run.preset.iter().map(String::as_str).collect();
-    let (config, _) = resolve_over(
-        &to_toml_string(&base),
-        "the source run's config.toml",
-        &presets,
-        &sets,
-    )?;
-    let (a, s) = (&config.agent, &source.config.agent);
-    let changed: Vec<&str> = [
-        ("agent.rssm", a.rssm != s.rssm),
-        ("agent.encoder", a.encoder != s.encoder),
-        ("agent.decoder", a.decoder != s.decoder),
-        ("agent.heads", a.heads != s.heads),
-    ]
-    .into_iter()
-    .filter_map(|(k, differs)| differs.then_some(k))
-    .collect();
-    if !changed.is_empty() {
-        return Err(UsageError::new(
-            format!(
-                "the fine-tuning run would change the architecture of the source run ({})",
-                changed.join(", ")
-            ),
-            "the architecture comes from the source run; drop the presets or --set values that change these sections",
-        )
-        .into());
-    }
-    Ok(config)
-}
-
-fn write_transfer(
-    run: &Path,
-    source: &Source,
-    components: &[Component],
-    frozen: &[Component],
-    report: &LoadReport,
-) -> anyhow::Result<()> {
-    let summary = json!({
-        "source_run": std::fs::canonicalize(&source.dir).unwrap_or_else(|_| source.dir.clone()).display().to_string(),
-        "source_phase": source.state.phase,
-        "source_tasks": source.state.tasks,
-        "source_step": source.state.step,
-        "source_updates": source.state.updates,
-        "components": labels(components),
-        "frozen": labels(frozen),
-        "loaded": report.loaded,
-        "fresh": report.fresh,
-    });
-    let path = run.join(TRANSFER_JSON);
-    let tmp = path.with_extension("json.tmp");
-    std::fs::write(&tmp, serde_json::to_string_pretty(&summary)? + "\n")?;
-    std::fs::rename(&tmp, &path)?;
-    eprintln!(
-        "transfer: {} from {} (its step {}, {} updates): {} tensors loaded, {} left fresh; frozen: {}",
-        describe(components),
-        source.dir.display(),
-        source.state.step,
-        source.state.updates,
-        report.loaded.len(),
-        report.fresh.len(),
-        describe(frozen),
-    );
-    Ok(())
-}
-
-fn labels(components: &[Component]) -> Vec<&'static str> {
-    components.iter().map(|c| c.label()).collect()
-}
-
-fn describe(components: &[Component]) -> String {
-    if components.is_empty() {
-        "none".into()
-    } else {
-        labels(components).join("+")
-    }
 }
 
 #[cfg(test)]
@@ -400,7 +179,7 @@ mod tests {
         ];
         super::run(parse(&args)).unwrap();
         let transfer: serde_json::Value = serde_json::from_str(
-            &std::fs::read_to_string(fine.join(super::TRANSFER_JSON)).unwrap(),
+            &std::fs::read_to_string(fine.join(maps_experiment::transfer::TRANSFER_JSON)).unwrap(),
         )
         .unwrap();
         assert_eq!(transfer["components"], serde_json::json!(["S", "P", "R"]));

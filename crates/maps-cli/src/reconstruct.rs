@@ -20,13 +20,13 @@ use maps_augment::gallery::{display, mosaic, GalleryRow};
 use maps_augment::sprites::Painter;
 use maps_env::seed::{derive_seed, purpose, Rng};
 use maps_env::{Env, ObsKind, Observation};
-use maps_experiment::checkpoint::{agent_dir, read_state};
-use maps_experiment::{Agent, LoopState, RunDir};
+use maps_experiment::transfer::{Reader, Spaces};
+use maps_experiment::{Agent, Source};
 use maps_replay::SequenceBatch;
 use serde_json::json;
 
 use crate::png_out::{labelled, upscale, write_png};
-use crate::runner::{build_agent, readable_checkpoint};
+use crate::runner::{build_agent, open_source};
 use crate::tasks::make_env;
 use crate::usage::UsageError;
 
@@ -93,91 +93,45 @@ struct Done {
     rows: Vec<String>,
 }
 
-/// One `--from` run, read but not yet loaded.
-struct Source {
-    dir: PathBuf,
+/// One `--from` run, read but not yet loaded, and its name in the figure and the JSON.
+struct Run {
+    source: Source,
     label: String,
-    config: maps_config::Config,
-    checkpoint: PathBuf,
-    state: LoopState,
 }
 
 fn reconstruct(args: &ReconstructArgs) -> anyhow::Result<Done> {
-    if args.steps < 2 || args.context == 0 || args.context >= args.steps {
-        return Err(UsageError::new(
-            format!(
-                "--steps {} with --context {} leaves no frame to imagine",
-                args.steps, args.context
-            ),
-            "give --context at least 1 and less than --steps (default 4 of 12)",
-        )
-        .into());
-    }
-    if args.episodes == 0 {
-        return Err(UsageError::new("--episodes 0", "give at least one episode").into());
-    }
-    if !args.label.is_empty() && args.label.len() != args.from.len() {
-        return Err(UsageError::new(
-            format!(
-                "{} --label for {} --from",
-                args.label.len(),
-                args.from.len()
-            ),
-            "give one --label per --from, in the same order, or none",
-        )
-        .into());
-    }
-    let sources = args
-        .from
-        .iter()
-        .enumerate()
-        .map(|(i, dir)| read_source(dir, args.label.get(i)))
-        .collect::<anyhow::Result<Vec<_>>>()?;
-    for (i, a) in sources.iter().enumerate() {
-        if let Some(b) = sources[..i].iter().find(|b| b.label == a.label) {
-            return Err(UsageError::new(
-                format!(
-                    "{} and {} are both labelled `{}`",
-                    b.dir.display(),
-                    a.dir.display(),
-                    a.label
-                ),
-                "name each run with --label, in the order of --from",
-            )
-            .into());
-        }
-    }
+    check_args(args)?;
+    let runs = read_runs(args)?;
 
     // The episodes come from the first run's environment settings and seed; every run's
     // world model must read the task's observations and actions.
-    let first = &sources[0];
-    let task = args
-        .task
-        .clone()
-        .unwrap_or_else(|| first.config.env.task.clone());
-    let seed = args.seed.unwrap_or(first.config.seed);
+    let first = &runs[0].source.config;
+    let task = args.task.clone().unwrap_or_else(|| first.env.task.clone());
+    let seed = args.seed.unwrap_or(first.seed);
     let mut env = make_env(
-        &first.config.env,
+        &first.env,
         &task,
         derive_seed(seed, purpose::RECONSTRUCT_ENV, 0),
     )?;
-    for source in &sources {
-        check_spaces(source, &task, env.as_ref())?;
+    let spaces = Spaces::of_task(&env.observation_space(), &env.action_space());
+    for run in &runs {
+        let reader = Reader::Reconstruct { label: &run.label };
+        run.source.check_spaces(&task, &spaces, reader)?;
     }
     let clips = (0..args.episodes)
         .map(|i| record(env.as_mut(), seed, i, args.steps))
         .collect::<anyhow::Result<Vec<_>>>()?;
 
-    let mut scored = Vec::with_capacity(sources.len());
-    for source in &sources {
-        let agent = load_agent(source, env.as_ref())?;
+    let mut scored = Vec::with_capacity(runs.len());
+    for run in &runs {
+        let agent = load_agent(&run.source, env.as_ref())?;
         scored.push(score(agent.as_ref(), &clips, args.context));
     }
 
     let rows = figure_rows(
         &task,
         &clips[0],
-        &sources,
+        &runs,
         &scored,
         !args.no_open_loop,
         args.scale.max(1),
@@ -193,26 +147,92 @@ fn reconstruct(args: &ReconstructArgs) -> anyhow::Result<Done> {
         args.out.display(),
         args.episodes,
         args.steps,
-        sources
-            .iter()
-            .map(|s| format!("{} (step {})", s.label, s.state.step))
+        runs.iter()
+            .map(|r| format!("{} (step {})", r.label, r.source.state.step))
             .collect::<Vec<_>>()
             .join(", ")
     );
-    let runs: Vec<serde_json::Value> = sources
+    Ok(Done {
+        json: summary_json(args, &task, seed, &runs, &scored),
+        rows: rows.into_iter().map(|r| r.name).collect(),
+    })
+}
+
+/// Usage errors of the flags alone: a context that leaves no frame to imagine, no episodes,
+/// labels that do not pair with the runs.
+fn check_args(args: &ReconstructArgs) -> Result<(), UsageError> {
+    if args.steps < 2 || args.context == 0 || args.context >= args.steps {
+        return Err(UsageError::new(
+            format!(
+                "--steps {} with --context {} leaves no frame to imagine",
+                args.steps, args.context
+            ),
+            "give --context at least 1 and less than --steps (default 4 of 12)",
+        ));
+    }
+    if args.episodes == 0 {
+        return Err(UsageError::new("--episodes 0", "give at least one episode"));
+    }
+    if !args.label.is_empty() && args.label.len() != args.from.len() {
+        return Err(UsageError::new(
+            format!(
+                "{} --label for {} --from",
+                args.label.len(),
+                args.from.len()
+            ),
+            "give one --label per --from, in the same order, or none",
+        ));
+    }
+    Ok(())
+}
+
+/// Reads every `--from` run; two runs with one label are refused.
+fn read_runs(args: &ReconstructArgs) -> anyhow::Result<Vec<Run>> {
+    let runs = args
+        .from
         .iter()
-        .zip(&scored)
-        .map(|(s, r)| {
+        .enumerate()
+        .map(|(i, dir)| read_run(dir, args.label.get(i)))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    for (i, a) in runs.iter().enumerate() {
+        if let Some(b) = runs[..i].iter().find(|b| b.label == a.label) {
+            return Err(UsageError::new(
+                format!(
+                    "{} and {} are both labelled `{}`",
+                    b.source.dir.display(),
+                    a.source.dir.display(),
+                    a.label
+                ),
+                "name each run with --label, in the order of --from",
+            )
+            .into());
+        }
+    }
+    Ok(runs)
+}
+
+/// What the command prints on stdout: the episodes' settings and each run's MSEs.
+fn summary_json(
+    args: &ReconstructArgs,
+    task: &str,
+    seed: u64,
+    runs: &[Run],
+    scored: &[Scored],
+) -> serde_json::Value {
+    let runs: Vec<serde_json::Value> = runs
+        .iter()
+        .zip(scored)
+        .map(|(run, r)| {
             json!({
-                "label": s.label,
-                "from": s.dir.display().to_string(),
-                "step": s.state.step,
+                "label": run.label,
+                "from": run.source.dir.display().to_string(),
+                "step": run.source.state.step,
                 "posterior_mse": r.posterior.json(),
                 "open_loop_mse": r.open_loop.json(),
             })
         })
         .collect();
-    let json = json!({
+    json!({
         "task": task,
         "frames": args.steps,
         "context": args.context,
@@ -221,31 +241,19 @@ fn reconstruct(args: &ReconstructArgs) -> anyhow::Result<Done> {
         "actions": "uniform random",
         "runs": runs,
         "out": args.out.display().to_string(),
-    });
-    Ok(Done {
-        json,
-        rows: rows.into_iter().map(|r| r.name).collect(),
     })
 }
 
 /// Reads a run's config and checkpoint state; its label is `label`, else its config's, else
 /// its directory's name.
-fn read_source(dir: &Path, label: Option<&String>) -> anyhow::Result<Source> {
-    let (config, _) = RunDir::read_config(dir)?;
-    let checkpoint = readable_checkpoint(dir)?;
-    let state: LoopState = read_state(&checkpoint)?;
+fn read_run(dir: &Path, label: Option<&String>) -> anyhow::Result<Run> {
+    let source = open_source(dir)?;
     let label = match label {
         Some(l) => l.clone(),
-        None if !config.label.is_empty() => config.label.clone(),
+        None if !source.config.label.is_empty() => source.config.label.clone(),
         None => dir_name(dir),
     };
-    Ok(Source {
-        dir: dir.to_path_buf(),
-        label,
-        config,
-        checkpoint,
-        state,
-    })
+    Ok(Run { source, label })
 }
 
 fn dir_name(dir: &Path) -> String {
@@ -255,36 +263,12 @@ fn dir_name(dir: &Path) -> String {
         .unwrap_or_else(|| dir.display().to_string())
 }
 
-/// A usage error naming the run unless its world model reads `env`'s observations and actions.
-fn check_spaces(source: &Source, task: &str, env: &dyn Env) -> anyhow::Result<()> {
-    let (obs, actions) = (env.observation_space(), env.action_space());
-    let state = &source.state;
-    if obs.kind.name() == state.obs_kind
-        && obs.shape == state.obs_shape
-        && actions.n == state.actions
-    {
-        return Ok(());
-    }
-    Err(UsageError::new(
-        format!(
-            "the world model of {} (`{}`) reads {} observations {:?} and {} actions; `{task}` has {} {:?} and {}",
-            source.dir.display(),
-            source.label,
-            state.obs_kind,
-            state.obs_shape,
-            state.actions,
-            obs.kind.name(),
-            obs.shape,
-            actions.n
-        ),
-        "compare runs whose observations and actions are the task's (`maps envs list` shows each task's)",
-    )
-    .into())
-}
-
+/// The run's agent, built as the run built it (its frozen components included) and loaded
+/// from its checkpoint.
 fn load_agent(source: &Source, env: &dyn Env) -> anyhow::Result<Box<Dreamer>> {
-    let (mut agent, _) = build_agent(&source.config, env.observation_space(), env.action_space())?;
-    let dir = agent_dir(&source.checkpoint);
+    let (obs, actions) = (env.observation_space(), env.action_space());
+    let (mut agent, _) = build_agent(&source.config, obs, actions, &source.frozen()?)?;
+    let dir = source.agent_dir();
     agent
         .load(&dir)
         .with_context(|| format!("cannot load the agent from {}", dir.display()))?;
@@ -425,7 +409,7 @@ impl Summary {
 fn figure_rows(
     task: &str,
     clip: &Clip,
-    sources: &[Source],
+    runs: &[Run],
     scored: &[Scored],
     open_loop: bool,
     scale: usize,
@@ -452,8 +436,8 @@ fn figure_rows(
         ObsKind::Rgb | ObsKind::Gray => "|difference|",
     };
     let mut rows = vec![row(format!("observation ({task})"), truth.clone())];
-    for (source, scored) in sources.iter().zip(scored) {
-        let label = &source.label;
+    for (run, scored) in runs.iter().zip(scored) {
+        let label = &run.label;
         let rec = &scored.first;
         let posterior: Vec<Observation> = rec.posterior.chunks(n).map(as_obs).collect();
         let pics: Vec<Observation> = posterior.iter().map(&mut picture).collect();

@@ -9,11 +9,11 @@ use std::sync::Arc;
 
 use clap::Args;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use maps_agent::checkpoint::Component;
 use maps_config::Config;
 use maps_env::{ActionSpace, ObservationSpace};
+use maps_experiment::component::UnknownComponent;
 use maps_experiment::{
-    Agent, ExperimentError, Hooks, Phase, Progress, Provenance, RunDir, RunStart,
+    Agent, Component, Hooks, Phase, Progress, Provenance, RunDir, RunStart, Source, Transferable,
 };
 use serde_json::json;
 
@@ -80,8 +80,8 @@ pub fn default_run_dir(prefix: &str, presets: &[String], what: &str, seed: u64) 
 }
 
 /// The DreamerV2 agent for `config` and the task's spaces, with a description of its device.
-/// The components `finetune.freeze` names are frozen (before any checkpoint is loaded, whose
-/// optimizer then has no moments for them).
+/// The `frozen` components are frozen (before any checkpoint is loaded, whose optimizer then
+/// has no moments for them): a fine-tuning run's, or [`frozen_in`] its configuration.
 ///
 /// A configuration the agent cannot build (CUDA requested where there is none, a conv encoder
 /// for symbolic observations) is a usage error.
@@ -89,18 +89,22 @@ pub fn build_agent(
     config: &Config,
     obs_space: ObservationSpace,
     action_space: ActionSpace,
+    frozen: &[Component],
 ) -> anyhow::Result<(Box<maps_agent::agent::Dreamer>, String)> {
     let mut dreamer =
         maps_agent::agent::Dreamer::new(&config.agent, &obs_space, &action_space, config.seed)?;
-    let frozen = Component::parse_list(&config.finetune.freeze)?;
-    let prefixes: Vec<&str> = frozen.iter().flat_map(|c| c.prefixes()).copied().collect();
-    dreamer.freeze(&prefixes);
+    dreamer.freeze_components(frozen);
     let device = format!(
         "{:?}, {} parameters",
         dreamer.device,
         dreamer.parameter_count()
     );
     Ok((Box::new(dreamer), device))
+}
+
+/// The components a run's configuration freezes (`finetune.freeze`).
+pub fn frozen_in(config: &Config) -> Result<Vec<Component>, UnknownComponent> {
+    Component::parse_list(&config.finetune.freeze)
 }
 
 /// Which loop a command runs.
@@ -113,7 +117,7 @@ pub enum Job {
 }
 
 /// Opens (or resumes) the run directory and runs `phase` in it with a progress bar, stopping
-/// cleanly on Ctrl-C or SIGTERM (a checkpoint, then the error [`Stopped`]: exit 130); prints
+/// cleanly on Ctrl-C or SIGTERM (a checkpoint, then the error [`Stopped`](crate::usage::Stopped): exit 130); prints
 /// the summary line on stdout. `before` runs once the directory is open (a fresh fine-tuning
 /// run loads its components then).
 pub fn run_phase(
@@ -200,31 +204,10 @@ pub fn run_phase(
             Job::Train => format!("step {}", summary.step),
             Job::Pretrain => format!("update {}", summary.updates),
         };
-        return Err(Stopped { at }.into());
+        return Err(crate::usage::Stopped { at }.into());
     }
     Ok(())
 }
-
-/// A run stopped by Ctrl-C or SIGTERM after writing its checkpoint: the program exits with 130,
-/// as any program stopped by a signal, so that scripts and schedulers do not take the run for
-/// finished. `maps sweep --index … --requeue` catches it to put its Slurm job back in the queue.
-#[derive(Debug)]
-pub struct Stopped {
-    /// Where the run stopped: `step N` (training) or `update N` (pre-training).
-    pub at: String,
-}
-
-impl std::fmt::Display for Stopped {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "stopped at {}; run the same command again to resume",
-            self.at
-        )
-    }
-}
-
-impl std::error::Error for Stopped {}
 
 /// Prints whether the run starts or resumes.
 pub fn announce(run: &RunDir, what: &str, device: &str) {
@@ -277,17 +260,25 @@ fn progress_message(p: &Progress) -> String {
     msg
 }
 
-/// The newest checkpoint of a run that verifies, for commands that only read runs (eval,
-/// reconstruct, a fine-tuning run's source); warns on stderr when it had to fall back to the
-/// previous one.
+/// Reads a run that a command only reads (the source of a fine-tuning run, a run to
+/// reconstruct with) and warns on stderr when its newest checkpoint failed verification and
+/// the previous one is used.
+pub fn open_source(dir: &Path) -> anyhow::Result<Source> {
+    let source = Source::open(dir)?;
+    warn_fallback(&source.warnings);
+    Ok(source)
+}
+
+/// The newest checkpoint of a run that verifies, for `maps eval`; warns on stderr as
+/// [`open_source`] does.
 pub fn readable_checkpoint(dir: &Path) -> anyhow::Result<PathBuf> {
-    let found = maps_experiment::checkpoint::open_for_reading(dir)?.ok_or_else(|| {
-        ExperimentError::NoCheckpoint {
-            dir: dir.to_path_buf(),
-        }
-    })?;
-    for w in &found.warnings {
+    let found = maps_experiment::checkpoint::readable(dir)?;
+    warn_fallback(&found.warnings);
+    Ok(found.dir)
+}
+
+fn warn_fallback(warnings: &[String]) {
+    for w in warnings {
         eprintln!("warning: {w}; using the previous checkpoint");
     }
-    Ok(found.dir)
 }

@@ -79,7 +79,7 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
         let result = crate::dispatch(&run.args);
         if args.requeue {
             if let Err(e) = &result {
-                if e.is::<crate::runner::Stopped>() {
+                if e.is::<crate::usage::Stopped>() {
                     crate::slurm::requeue_stopped_job();
                 }
             }

@@ -79,6 +79,8 @@ pub fn diagnostic<'a>(e: &'a (dyn Error + 'static)) -> Option<&'a dyn Diagnostic
         maps_gym::GymError,
         maps_experiment::ExperimentError,
         maps_experiment::PoolError,
+        maps_experiment::component::UnknownComponent,
+        maps_experiment::transfer::TransferError,
         maps_experiment::sweep::SweepError,
         maps_agent::agent::AgentError,
         maps_agent::checkpoint::CheckpointError,
@@ -179,10 +181,31 @@ impl Described {
     }
 }
 
+/// A run stopped by Ctrl-C or SIGTERM after writing its checkpoint: the program exits with 130,
+/// as any program stopped by a signal, so that scripts and schedulers do not take the run for
+/// finished. `maps sweep --index … --requeue` catches it to put its Slurm job back in the queue.
+#[derive(Debug)]
+pub struct Stopped {
+    /// Where the run stopped: `step N` (training) or `update N` (pre-training).
+    pub at: String,
+}
+
+impl std::fmt::Display for Stopped {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "stopped at {}; run the same command again to resume",
+            self.at
+        )
+    }
+}
+
+impl std::error::Error for Stopped {}
+
 /// Prints the error to stderr ([`Described::render`]) and picks the exit code: 2 for usage
 /// errors, 1 for failures, 130 for a run stopped by a signal (its checkpoint written).
 pub fn report(err: &anyhow::Error) -> ExitCode {
-    if let Some(stopped) = err.downcast_ref::<crate::runner::Stopped>() {
+    if let Some(stopped) = err.downcast_ref::<Stopped>() {
         eprintln!("{stopped}");
         return ExitCode::from(130);
     }

@@ -198,6 +198,14 @@ pub fn open_for_reading(run: &Path) -> Result<Option<Found>, ExperimentError> {
     first_verified(run, false)
 }
 
+/// [`open_for_reading`] where a checkpoint is needed: [`ExperimentError::NoCheckpoint`] when
+/// the run has none.
+pub fn readable(run: &Path) -> Result<Found, ExperimentError> {
+    open_for_reading(run)?.ok_or_else(|| ExperimentError::NoCheckpoint {
+        dir: run.to_path_buf(),
+    })
+}
+
 /// The run's newest checkpoint directory with a state file, unverified and read-only (for
 /// status displays: "has this run checkpointed?").
 pub fn locate(run: &Path) -> Option<PathBuf> {
