@@ -206,3 +206,69 @@ fn sigkill_at_ten_random_moments_still_resumes_exactly() {
     let _ = std::fs::remove_dir_all(temp_dir("sigkill-timing"));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// The checkpoint fall-back on a real agent file (the fake agent of maps-experiment's
+/// `damaged_checkpoints_fall_back_to_the_previous_one` has an `agent.json`): one bit flipped in
+/// the newest checkpoint's `agent.safetensors` of a stopped run. `maps eval` warns, names the
+/// file and evaluates the previous checkpoint without changing the run; the same `maps train`
+/// command resumes from the previous checkpoint, moves the damaged one aside and ends exactly
+/// as an uninterrupted run.
+#[test]
+fn a_damaged_agent_file_falls_back_to_the_previous_checkpoint_for_eval_and_resume() {
+    let dir = temp_dir("damaged-agent");
+    let mut child = train(&dir).spawn().unwrap();
+    // Line 4 comes at step 300: checkpoints at 100, 200 and 300 are written by then, and the
+    // stop writes one more.
+    wait_for_lines(&mut child, &dir, 4);
+    signal(&child, "-TERM");
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let state = |d: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(d.join("state.json")).unwrap()).unwrap()
+    };
+    let newest = state(&dir.join("checkpoint"))["step"].as_u64().unwrap();
+    let previous = state(&dir.join("checkpoint.prev"))["step"].as_u64().unwrap();
+    assert!(previous < newest, "{previous} {newest}");
+
+    let file = dir.join("checkpoint/agent/agent.safetensors");
+    let mut bytes = std::fs::read(&file).unwrap();
+    let at = bytes.len() - 7; // inside the last tensor's data, past the header
+    bytes[at] ^= 0x10;
+    std::fs::write(&file, &bytes).unwrap();
+
+    let eval = Command::new(MAPS)
+        .args(["eval", "--episodes", "1", "--json", "--run-dir"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&eval.stderr);
+    assert!(eval.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("agent.safetensors") && stderr.contains("using the previous checkpoint"),
+        "{stderr}"
+    );
+    assert_eq!(std::fs::read(&file).unwrap(), bytes, "eval changed the run");
+
+    finish(&dir);
+    let log = std::fs::read_to_string(dir.join("log.txt")).unwrap();
+    assert!(
+        log.contains("failed verification") && log.contains("agent.safetensors"),
+        "{log}"
+    );
+    assert!(
+        log.contains(&format!("resumed at step {previous}")),
+        "{log}"
+    );
+    assert!(dir.join("checkpoint.damaged").exists());
+    assert_eq!(metrics(&dir), metrics(reference()));
+    assert!(
+        agent_bytes(&dir) == agent_bytes(reference()),
+        "final checkpoints differ"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
