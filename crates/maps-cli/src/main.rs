@@ -60,8 +60,9 @@ enum Command {
     /// Fine-tune a fresh agent on a task with components transferred from a run
     /// (`maps finetune --from RUN --components S+P+R --task microgrid+hflip`).
     Finetune(finetune::FinetuneArgs),
-    /// The zero-shot reconstruction figure: a run's world model on a task's frames
-    /// (`maps reconstruct --from RUN --task microgrid+hflip --out recon.png`).
+    /// The zero-shot reconstruction figure: runs' world models on the same episodes of a task,
+    /// a row per run (`maps reconstruct --from RUN_A --from RUN_B --task microgrid+hflip --out
+    /// recon.png`).
     Reconstruct(reconstruct::ReconstructArgs),
     /// Print, run (`--jobs N`) or submit to Slurm (`--backend slurm`) an experiment file's
     /// runs (`maps sweep configs/experiments/ablation-same-task.toml --jobs 2`).
