@@ -67,7 +67,8 @@ def save(src, dest):
     if not src.is_dir():
         fail(f"{src} is not a directory", "give the experiment's directory under the sweep root, e.g. runs/ablation-same-task")
     kept, skipped = [], []
-    for run in sorted(p for p in src.iterdir() if p.is_dir()):
+    # A run directory has a config.toml (the sweep's logs/ has none).
+    for run in sorted(p for p in src.iterdir() if (p / "config.toml").exists()):
         if not finished(run):
             skipped.append(run.name)
             continue
