@@ -25,14 +25,6 @@ pub struct AugmentCounts {
 }
 
 impl AugmentCounts {
-    /// `(metric name, count)` pairs, e.g. `("maps/aug/hflip", 3)`, for the metrics log.
-    pub fn metrics(&self) -> Vec<(String, usize)> {
-        self.counts
-            .iter()
-            .map(|(k, v)| (format!("maps/aug/{k}"), *v))
-            .collect()
-    }
-
     /// Adds another batch's counts (and appends its rows' labels).
     pub fn add(&mut self, other: &AugmentCounts) {
         for (k, v) in &other.counts {

@@ -300,10 +300,6 @@ fn batches_are_seeded_counted_and_per_task() {
     // 200 sequences, identity share 1/14: about 14.
     assert!((4..30).contains(&identity), "{total:?}");
     assert!(total.counts.len() >= 10, "{total:?}");
-    assert!(total
-        .metrics()
-        .iter()
-        .any(|(k, _)| k == "maps/aug/identity"));
 }
 
 /// The per-augmentation counts of MAPS batches follow the configured mix: `hflip:3`,

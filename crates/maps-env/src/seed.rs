@@ -99,11 +99,6 @@ impl Rng {
         Rng::new(derive_seed(seed, purpose, index))
     }
 
-    /// A child generator, independent of this one's later draws (consumes one draw).
-    pub fn fork(&mut self) -> Rng {
-        Rng::new(self.next_u64())
-    }
-
     /// 64 uniformly random bits.
     #[inline]
     pub fn next_u64(&mut self) -> u64 {

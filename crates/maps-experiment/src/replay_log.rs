@@ -74,11 +74,6 @@ impl ReplayLog {
         })
     }
 
-    /// Add index of the next step.
-    pub fn next_index(&self) -> u64 {
-        self.next
-    }
-
     /// Appends one step (the same one just added to the replay).
     pub fn append(&mut self, key: StreamKey, step: &StepRecord<'_>) -> Result<(), ExperimentError> {
         if self.open.is_none() {

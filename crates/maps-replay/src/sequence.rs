@@ -93,17 +93,4 @@ impl Sequence {
     pub fn aux_at(&self, t: usize) -> Option<&[u8]> {
         (self.aux_len > 0).then(|| &self.aux[t * self.aux_len..(t + 1) * self.aux_len])
     }
-
-    /// Copies step `src` over step `dst` (observation, flags, action, reward and aux).
-    pub fn copy_step(&mut self, src: usize, dst: usize) {
-        let n = self.obs_len();
-        self.obs.copy_within(src * n..(src + 1) * n, dst * n);
-        let a = self.aux_len;
-        self.aux.copy_within(src * a..(src + 1) * a, dst * a);
-        self.action[dst] = self.action[src];
-        self.reward[dst] = self.reward[src];
-        self.is_first[dst] = self.is_first[src];
-        self.is_last[dst] = self.is_last[src];
-        self.is_terminal[dst] = self.is_terminal[src];
-    }
 }

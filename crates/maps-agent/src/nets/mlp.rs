@@ -34,15 +34,6 @@ impl Mlp {
         Mlp { hidden, out }
     }
 
-    /// Width of the output.
-    pub fn output_size(&self) -> i64 {
-        match (&self.out, self.hidden.last()) {
-            (Some(o), _) => o.weight.size()[0],
-            (None, Some(h)) => h.weight.size()[0],
-            (None, None) => panic!("an MLP without layers has no defined width"),
-        }
-    }
-
     /// # Shapes
     /// `x: [..., inputs]` → `[..., outputs]` (or `[..., units]` without an output layer).
     pub fn forward(&self, x: &Tensor) -> Tensor {
