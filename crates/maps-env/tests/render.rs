@@ -15,6 +15,7 @@ use std::time::Instant;
 
 use maps_env::grid::{Color, DoorState, Grid, Object};
 use maps_env::render::{AgentPose, Renderer};
+use maps_env::seed::fnv1a;
 use serde_json::Value;
 
 fn fixture_lines(name: &str) -> Vec<Value> {
@@ -241,12 +242,6 @@ fn every_object_matches_minigrid() {
     check_frames("render_objects.jsonl", 10);
 }
 
-fn fnv1a64(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
-        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
-    })
-}
-
 #[test]
 fn tile_sweep_matches_minigrid() {
     let rows = fixture_lines("render_sweep.jsonl");
@@ -271,7 +266,7 @@ fn tile_sweep_matches_minigrid() {
                     blob.extend(renderer.render(&grid, agent, Some(&[hl]), t).data);
                 }
             }
-            let got = format!("{:016x}", fnv1a64(&blob));
+            let got = format!("{:016x}", fnv1a(&blob));
             if got != cell["fnv1a64"].as_str().unwrap() {
                 failures.push(format!("tile {t}, object {obj:?}"));
             }

@@ -7,6 +7,7 @@ use std::sync::{Arc, Mutex, OnceLock};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use maps_env::seed::fnv1a;
 use serde::de::DeserializeOwned;
 
 use crate::error::GymError;
@@ -33,7 +34,8 @@ fn worker_script() -> Result<&'static Path, std::io::Error> {
     if let Some(p) = PATH.get() {
         return Ok(p);
     }
-    let dir = std::env::temp_dir().join(format!("maps-gym-{:016x}", fnv1a(WORKER_SCRIPT)));
+    let dir =
+        std::env::temp_dir().join(format!("maps-gym-{:016x}", fnv1a(WORKER_SCRIPT.as_bytes())));
     let path = dir.join("gym_worker.py");
     let current = std::fs::read_to_string(&path)
         .map(|s| s == WORKER_SCRIPT)
@@ -46,12 +48,6 @@ fn worker_script() -> Result<&'static Path, std::io::Error> {
         std::fs::rename(&tmp, &path)?;
     }
     Ok(PATH.get_or_init(|| path))
-}
-
-fn fnv1a(text: &str) -> u64 {
-    text.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
-        (h ^ b as u64).wrapping_mul(0x100_0000_01b3)
-    })
 }
 
 /// A running worker and the pipes to it.
