@@ -13,6 +13,7 @@ use std::time::Instant;
 
 use maps_agent::agent::Dreamer;
 use maps_env::{ActionSpace, ObsKind, ObservationSpace};
+use maps_experiment::{Agent, UpdateKind};
 use maps_replay::SequenceBatch;
 
 struct Case {
@@ -220,7 +221,7 @@ fn run(
         agent.update_behavior(&start, &start_terminal);
     });
     let train_ms = part_ms("train", &mut || {
-        agent.train_step(&data);
+        agent.update(&data, UpdateKind::Full);
     });
     Timing {
         wm_ms,

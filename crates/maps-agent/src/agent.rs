@@ -266,31 +266,13 @@ impl Dreamer {
             .sum()
     }
 
-    /// One update: world model on the batch, then actor and critic in imagination from the
-    /// batch's posterior states (taken before the model step, imagined with the updated model,
-    /// as DreamerV2 does).
+    /// The scalars of a full update ([`Agent::update`] with [`UpdateKind::Full`]).
     pub fn train_step(&mut self, batch: &SequenceBatch) -> Vec<(String, f64)> {
-        self.update_of(batch, UpdateKind::Full).scalars
+        self.update(batch, UpdateKind::Full).scalars
     }
 
-    /// One update of `kind`: the world model, then (for [`UpdateKind::Full`]) the behaviour.
-    pub fn update_of(&mut self, batch: &SequenceBatch, kind: UpdateKind) -> UpdateReport {
-        tch::manual_seed(derive_seed(self.seed, PURPOSE_TRAIN, self.updates));
-        let model = self.update_world_model(batch);
-        let mut scalars = model.metrics;
-        if kind == UpdateKind::Full {
-            scalars.extend(self.value_beliefs(batch, &model.start));
-            scalars.extend(self.update_behavior(&model.start, &model.start_terminal));
-        }
-        self.updates += 1;
-        UpdateReport {
-            scalars,
-            per_sequence: model.per_sequence,
-        }
-    }
-
-    /// The world-model half of [`Self::train_step`]: one optimizer step on the model loss.
-    /// Returns its metrics, each sequence's loss terms, and the imagination start states
+    /// The world-model half of an update ([`Agent::update`]): one optimizer step on the model
+    /// loss. Returns its metrics, each sequence's loss terms, and the imagination start states
     /// (every posterior state but the last step's, which could be terminal) with their
     /// `is_terminal` flags.
     pub fn update_world_model(&mut self, batch: &SequenceBatch) -> ModelUpdate {
@@ -381,8 +363,8 @@ impl Dreamer {
         })
     }
 
-    /// The behaviour half of [`Self::train_step`]: imagination from `start` `[N]` with the
-    /// world model frozen, one actor and one critic step, the slow-critic schedule.
+    /// The behaviour half of a full update ([`Agent::update`]): imagination from `start` `[N]`
+    /// with the world model frozen, one actor and one critic step, the slow-critic schedule.
     pub fn update_behavior(
         &mut self,
         start: &State,
@@ -427,83 +409,6 @@ impl Dreamer {
                 scalar(&beh.target.mean(Kind::Float)),
             ),
         ]
-    }
-
-    /// One action per environment (see [`Agent::act`]).
-    pub fn act_step(
-        &mut self,
-        mode: ActMode,
-        obs: &[Observation],
-        is_first: &[bool],
-    ) -> Vec<Action> {
-        assert_eq!(
-            obs.len(),
-            is_first.len(),
-            "one is_first flag per observation"
-        );
-        if obs.is_empty() {
-            return vec![];
-        }
-        tch::manual_seed(derive_seed(self.seed, PURPOSE_ACT, self.act_calls));
-        self.act_calls += 1;
-        let e = obs.len() as i64;
-        let sizes = self.world_model.rssm.sizes;
-        let device = self.device;
-        let actions = self.actions;
-        let state = self
-            .act_state
-            .remove(&mode)
-            .filter(|s| s.action.size()[0] == e)
-            .unwrap_or_else(|| ActState {
-                latent: State::zeros(e, &sizes, device),
-                action: Tensor::zeros([e, actions], (Kind::Float, device)),
-            });
-        let next = tch::no_grad(|| {
-            let [d0, d1, d2] = obs[0].shape.map(|d| d as i64);
-            let mut bytes: Vec<u8> = obs.iter().flat_map(|o| o.data.iter().copied()).collect();
-            if self.symbolic {
-                scale_symbolic(&mut bytes);
-            }
-            let x = Tensor::from_slice(&bytes)
-                .reshape([e, 1, d0, d1, d2])
-                .to_device(device);
-            let embed = self
-                .world_model
-                .encode(&self.world_model.preprocess(&x))
-                .squeeze_dim(0);
-            let flags: Vec<f32> = is_first
-                .iter()
-                .map(|&f| if f { 0.0 } else { 1.0 })
-                .collect();
-            let keep = Tensor::from_slice(&flags).to_device(device).unsqueeze(-1);
-            let prev = State {
-                deter: &state.latent.deter * &keep,
-                stoch: &state.latent.stoch * &keep,
-            };
-            let prev_action = &state.action * &keep;
-            let uniform = Tensor::rand([e, sizes.stoch], (Kind::Float, device));
-            let (latent, _) = self
-                .world_model
-                .rssm
-                .obs_step(&prev, &prev_action, &embed, &uniform);
-            let logits = self.actor_critic.actor.forward(&latent.feat());
-            let action = match mode {
-                ActMode::Train => {
-                    let u = Tensor::rand([e], (Kind::Float, device));
-                    sample_onehot(&logits.softmax(-1, Kind::Float), &u)
-                }
-                ActMode::Eval => mode_onehot(&logits),
-            };
-            ActState {
-                latent: latent.detach(),
-                action,
-            }
-        });
-        let index: Vec<i64> =
-            Vec::try_from(next.action.argmax(-1, false).to_device(tch::Device::Cpu))
-                .expect("action indices");
-        self.act_state.insert(mode, next);
-        index.into_iter().map(|a| a as Action).collect()
     }
 
     /// Every tensor a resume needs, by name.
@@ -644,33 +549,6 @@ impl Dreamer {
         vars
     }
 
-    /// Remembers a copy of the parameters an update of `kind` trains (Reptile's θ).
-    pub fn take_snapshot(&mut self, kind: UpdateKind) {
-        let pairs = tch::no_grad(|| {
-            self.trained(kind)
-                .into_iter()
-                .map(|(_, p)| (p.copy(), p))
-                .collect()
-        });
-        self.snapshot = Some(pairs);
-    }
-
-    /// Reptile's outer step from the snapshot θ to the parameters now θ':
-    /// `θ ← θ + ε (θ' − θ)`, in place; drops the snapshot. False when there was none.
-    pub fn interpolate_to(&mut self, epsilon: f64) -> bool {
-        let Some(pairs) = self.snapshot.take() else {
-            return false;
-        };
-        tch::no_grad(|| {
-            for (theta, mut p) in pairs {
-                // p = θ + ε (p − θ): a lerp from the snapshot towards the parameter.
-                let moved = theta.lerp(&p, epsilon);
-                p.copy_(&moved);
-            }
-        });
-        true
-    }
-
     /// Stops training the parameters under `prefixes` (optional freezing of transferred
     /// components): they leave their optimizer (no moments, no weight decay) and compute no
     /// gradient.
@@ -736,12 +614,94 @@ fn obs_layout(config: &AgentConfig, space: &ObservationSpace) -> Result<ObsLayou
 }
 
 impl Agent for Dreamer {
+    /// One action per environment, each with its own recurrent state (kept per [`ActMode`]).
     fn act(&mut self, mode: ActMode, obs: &[Observation], is_first: &[bool]) -> Vec<Action> {
-        self.act_step(mode, obs, is_first)
+        assert_eq!(
+            obs.len(),
+            is_first.len(),
+            "one is_first flag per observation"
+        );
+        if obs.is_empty() {
+            return vec![];
+        }
+        tch::manual_seed(derive_seed(self.seed, PURPOSE_ACT, self.act_calls));
+        self.act_calls += 1;
+        let e = obs.len() as i64;
+        let sizes = self.world_model.rssm.sizes;
+        let device = self.device;
+        let actions = self.actions;
+        let state = self
+            .act_state
+            .remove(&mode)
+            .filter(|s| s.action.size()[0] == e)
+            .unwrap_or_else(|| ActState {
+                latent: State::zeros(e, &sizes, device),
+                action: Tensor::zeros([e, actions], (Kind::Float, device)),
+            });
+        let next = tch::no_grad(|| {
+            let [d0, d1, d2] = obs[0].shape.map(|d| d as i64);
+            let mut bytes: Vec<u8> = obs.iter().flat_map(|o| o.data.iter().copied()).collect();
+            if self.symbolic {
+                scale_symbolic(&mut bytes);
+            }
+            let x = Tensor::from_slice(&bytes)
+                .reshape([e, 1, d0, d1, d2])
+                .to_device(device);
+            let embed = self
+                .world_model
+                .encode(&self.world_model.preprocess(&x))
+                .squeeze_dim(0);
+            let flags: Vec<f32> = is_first
+                .iter()
+                .map(|&f| if f { 0.0 } else { 1.0 })
+                .collect();
+            let keep = Tensor::from_slice(&flags).to_device(device).unsqueeze(-1);
+            let prev = State {
+                deter: &state.latent.deter * &keep,
+                stoch: &state.latent.stoch * &keep,
+            };
+            let prev_action = &state.action * &keep;
+            let uniform = Tensor::rand([e, sizes.stoch], (Kind::Float, device));
+            let (latent, _) = self
+                .world_model
+                .rssm
+                .obs_step(&prev, &prev_action, &embed, &uniform);
+            let logits = self.actor_critic.actor.forward(&latent.feat());
+            let action = match mode {
+                ActMode::Train => {
+                    let u = Tensor::rand([e], (Kind::Float, device));
+                    sample_onehot(&logits.softmax(-1, Kind::Float), &u)
+                }
+                ActMode::Eval => mode_onehot(&logits),
+            };
+            ActState {
+                latent: latent.detach(),
+                action,
+            }
+        });
+        let index: Vec<i64> =
+            Vec::try_from(next.action.argmax(-1, false).to_device(tch::Device::Cpu))
+                .expect("action indices");
+        self.act_state.insert(mode, next);
+        index.into_iter().map(|a| a as Action).collect()
     }
 
+    /// One update of `kind`: the world model on the batch, then (for [`UpdateKind::Full`]) the
+    /// actor and critic in imagination from the batch's posterior states (taken before the
+    /// model step, imagined with the updated model, as DreamerV2 does).
     fn update(&mut self, batch: &SequenceBatch, kind: UpdateKind) -> UpdateReport {
-        self.update_of(batch, kind)
+        tch::manual_seed(derive_seed(self.seed, PURPOSE_TRAIN, self.updates));
+        let model = self.update_world_model(batch);
+        let mut scalars = model.metrics;
+        if kind == UpdateKind::Full {
+            scalars.extend(self.value_beliefs(batch, &model.start));
+            scalars.extend(self.update_behavior(&model.start, &model.start_terminal));
+        }
+        self.updates += 1;
+        UpdateReport {
+            scalars,
+            per_sequence: model.per_sequence,
+        }
     }
 
     fn save(&self, dir: &Path) -> Result<(), DynError> {
@@ -752,14 +712,30 @@ impl Agent for Dreamer {
         self.load_from(dir).map_err(DynError::new)
     }
 
+    /// Remembers a copy of the parameters an update of `kind` trains (Reptile's θ).
     fn snapshot(&mut self, kind: UpdateKind) {
-        self.take_snapshot(kind);
+        let pairs = tch::no_grad(|| {
+            self.trained(kind)
+                .into_iter()
+                .map(|(_, p)| (p.copy(), p))
+                .collect()
+        });
+        self.snapshot = Some(pairs);
     }
 
+    /// Reptile's outer step from the snapshot θ to the parameters now θ':
+    /// `θ ← θ + ε (θ' − θ)`, in place; drops the snapshot.
     fn interpolate(&mut self, epsilon: f64) -> Result<(), DynError> {
-        if !self.interpolate_to(epsilon) {
+        let Some(pairs) = self.snapshot.take() else {
             return Err(DynError::new(AgentError::NoSnapshot));
-        }
+        };
+        tch::no_grad(|| {
+            for (theta, mut p) in pairs {
+                // p = θ + ε (p − θ): a lerp from the snapshot towards the parameter.
+                let moved = theta.lerp(&p, epsilon);
+                p.copy_(&moved);
+            }
+        });
         Ok(())
     }
 }
