@@ -14,7 +14,7 @@ fn check(size: usize, obs: GridObs, seeds: std::ops::Range<u64>) {
         let mut env = DoorKey::new(DoorKeyConfig::new(size, obs), seed);
         let mut frame = env.reset(Some(seed)).unwrap();
         for (t, &a) in common::random_actions(120, seed).iter().enumerate() {
-            let aux = GridAux::decode(&GridAux::of_doorkey(&env).encode()).unwrap();
+            let aux = GridAux::decode(&env.grid_aux().encode()).unwrap();
             assert_eq!(
                 aux.view_grid(),
                 env.view_grid().0,

@@ -14,6 +14,7 @@ use maps_error::{Diagnostic, ExitClass};
 
 use crate::env::{Action, Env, EnvError, Step};
 use crate::grid::{code, Color, DoorState, Grid, Object};
+use crate::grid_aux::{AuxObs, GridAux};
 use crate::observation::{ObsKind, Observation};
 use crate::render::{AgentPose, Renderer};
 use crate::rng::NpRandom;
@@ -430,6 +431,31 @@ impl DoorKey {
         (grid, vis)
     }
 
+    /// The record of the world's current state that augmentations redraw observations from
+    /// (see [`crate::grid_aux`]).
+    pub fn grid_aux(&self) -> GridAux {
+        let cfg = &self.config;
+        let obs = match cfg.obs {
+            GridObs::Symbolic => AuxObs::SymbolicView,
+            GridObs::Full => AuxObs::SymbolicFull,
+            GridObs::Rgb => AuxObs::RgbFull,
+            GridObs::RgbPartial => AuxObs::RgbView,
+        };
+        let (_, view_visible) = self.view_grid();
+        let highlight = (cfg.obs == GridObs::Rgb && cfg.highlight).then(|| self.highlight_mask());
+        GridAux {
+            obs,
+            tile_size: cfg.tile_size,
+            view_size: cfg.agent_view_size,
+            grid: self.grid.clone(),
+            agent_pos: self.agent_pos,
+            agent_dir: self.agent_dir,
+            carrying: self.carrying,
+            view_visible,
+            highlight,
+        }
+    }
+
     /// The whole grid rendered like `get_frame(highlight, tile_size)`.
     ///
     /// # Shapes
@@ -680,9 +706,9 @@ impl Env for DoorKey {
         Some(self.ascii())
     }
 
-    /// The grid record augmentations redraw observations from (see [`crate::grid_aux`]).
+    /// The grid record augmentations redraw observations from ([`DoorKey::grid_aux`]).
     fn aux(&self) -> Option<Vec<u8>> {
-        Some(crate::grid_aux::GridAux::of_doorkey(self).encode())
+        Some(self.grid_aux().encode())
     }
 }
 

@@ -25,7 +25,7 @@ const VERSION: u8 = 1;
 const HEADER: usize = 16;
 
 /// Which observation the world produced, as the record stores it (one byte): DoorKey's
-/// `GridObs`, read by [`GridAux::of_doorkey`], with the view and full-grid renderings apart.
+/// `GridObs` (its `grid_aux()` makes the record), with the view and full-grid renderings apart.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum AuxObs {
     /// The agent's symbolic view, `[view, view, 3]`.
@@ -310,33 +310,6 @@ impl GridAux {
         }
         g.set(n / 2, n - 1, self.carrying);
         g
-    }
-}
-
-impl GridAux {
-    /// The record of a DoorKey world's current state.
-    pub fn of_doorkey(env: &crate::doorkey::DoorKey) -> GridAux {
-        use crate::doorkey::GridObs;
-        let cfg = env.config();
-        let obs = match cfg.obs {
-            GridObs::Symbolic => AuxObs::SymbolicView,
-            GridObs::Full => AuxObs::SymbolicFull,
-            GridObs::Rgb => AuxObs::RgbFull,
-            GridObs::RgbPartial => AuxObs::RgbView,
-        };
-        let (_, view_visible) = env.view_grid();
-        let highlight = (cfg.obs == GridObs::Rgb && cfg.highlight).then(|| env.highlight_mask());
-        GridAux {
-            obs,
-            tile_size: cfg.tile_size,
-            view_size: cfg.agent_view_size,
-            grid: env.grid().clone(),
-            agent_pos: env.agent_pos(),
-            agent_dir: env.agent_dir(),
-            carrying: env.carrying(),
-            view_visible,
-            highlight,
-        }
     }
 }
 
