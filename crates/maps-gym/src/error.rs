@@ -6,7 +6,7 @@ use maps_env::env::stderr_block;
 use maps_env::EnvError;
 use maps_error::{Diagnostic, ExitClass};
 
-use crate::task::TASK_PREFIX;
+use crate::id::task_id_of;
 
 /// The pinned packages the bridge is tested with (python/requirements-atari.txt).
 pub const PIP_INSTALL: &str = "pip install gymnasium==1.4.0 ale-py==0.12.1";
@@ -264,7 +264,7 @@ impl From<GymError> for EnvError {
                 ref status,
                 ref stderr_tail,
             } => EnvError::Failed {
-                id: format!("{TASK_PREFIX}{id}"),
+                id: task_id_of(id),
                 cause: format!("the Python worker for `{id}` (pid {pid}) died ({status})"),
                 stderr_tail: Some(stderr_tail.clone()),
                 hint: e.hint_text(),
@@ -290,7 +290,7 @@ impl GymError {
             | GymError::WorkerFailed { id, .. }
             | GymError::Protocol { id, .. }
             | GymError::InvalidAction { id, .. }
-            | GymError::NotReset { id } => format!("{TASK_PREFIX}{id}"),
+            | GymError::NotReset { id } => task_id_of(id),
             GymError::InvalidTask { task } => task.clone(),
             GymError::PythonNotFound { .. }
             | GymError::MissingPackage { .. }

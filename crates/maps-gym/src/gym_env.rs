@@ -4,13 +4,13 @@ use maps_env::{Action, ActionSpace, Env, EnvError, ObsKind, Observation, Observa
 
 use crate::config::AtariConfig;
 use crate::error::GymError;
+use crate::id::{task_id_of, TASK_PREFIX};
 use crate::protocol::{
     self, Handshake, StepHeader, FLAG_RESET, FLAG_TERMINATED, FLAG_TRUNCATED, OP_MAKE,
     PROTOCOL_VERSION, RESET_HEADER_LEN, STEP_HEADER_LEN,
 };
 use crate::resize::{rgb_to_gray, AreaResize};
 use crate::shm::{frame_file_path, SharedFrames};
-use crate::task::TASK_PREFIX;
 use crate::worker::Worker;
 
 /// Where the episode stands, so that misuse is an error instead of a Python exception.
@@ -97,7 +97,7 @@ impl Starting {
         });
         worker.send(&protocol::json_request(OP_MAKE, &request))?;
         Ok(Starting {
-            task: format!("{TASK_PREFIX}{id}"),
+            task: task_id_of(id),
             worker,
             config: config.clone(),
             seed,

@@ -17,6 +17,7 @@
 pub mod config;
 pub mod error;
 pub mod gym_env;
+pub mod id;
 pub mod protocol;
 pub mod resize;
 mod shm;
@@ -27,7 +28,8 @@ mod worker;
 pub use config::AtariConfig;
 pub use error::GymError;
 pub use gym_env::{GymEnv, Transport};
+pub use id::TASK_PREFIX;
 pub use resize::AreaResize;
-pub use task::{gym_id, is_gym_task, make, task_group, TASK_GROUPS, TASK_PREFIX};
+pub use task::{gym_id, is_gym_task, make, task_group, TASK_GROUPS};
 pub use vec_env::{env_seed, VecEnv, VecStep};
 pub use worker::{list_ids, python_interpreter, WORKER_SCRIPT};

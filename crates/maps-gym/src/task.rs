@@ -3,9 +3,7 @@
 use crate::config::AtariConfig;
 use crate::error::GymError;
 use crate::gym_env::GymEnv;
-
-/// Every Gymnasium task id starts with this.
-pub const TASK_PREFIX: &str = "gym:";
+use crate::id::TASK_PREFIX;
 
 /// The named task groups (spec §3.2). Pepsi Invaders and Pigs in Space, the thesis'
 /// pre-training games, are not in ALE; these are the documented substitutes (docs/atari.md).
