@@ -316,6 +316,7 @@ impl AugId {
             .ok_or_else(|| AugmentError::UnknownAugmentation {
                 name: name.to_string(),
                 suggestion: maps_env::suggest::closest(name, AugId::ALL.iter().map(|a| a.name())),
+                known: AugId::ALL.map(|a| a.name()).to_vec(),
             })
     }
 }

@@ -10,6 +10,8 @@ pub enum AugmentError {
     UnknownAugmentation {
         name: String,
         suggestion: Option<&'static str>,
+        /// Every augmentation id, for the hint.
+        known: Vec<&'static str>,
     },
     #[error("augmentation `{aug}` cannot be applied to a {target}: {reason}")]
     Unsupported {
@@ -44,10 +46,9 @@ pub enum AugmentError {
 impl Diagnostic for AugmentError {
     fn hint(&self) -> Option<String> {
         match self {
-            AugmentError::UnknownAugmentation { .. } => Some(format!(
-                "known augmentations: {}",
-                crate::catalog::AugId::ALL.map(|a| a.name()).join(", ")
-            )),
+            AugmentError::UnknownAugmentation { known, .. } => {
+                Some(format!("known augmentations: {}", known.join(", ")))
+            }
             AugmentError::Unsupported { .. } => Some(
                 "pick augmentations that fit this observation (`maps augment list` says which \
                  fit what), or use a group (P, D, S, P+D, P+D+S), which keeps only the ones \
