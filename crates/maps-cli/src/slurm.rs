@@ -20,7 +20,7 @@ use anyhow::Context;
 use clap::Args;
 use maps_experiment::sweep::{RunStatus, Sweep};
 
-use crate::sweep::shell_words;
+use maps_experiment::sweep::shell_words;
 
 /// Resources of the job arrays; each overrides the experiment file's `[slurm]` value.
 #[derive(Args, Clone, Debug, Default)]

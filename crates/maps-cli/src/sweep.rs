@@ -116,9 +116,6 @@ fn status_name(s: RunStatus) -> &'static str {
     }
 }
 
-/// The arguments quoted for a shell where needed (the Slurm scripts use it too).
-pub use maps_experiment::sweep::shell_words;
-
 /// Runs every unfinished run as a child process of this program, `jobs` at a time, each after
 /// the run it depends on; a failed run's dependents are not started. Output of run R goes to
 /// `<sweep dir>/logs/R.log`.
