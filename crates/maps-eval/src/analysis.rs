@@ -17,7 +17,7 @@ use crate::run::Run;
 use crate::scores::{self, Normalizer};
 use crate::settings::{self, Settings};
 use crate::stats::{self, Interval};
-use crate::transfer::{self, EarlyWindow, RunMetrics};
+use crate::transfer::{self, EarlyWindow, RunMetrics, ScoreKind};
 
 /// Thresholds of time to threshold: one for every task, per-task overrides, and the
 /// defaults of [`scores::default_threshold`] otherwise.
@@ -202,52 +202,6 @@ impl Cell {
                 .iter()
                 .filter_map(|r| Some(norm.score(r.early?)))
                 .collect(),
-        }
-    }
-}
-
-/// Which per-run score an aggregate or a comparison is of.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
-pub enum ScoreKind {
-    /// Normalised asymptotic performance.
-    Asymptote,
-    /// Normalised area under the curve.
-    Auc,
-    /// Normalised early return.
-    Early,
-}
-
-impl ScoreKind {
-    /// The scores aggregated over tasks, in the report's order.
-    pub const ALL: [ScoreKind; 3] = [ScoreKind::Asymptote, ScoreKind::Auc, ScoreKind::Early];
-
-    /// The scores of the pairwise comparisons, in the report's order.
-    pub const PAIRWISE: [ScoreKind; 3] = [ScoreKind::Auc, ScoreKind::Early, ScoreKind::Asymptote];
-
-    /// Short name, as in tables and file names.
-    pub fn name(self) -> &'static str {
-        match self {
-            ScoreKind::Asymptote => "asymptote",
-            ScoreKind::Auc => "auc",
-            ScoreKind::Early => "early",
-        }
-    }
-
-    /// Axis label.
-    pub fn label(self) -> &'static str {
-        match self {
-            ScoreKind::Asymptote => "normalised asymptotic score",
-            ScoreKind::Auc => "normalised area under the curve",
-            ScoreKind::Early => "normalised early return",
-        }
-    }
-
-    /// Column heading in tables.
-    pub fn heading(self) -> &'static str {
-        match self {
-            ScoreKind::Asymptote => "asymptote",
-            ScoreKind::Auc => "AUC",
-            ScoreKind::Early => "early return",
         }
     }
 }

@@ -13,9 +13,9 @@
 //! a handful of seeds).
 
 use crate::aggregate::{self, ScoreMatrix};
-use crate::analysis::ScoreKind;
 use crate::bootstrap::{self, BootstrapConfig};
 use crate::stats::{self, Interval};
+use crate::transfer::ScoreKind;
 
 /// P(A > B) on one task and one score.
 #[derive(Clone, Debug, PartialEq)]

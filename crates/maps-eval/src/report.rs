@@ -6,12 +6,13 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use crate::aggregate::AGGREGATE_NAMES;
-use crate::analysis::{Analysis, AtariTable, Cell, JumpStart, ScoreKind, Summary};
+use crate::analysis::{Analysis, AtariTable, Cell, JumpStart, Summary};
 use crate::plot::charts::{IntervalChart, IntervalPanel, IntervalRow, LineChart, Series};
 use crate::plot::{method_color, Figure, Rgb};
 use crate::scores::{self, PUBLISHED_SPACE_INVADERS_5M};
 use crate::settings;
 use crate::stats::Interval;
+use crate::transfer::ScoreKind;
 
 /// One output file: its path relative to the report folder and its contents.
 #[derive(Clone, Debug, PartialEq, Eq)]

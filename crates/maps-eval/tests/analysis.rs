@@ -6,11 +6,11 @@
 mod common;
 
 use common::mem_run;
-use maps_eval::analysis::ScoreKind;
 use maps_eval::bootstrap::BootstrapConfig;
 use maps_eval::pairwise;
 use maps_eval::plot::{IntervalChart, Mark, Rect};
 use maps_eval::report::{self, Chart, Context};
+use maps_eval::transfer::ScoreKind;
 use maps_eval::{Analysis, AnalysisOptions, Groups, Run};
 
 fn analyse(runs: Vec<Run>) -> Analysis {
