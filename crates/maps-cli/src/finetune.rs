@@ -54,7 +54,12 @@ pub fn run(args: FinetuneArgs) -> anyhow::Result<()> {
     transfer.check_spaces(&Spaces::of_task(&obs_space, &action_space))?;
 
     let run_dir = args.run.run_dir.clone().unwrap_or_else(|| {
-        default_run_dir("finetune", &args.run.preset, &transfer.run_name(), config.seed)
+        default_run_dir(
+            "finetune",
+            &args.run.preset,
+            &transfer.run_name(),
+            config.seed,
+        )
     });
     let (mut agent, device) = build_agent(config, obs_space, action_space, transfer.frozen())?;
     // A run without a checkpoint of its own (new, or killed before its first) starts from the

@@ -5,14 +5,17 @@
 use std::collections::BTreeSet;
 use std::fs::OpenOptions;
 use std::io::{IsTerminal, Write};
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
 use std::time::Duration;
 
 use clap::{Args, ValueEnum};
 use maps_experiment::sweep::{RunStatus, Sweep, SweepRun};
 
-use crate::usage::UsageError;
+use crate::usage::{Stopped, UsageError};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum Backend {
@@ -79,7 +82,7 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
         let result = crate::dispatch(&run.args);
         if args.requeue {
             if let Err(e) = &result {
-                if e.is::<crate::usage::Stopped>() {
+                if e.is::<Stopped>() {
                     crate::slurm::requeue_stopped_job();
                 }
             }
@@ -119,104 +122,201 @@ fn status_name(s: RunStatus) -> &'static str {
 /// Runs every unfinished run as a child process of this program, `jobs` at a time, each after
 /// the run it depends on; a failed run's dependents are not started. Output of run R goes to
 /// `<sweep dir>/logs/R.log`.
+///
+/// Ctrl-C or SIGTERM stops the sweep as it stops a run: each running run gets one SIGTERM and
+/// writes its checkpoint, nothing new starts, and the sweep exits 130 ([`Stopped`]) when they
+/// have, so that the same command resumes them. The runs sit in process groups of their own,
+/// so a terminal's Ctrl-C reaches them through the sweep only, once; a second signal is
+/// passed on too and makes them quit at once.
 fn run_local(sweep: &Sweep, jobs: usize) -> anyhow::Result<()> {
     let exe = std::env::current_exe()?;
     let logs = sweep.dir.join("logs");
     std::fs::create_dir_all(&logs)?;
     // One local scheduler per experiment directory (each run also locks its own directory).
     let _lock = maps_experiment::lock::WriterLock::acquire(&sweep.dir)?;
-    let mut done: BTreeSet<usize> = BTreeSet::new();
-    let mut failed: BTreeSet<usize> = BTreeSet::new();
-    let mut skipped = 0;
-    for run in &sweep.runs {
-        if run.status() == RunStatus::Finished {
-            done.insert(run.index);
-            skipped += 1;
-        }
+    let signals = Arc::new(AtomicUsize::new(0));
+    {
+        let signals = signals.clone();
+        let _ = ctrlc::set_handler(move || {
+            signals.fetch_add(1, Ordering::SeqCst);
+        });
     }
+    let mut local = Local::new(sweep);
     let total = sweep.runs.len();
     let tty = std::io::stderr().is_terminal();
     eprintln!(
-        "sweep {}: {total} runs, {skipped} finished already, {jobs} at a time; logs in {}",
+        "sweep {}: {total} runs, {} finished already, {jobs} at a time; logs in {}",
         sweep.name,
+        local.done.len(),
         logs.display()
     );
-    let mut running: Vec<(usize, Child)> = Vec::new();
-    let mut last_line = String::new();
+    let (mut passed_on, mut last_line) = (0, String::new());
     loop {
-        // Start what can start.
+        let asked = signals.load(Ordering::SeqCst);
+        if asked > passed_on {
+            local.terminate_all();
+            passed_on = asked;
+        }
+        if asked == 0 {
+            local.start_ready(&exe, &logs, jobs)?;
+        }
+        if local.running.is_empty() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(200));
+        local.reap(&logs, asked > 0)?;
+        let line = local.progress_line();
+        if line != last_line && (tty || local.running.is_empty() || line.len() != last_line.len()) {
+            eprintln!("{line}");
+            last_line = line;
+        }
+    }
+    local.outcome(signals.load(Ordering::SeqCst) > 0)
+}
+
+/// The local scheduler's state: which runs are done, failed, stopped by a signal or running.
+struct Local<'a> {
+    sweep: &'a Sweep,
+    done: BTreeSet<usize>,
+    failed: BTreeSet<usize>,
+    stopped: BTreeSet<usize>,
+    running: Vec<(usize, Child)>,
+}
+
+impl<'a> Local<'a> {
+    fn new(sweep: &'a Sweep) -> Self {
+        let done = sweep
+            .runs
+            .iter()
+            .filter(|run| run.status() == RunStatus::Finished)
+            .map(|run| run.index)
+            .collect();
+        Local {
+            sweep,
+            done,
+            failed: BTreeSet::new(),
+            stopped: BTreeSet::new(),
+            running: Vec::new(),
+        }
+    }
+
+    /// Starts runs, in the file's order, until `jobs` run: each once the run it transfers
+    /// from is done; one whose source failed is failed without starting.
+    fn start_ready(&mut self, exe: &Path, logs: &Path, jobs: usize) -> anyhow::Result<()> {
+        let sweep = self.sweep;
         for run in &sweep.runs {
-            if running.len() >= jobs {
+            if self.running.len() >= jobs {
                 break;
             }
             let i = run.index;
-            if done.contains(&i) || failed.contains(&i) || running.iter().any(|(r, _)| *r == i) {
+            if self.done.contains(&i)
+                || self.failed.contains(&i)
+                || self.running.iter().any(|(r, _)| *r == i)
+            {
                 continue;
             }
             match run.depends_on {
-                Some(d) if failed.contains(&d) || blocked(sweep, d, &failed) => {
-                    failed.insert(i);
+                Some(d) if self.failed.contains(&d) || blocked(sweep, d, &self.failed) => {
+                    self.failed.insert(i);
                     eprintln!(
                         "  {}: not started, its source {} failed",
                         run.id, sweep.runs[d].id
                     );
                     continue;
                 }
-                Some(d) if !done.contains(&d) => continue,
+                Some(d) if !self.done.contains(&d) => continue,
                 _ => {}
             }
-            running.push((i, spawn(&exe, run, &logs)?));
-            eprintln!("  started {} ({})", run.id, status_name(run.status()));
+            let status = status_name(run.status());
+            self.running.push((i, spawn(exe, run, logs)?));
+            eprintln!("  started {} ({status})", run.id);
         }
-        if running.is_empty() {
-            break;
+        Ok(())
+    }
+
+    /// Passes a stop request on to every running run (SIGTERM: checkpoint, then exit 130).
+    fn terminate_all(&self) {
+        for (_, child) in &self.running {
+            // SAFETY: kill(2) with the pid of a child this process has not yet waited for.
+            unsafe {
+                libc::kill(child.id() as libc::pid_t, libc::SIGTERM);
+            }
         }
-        std::thread::sleep(Duration::from_millis(200));
+    }
+
+    /// Collects the runs that ended: done on success, stopped when `stopping` and the run
+    /// exited as a stopped run does (130), failed otherwise (with the end of its log).
+    fn reap(&mut self, logs: &Path, stopping: bool) -> anyhow::Result<()> {
         let mut still = Vec::new();
-        for (i, mut child) in running {
+        for (i, mut child) in std::mem::take(&mut self.running) {
+            let id = &self.sweep.runs[i].id;
             match child.try_wait()? {
                 None => still.push((i, child)),
                 Some(code) if code.success() => {
-                    done.insert(i);
-                    eprintln!("  finished {}", sweep.runs[i].id);
+                    self.done.insert(i);
+                    eprintln!("  finished {id}");
+                }
+                Some(code) if stopping && code.code() == Some(130) => {
+                    self.stopped.insert(i);
+                    eprintln!("  stopped {id} (checkpointed; it resumes)");
                 }
                 Some(code) => {
-                    failed.insert(i);
-                    let log = logs.join(format!("{}.log", sweep.runs[i].id));
+                    self.failed.insert(i);
+                    let log = logs.join(format!("{id}.log"));
                     eprintln!(
-                        "  FAILED {} ({code}); the end of {}:\n{}",
-                        sweep.runs[i].id,
+                        "  FAILED {id} ({code}); the end of {}:\n{}",
                         log.display(),
                         tail(&log, 8)
                     );
                 }
             }
         }
-        running = still;
-        let line = format!(
-            "progress: {} done, {} running, {} failed, {} waiting (of {total})",
-            done.len(),
-            running.len(),
-            failed.len(),
-            total - done.len() - running.len() - failed.len()
-        );
-        if line != last_line && (tty || running.is_empty() || line.len() != last_line.len()) {
-            eprintln!("{line}");
-            last_line = line;
-        }
-    }
-    if failed.is_empty() {
-        eprintln!(
-            "sweep {}: all {total} runs finished; `maps report {}` summarises them",
-            sweep.name,
-            sweep.dir.display()
-        );
+        self.running = still;
         Ok(())
-    } else {
+    }
+
+    fn progress_line(&self) -> String {
+        let total = self.sweep.runs.len();
+        let settled = self.done.len() + self.failed.len() + self.stopped.len();
+        format!(
+            "progress: {} done, {} running, {} failed, {} waiting (of {total})",
+            self.done.len(),
+            self.running.len(),
+            self.failed.len(),
+            total - settled - self.running.len()
+        )
+    }
+
+    /// The sweep's result once nothing runs: stopped by a signal, some runs failed, or all
+    /// finished.
+    fn outcome(&self, signalled: bool) -> anyhow::Result<()> {
+        let (sweep, total) = (self.sweep, self.sweep.runs.len());
+        if signalled {
+            return Err(Stopped {
+                at: format!(
+                    "{} of {total} runs finished ({} stopped with a checkpoint)",
+                    self.done.len(),
+                    self.stopped.len()
+                ),
+            }
+            .into());
+        }
+        if self.failed.is_empty() {
+            eprintln!(
+                "sweep {}: all {total} runs finished; `maps report {}` summarises them",
+                sweep.name,
+                sweep.dir.display()
+            );
+            return Ok(());
+        }
         anyhow::bail!(
             "{} of {total} runs failed or could not start: {}; re-run the same command to retry them (finished runs are skipped)",
-            failed.len(),
-            failed.iter().map(|&i| sweep.runs[i].id.as_str()).collect::<Vec<_>>().join(", ")
+            self.failed.len(),
+            self.failed
+                .iter()
+                .map(|&i| sweep.runs[i].id.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
         )
     }
 }
@@ -244,6 +344,8 @@ fn spawn(exe: &Path, run: &SweepRun, logs: &Path) -> anyhow::Result<Child> {
         .stdin(Stdio::null())
         .stdout(log.try_clone()?)
         .stderr(log)
+        // Its own process group: a terminal's Ctrl-C reaches the sweep, which passes it on.
+        .process_group(0)
         .spawn()?)
 }
 

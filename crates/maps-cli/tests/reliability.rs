@@ -232,7 +232,9 @@ fn a_damaged_agent_file_falls_back_to_the_previous_checkpoint_for_eval_and_resum
         serde_json::from_str(&std::fs::read_to_string(d.join("state.json")).unwrap()).unwrap()
     };
     let newest = state(&dir.join("checkpoint"))["step"].as_u64().unwrap();
-    let previous = state(&dir.join("checkpoint.prev"))["step"].as_u64().unwrap();
+    let previous = state(&dir.join("checkpoint.prev"))["step"]
+        .as_u64()
+        .unwrap();
     assert!(previous < newest, "{previous} {newest}");
 
     let file = dir.join("checkpoint/agent/agent.safetensors");

@@ -150,3 +150,100 @@ fn slurm_errors_say_what_to_do() {
     assert!(stderr.contains("[slurm] has key `memory`"), "{stderr}");
     std::fs::remove_dir_all(&root).unwrap();
 }
+
+/// SIGTERM to `maps sweep --jobs 2` (what `timeout`, systemd or a session's end send) stops
+/// the sweep as it stops a run: both running runs get it, write their checkpoints and stop;
+/// nothing else starts; the sweep exits 130 saying how to resume; no run is left running
+/// behind it; and the same command then resumes both and finishes.
+#[test]
+fn a_stopped_local_sweep_stops_its_runs_with_a_checkpoint_and_the_same_command_resumes() {
+    let root = temp("stop");
+    let file = root.join("stop.toml");
+    std::fs::write(
+        &file,
+        r#"
+name = "stop"
+[scales.smoke]
+presets = ["microgrid", "tiny"]
+seeds = [0, 1]
+sets = ["train.eval_every=200", "train.eval_episodes=1", "train.save_every=100"]
+[[runs]]
+name = "a"
+command = "train"
+task = "microgrid"
+steps = 1500
+[[runs]]
+name = "b"
+command = "finetune"
+from = "a"
+components = "world-model"
+task = "microgrid"
+steps = 200
+"#,
+    )
+    .unwrap();
+    let runs = root.join("runs");
+    let args = [
+        "sweep",
+        file.to_str().unwrap(),
+        "--scale",
+        "smoke",
+        "--root",
+        runs.to_str().unwrap(),
+        "--jobs",
+        "2",
+    ];
+    let sweep = Command::new(env!("CARGO_BIN_EXE_maps"))
+        .args(args)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Both sources (a-seed0, a-seed1) run; wait until each has logged its second line.
+    let lines = |seed: u32| {
+        std::fs::read_to_string(runs.join(format!("stop/a-seed{seed}/metrics.jsonl")))
+            .map(|t| t.lines().count())
+            .unwrap_or(0)
+    };
+    let start = std::time::Instant::now();
+    while lines(0) < 2 || lines(1) < 2 {
+        assert!(
+            start.elapsed() < std::time::Duration::from_secs(60),
+            "the runs logged nothing in a minute"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let ok = Command::new("kill")
+        .args(["-TERM", &sweep.id().to_string()])
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok);
+    let out = sweep.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "{stderr}");
+    assert!(
+        stderr.contains("stopped at 0 of 4 runs finished (2 stopped with a checkpoint); run the same command again to resume"),
+        "{stderr}"
+    );
+    for seed in [0, 1] {
+        let dir = runs.join(format!("stop/a-seed{seed}"));
+        let log = std::fs::read_to_string(dir.join("log.txt")).unwrap();
+        assert!(log.contains("on request"), "{log}");
+        assert!(!runs.join(format!("stop/b-seed{seed}")).exists());
+    }
+    // Nothing runs behind the stopped sweep: the listing shows the runs as partial.
+    let listing = maps(&args[..6], None);
+    let text = String::from_utf8_lossy(&listing.stdout);
+    assert_eq!(text.matches("partial (resumes)").count(), 2, "{text}");
+    assert!(!text.contains("running ("), "{text}");
+
+    let again = maps(&args, None);
+    let stderr = String::from_utf8_lossy(&again.stderr);
+    assert!(again.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("started a-seed0 (partial (resumes))"),
+        "{stderr}"
+    );
+    assert!(stderr.contains("all 4 runs finished"), "{stderr}");
+    std::fs::remove_dir_all(&root).unwrap();
+}

@@ -206,10 +206,7 @@ mod tests {
         let parsed = Component::parse_list(&["P+S", "r,S"]).unwrap();
         assert_eq!(labels(&parsed), ["S", "P", "R"]);
         let wm = Component::parse_list(&["world-model", "actor"]).unwrap();
-        assert_eq!(
-            labels(&wm),
-            ["S", "P", "R", "decoder", "discount", "actor"]
-        );
+        assert_eq!(labels(&wm), ["S", "P", "R", "decoder", "discount", "actor"]);
         assert_eq!(Component::parse_list(&["all"]).unwrap(), Component::ALL);
         assert!(Component::parse_list(&["none"]).unwrap().is_empty());
         assert_eq!(describe(&[]), "none");
@@ -221,6 +218,9 @@ mod tests {
         let e = Component::parse_list(&["S+Q"]).unwrap_err();
         assert_eq!(e.to_string(), "unknown component `Q`");
         assert_eq!(e.exit_class(), ExitClass::Usage);
-        assert!(e.hint().unwrap().starts_with("components are S (representation)"));
+        assert!(e
+            .hint()
+            .unwrap()
+            .starts_with("components are S (representation)"));
     }
 }

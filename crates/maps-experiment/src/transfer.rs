@@ -233,7 +233,11 @@ impl Transfer {
 
     /// The run's name in a default run directory: `<task>-<components joined by +>`.
     pub fn run_name(&self) -> String {
-        format!("{}-{}", self.config.env.task, labels(&self.components).join("+"))
+        format!(
+            "{}-{}",
+            self.config.env.task,
+            labels(&self.components).join("+")
+        )
     }
 
     /// What the run does, for the line that announces it.
@@ -338,7 +342,10 @@ fn fine_tuning_config(
     }
     let from = canonical(&source.dir).display().to_string();
     sets.push(format!("finetune.from={}", toml::Value::String(from)));
-    sets.push(format!("finetune.components={}", strings(labels(components))));
+    sets.push(format!(
+        "finetune.components={}",
+        strings(labels(components))
+    ));
     sets.push(format!("finetune.freeze={}", strings(labels(frozen))));
     let presets: Vec<&str> = request.presets.iter().map(String::as_str).collect();
     let (config, _) = resolve_over(

@@ -207,8 +207,11 @@ fn the_fine_tuning_config_is_the_sources_with_the_request_on_top() {
 fn a_changed_architecture_or_an_unknown_component_is_a_usage_error() {
     let src = source_run("transfer-refusals");
     let source = || Source::open(&src).unwrap();
-    let e = Transfer::new(source(), &request(&["agent.rssm.deter=8", "agent.heads.units=50"]))
-        .unwrap_err();
+    let e = Transfer::new(
+        source(),
+        &request(&["agent.rssm.deter=8", "agent.heads.units=50"]),
+    )
+    .unwrap_err();
     assert!(matches!(e, TransferError::Architecture { .. }), "{e:?}");
     assert_eq!(
         e.to_string(),
@@ -228,7 +231,10 @@ fn a_changed_architecture_or_an_unknown_component_is_a_usage_error() {
     bad.freeze = vec!["S+Q".into()];
     let e = Transfer::new(source(), &bad).unwrap_err();
     assert_eq!(e.to_string(), "unknown component `Q`");
-    assert!(e.hint().unwrap().starts_with("components are S (representation)"));
+    assert!(e
+        .hint()
+        .unwrap()
+        .starts_with("components are S (representation)"));
     assert_eq!(e.exit_class(), ExitClass::Usage);
 
     // A source that is no run, or a run without a checkpoint.
@@ -288,10 +294,14 @@ fn components_that_cannot_read_the_task_are_refused_by_name() {
         let e = check(to, labels).unwrap_err();
         assert_eq!(e.to_string(), message);
         assert_eq!(e.exit_class(), ExitClass::Usage);
-        assert!(e.hint().unwrap().starts_with("transfer only components that do not read"));
+        assert!(e
+            .hint()
+            .unwrap()
+            .starts_with("transfer only components that do not read"));
     }
 
-    let reconstruct = |to: &Spaces| source.check_spaces("t", to, Reader::Reconstruct { label: "a" });
+    let reconstruct =
+        |to: &Spaces| source.check_spaces("t", to, Reader::Reconstruct { label: "a" });
     reconstruct(&same).unwrap();
     for to in [&wider, &more] {
         let e = reconstruct(to).unwrap_err();
@@ -344,7 +354,10 @@ fn a_fine_tuning_run_loads_once_records_the_transfer_and_trains() {
         })
     );
     let config = read(&dir, "config.toml");
-    assert!(config.contains("components = [\"S\", \"P\", \"R\"]"), "{config}");
+    assert!(
+        config.contains("components = [\"S\", \"P\", \"R\"]"),
+        "{config}"
+    );
     // No step of the source reaches the fine-tuning replay: the first observation, 300
     // steps, and the first observation of every episode after the first.
     let state = read_json(&dir.join("checkpoint/state.json"));
