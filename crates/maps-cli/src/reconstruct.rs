@@ -30,10 +30,6 @@ use crate::runner::{build_agent, open_source};
 use crate::tasks::make_env;
 use crate::usage::UsageError;
 
-/// The purpose of the uniformly random actions of episode `i` (with [`derive_seed`]); kept
-/// here beside the command's other purposes' use, under the same naming rule.
-const RECONSTRUCT_ACTION: &str = "reconstruct-action";
-
 #[derive(Args)]
 pub struct ReconstructArgs {
     /// A run whose world model reconstructs (its last checkpoint), written by `maps train`,
@@ -282,13 +278,13 @@ struct Clip {
 }
 
 /// Episode `index`: `steps` frames from a reset seeded by (`seed`, episode purpose, `index`)
-/// with uniformly random actions from (`seed`, [`RECONSTRUCT_ACTION`], `index`); where the
+/// with uniformly random actions from (`seed`, [`purpose::RECONSTRUCT_ACTION`], `index`); where the
 /// episode ends early the environment resets and the frames go on (`is_first` marks it).
 /// A seeded reset reseeds the environment and its augmentations completely, so episode `i`
 /// is the same whatever episodes came before it.
 fn record(env: &mut dyn Env, seed: u64, index: usize, steps: usize) -> anyhow::Result<Clip> {
     let n_actions = env.action_space().n;
-    let mut rng = Rng::derive(seed, RECONSTRUCT_ACTION, index as u64);
+    let mut rng = Rng::derive(seed, purpose::RECONSTRUCT_ACTION, index as u64);
     let mut obs = env.reset(Some(derive_seed(
         seed,
         purpose::RECONSTRUCT_EPISODE,

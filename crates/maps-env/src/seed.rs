@@ -60,9 +60,10 @@ pub mod purpose {
     /// `maps eval`'s environment and its episodes.
     pub const CLI_EVAL_ENV: &str = "make-cli-eval-env";
     pub const CLI_EVAL: &str = "cli-eval";
-    /// `maps reconstruct`'s environment and its episode.
+    /// `maps reconstruct`'s environment, its episodes and their random actions.
     pub const RECONSTRUCT_ENV: &str = "reconstruct-env";
     pub const RECONSTRUCT_EPISODE: &str = "reconstruct-episode";
+    pub const RECONSTRUCT_ACTION: &str = "reconstruct-action";
     /// The gallery's actions.
     pub const GALLERY_ACTIONS: &str = "gallery-actions";
 
