@@ -95,6 +95,21 @@ fn signal(child: &Child, sig: &str) {
     assert!(ok, "kill {sig} failed");
 }
 
+/// Starts the run in `dir`, sends SIGTERM once it has written `lines` metrics lines, and
+/// checks that it stopped as a stopped run does (exit code 130).
+fn stop_after_lines(dir: &Path, lines: usize) {
+    let mut child = train(dir).spawn().unwrap();
+    wait_for_lines(&mut child, dir, lines);
+    signal(&child, "-TERM");
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 /// The uninterrupted reference run, made once.
 fn reference() -> &'static Path {
     static DIR: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
@@ -144,17 +159,8 @@ fn a_second_writer_fails_at_once_naming_the_first_and_readers_never_wait() {
 #[test]
 fn sigterm_checkpoints_and_the_resumed_run_equals_an_uninterrupted_one() {
     let dir = temp_dir("sigterm");
-    let mut child = train(&dir).spawn().unwrap();
     // The second line comes at step 100 of 1,000.
-    wait_for_lines(&mut child, &dir, 2);
-    signal(&child, "-TERM");
-    let out = child.wait_with_output().unwrap();
-    assert_eq!(
-        out.status.code(),
-        Some(130),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    stop_after_lines(&dir, 2);
     let log = std::fs::read_to_string(dir.join("log.txt")).unwrap();
     assert!(log.contains("on request"), "{log}");
     finish(&dir);
@@ -216,18 +222,9 @@ fn sigkill_at_ten_random_moments_still_resumes_exactly() {
 #[test]
 fn a_damaged_agent_file_falls_back_to_the_previous_checkpoint_for_eval_and_resume() {
     let dir = temp_dir("damaged-agent");
-    let mut child = train(&dir).spawn().unwrap();
     // Line 4 comes at step 300: checkpoints at 100, 200 and 300 are written by then, and the
     // stop writes one more.
-    wait_for_lines(&mut child, &dir, 4);
-    signal(&child, "-TERM");
-    let out = child.wait_with_output().unwrap();
-    assert_eq!(
-        out.status.code(),
-        Some(130),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    stop_after_lines(&dir, 4);
     let state = |d: &Path| -> serde_json::Value {
         serde_json::from_str(&std::fs::read_to_string(d.join("state.json")).unwrap()).unwrap()
     };
