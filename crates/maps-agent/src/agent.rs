@@ -291,7 +291,7 @@ impl Dreamer {
         let uniform = Tensor::rand([t, b, sizes.stoch], (Kind::Float, self.device));
         self.model_opt.zero_grad();
         let out = self.world_model.loss(&data, &uniform, &self.loss_config);
-        out.loss.backward();
+        self.world_model.backward(&out);
         let stats = self.model_opt.step();
         let n = b * (t - 1);
         let start = State {

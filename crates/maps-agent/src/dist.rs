@@ -15,7 +15,12 @@ pub fn sample_onehot_st(logits: &Tensor, uniform: &Tensor) -> Tensor {
     let probs = logits.softmax(-1, Kind::Float);
     // The index search records no autograd nodes: only `probs` carries the gradient.
     let onehot = tch::no_grad(|| sample_onehot(&probs, uniform));
-    onehot + &probs - probs.detach()
+    straight_through(&onehot, &probs)
+}
+
+/// `sample + probs − stopgrad(probs)`: the value of `sample`, the gradient of `probs`.
+pub fn straight_through(sample: &Tensor, probs: &Tensor) -> Tensor {
+    sample + probs - probs.detach()
 }
 
 /// A one-hot sample from class probabilities by inverse CDF, without gradient.

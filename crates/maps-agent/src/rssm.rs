@@ -4,8 +4,12 @@
 use tch::nn::Path;
 use tch::{Kind, Tensor};
 
-use crate::dist::{sample_index, sample_onehot_st};
+use crate::dist::{sample_index, sample_onehot, sample_onehot_st, straight_through};
+use crate::nets::gru::GruValues;
 use crate::nets::{Compute, LayerNormGru, Linear, OneHotTable, PreparedLinear};
+
+mod tape;
+pub use tape::Tape;
 
 /// Sizes of the RSSM.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -232,7 +236,8 @@ impl Rssm {
     ///
     /// The parts of `img_in` and `posterior.hidden` that read the action and the embedding do
     /// not depend on the recurrence; they are computed for the whole sequence at once, and the
-    /// prior (not needed inside the recurrence) after the loop.
+    /// prior (not needed inside the recurrence) after the loop. Gradients flow by autograd;
+    /// [`Self::observe_taped`] computes the same pass with a hand-written backward.
     ///
     /// # Shapes
     /// `embed: [T, B, E]`, `action: [T, B, A]` (one-hot), `is_first: [T, B]` (0/1),
@@ -245,17 +250,37 @@ impl Rssm {
         uniform: &Tensor,
     ) -> Observed {
         let s = self.sizes;
-        let (t_len, b) = (embed.size()[0], embed.size()[1]);
+        let w = self.sequence_weights(embed, action, is_first);
+        let b = embed.size()[1];
+        let mut state = State::zeros(b, &s, embed.device());
+        let (mut deters, mut stochs, mut logits) = (vec![], vec![], vec![]);
+        for t in 0..w.len() {
+            let v = self.filter_step(&w, t, &state, &uniform.get(t as i64));
+            let flat = [b, s.stoch_flat()];
+            let stoch = straight_through(&v.onehot, &v.probs.reshape(flat));
+            deters.push(v.gru.out.shallow_clone());
+            stochs.push(stoch.shallow_clone());
+            logits.push(v.logits);
+            state = State {
+                deter: v.gru.out,
+                stoch,
+            };
+        }
+        let deter = Tensor::stack(&deters, 0);
+        let prior_logits = self.prior(&deter);
+        Observed {
+            deter,
+            stoch: Tensor::stack(&stochs, 0),
+            post_logits: Tensor::stack(&logits, 0),
+            prior_logits,
+        }
+    }
+
+    /// What the observation pass computes once per sequence (see [`Self::observe`]).
+    fn sequence_weights(&self, embed: &Tensor, action: &Tensor, is_first: &Tensor) -> SeqWeights {
+        let s = self.sizes;
         let keep = (is_first.neg() + 1.0).unsqueeze(-1);
         let action = action * &keep;
-        let action_part = self
-            .img_in
-            .forward_cols(&action, s.stoch_flat(), s.actions, true);
-        let embed_part = self.post_hidden.forward_cols(embed, s.deter, s.embed, true);
-        let stoch_w = self.img_in.cols_t(0, s.stoch_flat());
-        let deter_w = self.post_hidden.cols_t(0, s.deter);
-        let gru_linear = self.gru.linear.prepare();
-        let post_logits = self.post_logits.prepare();
         // Steps where some sequence starts a new episode (read once on the host); elsewhere
         // the state needs no masking.
         let resets: Vec<bool> = Vec::<f32>::try_from(
@@ -267,39 +292,98 @@ impl Rssm {
         .into_iter()
         .map(|c| c > 0.0)
         .collect();
-        let mut state = State::zeros(b, &s, embed.device());
-        let (mut deters, mut stochs, mut logits) = (vec![], vec![], vec![]);
-        for t in 0..t_len {
-            if t > 0 && resets[t as usize] {
-                let keep_t = keep.get(t);
-                state = State {
-                    deter: &state.deter * &keep_t,
-                    stoch: &state.stoch * &keep_t,
-                };
-            }
-            let x = self
+        SeqWeights {
+            action_part: self
                 .img_in
-                .addmm_cols(&action_part.get(t), &state.stoch, &stoch_w)
-                .elu();
-            let deter = self.gru.forward_prepared(&gru_linear, &x, &state.deter);
-            let h = self
-                .post_hidden
-                .addmm_cols(&embed_part.get(t), &deter, &deter_w)
-                .elu();
-            let post = post_logits.forward(&h).reshape([b, s.stoch, s.classes]);
-            let stoch = sample_onehot_st(&post, &uniform.get(t)).reshape([b, s.stoch_flat()]);
-            deters.push(deter.shallow_clone());
-            stochs.push(stoch.shallow_clone());
-            logits.push(post);
-            state = State { deter, stoch };
-        }
-        let deter = Tensor::stack(&deters, 0);
-        let prior_logits = self.prior(&deter);
-        Observed {
-            deter,
-            stoch: Tensor::stack(&stochs, 0),
-            post_logits: Tensor::stack(&logits, 0),
-            prior_logits,
+                .forward_cols(&action, s.stoch_flat(), s.actions, true),
+            embed_part: self.post_hidden.forward_cols(embed, s.deter, s.embed, true),
+            stoch_w: self.img_in.cols_t(0, s.stoch_flat()),
+            deter_w: self.post_hidden.cols_t(0, s.deter),
+            gru: self.gru.linear.prepare(),
+            post_logits: self.post_logits.prepare(),
+            action,
+            keep,
+            resets,
         }
     }
+
+    /// One step of the observation pass from `prev` (reset first where `is_first`).
+    fn filter_step(&self, w: &SeqWeights, t: usize, prev: &State, uniform: &Tensor) -> ObsStep {
+        let s = self.sizes;
+        let (prev_stoch, prev_deter) = if t > 0 && w.resets[t] {
+            let keep = w.keep.get(t as i64);
+            (&prev.stoch * &keep, &prev.deter * &keep)
+        } else {
+            (prev.stoch.shallow_clone(), prev.deter.shallow_clone())
+        };
+        let t = t as i64;
+        let x = self
+            .img_in
+            .addmm_cols(&w.action_part.get(t), &prev_stoch, &w.stoch_w)
+            .elu();
+        let xh = Tensor::cat(&[&x, &prev_deter], -1);
+        let gru = self.gru.cell(&w.gru.forward(&xh), &prev_deter);
+        let hp = self
+            .post_hidden
+            .addmm_cols(&w.embed_part.get(t), &gru.out, &w.deter_w)
+            .elu();
+        let b = hp.size()[0];
+        let logits = w.post_logits.forward(&hp).reshape([b, s.stoch, s.classes]);
+        let probs = logits.softmax(-1, Kind::Float);
+        let onehot = tch::no_grad(|| sample_onehot(&probs, uniform)).reshape([b, s.stoch_flat()]);
+        ObsStep {
+            prev_stoch,
+            prev_deter,
+            x,
+            xh,
+            gru,
+            hp,
+            logits,
+            probs,
+            onehot,
+        }
+    }
+}
+
+/// What [`Rssm::observe`] computes once per sequence.
+struct SeqWeights {
+    /// `img_in`'s action part with its bias, `[T, B, hidden]`.
+    action_part: Tensor,
+    /// `posterior.hidden`'s embedding part with its bias, `[T, B, hidden]`.
+    embed_part: Tensor,
+    stoch_w: Tensor,
+    deter_w: Tensor,
+    gru: PreparedLinear,
+    post_logits: PreparedLinear,
+    /// The actions with the first step of each episode zeroed, `[T, B, A]`.
+    action: Tensor,
+    /// `1 − is_first`, `[T, B, 1]`.
+    keep: Tensor,
+    /// Whether some sequence starts an episode at step `t`.
+    resets: Vec<bool>,
+}
+
+impl SeqWeights {
+    fn len(&self) -> usize {
+        self.resets.len()
+    }
+}
+
+/// One step of the observation pass: what the taped backward reads.
+#[derive(Debug)]
+struct ObsStep {
+    /// The previous state after the reset, `[B, S·C]` and `[B, D]`.
+    prev_stoch: Tensor,
+    prev_deter: Tensor,
+    /// `ELU(img_in([z, a]))`, `[B, hidden]`, and `[x, h]`, the GRU's input.
+    x: Tensor,
+    xh: Tensor,
+    gru: GruValues,
+    /// `ELU(posterior.hidden([h', e]))`, `[B, hidden]`.
+    hp: Tensor,
+    /// `[B, S, C]`.
+    logits: Tensor,
+    probs: Tensor,
+    /// The sample, `[B, S·C]`.
+    onehot: Tensor,
 }

@@ -5,7 +5,7 @@ use tch::{Kind, Tensor};
 
 use crate::dist::{bernoulli_log_prob, categorical_kl, normal_log_prob};
 use crate::nets::{Compute, ConvDecoder, ConvEncoder, Mlp};
-use crate::rssm::{Observed, Rssm, RssmSizes};
+use crate::rssm::{Observed, Rssm, RssmSizes, Tape};
 
 /// How observations enter the network.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -139,6 +139,8 @@ pub struct WorldModelOutput {
     /// mean, `[T, B]`, detached: what the model believes of the batch (`crate::beliefs`).
     pub reward_pred: Tensor,
     pub discount_prob: Tensor,
+    /// The RSSM's hand-written backward, where the loss was computed with it.
+    tape: Option<Tape>,
 }
 
 impl WorldModelOutput {
@@ -176,6 +178,9 @@ pub struct WorldModel {
     decoder: Decoder,
     pub reward: Mlp,
     pub discount: Mlp,
+    /// Whether [`Self::loss`] runs the RSSM with its hand-written backward
+    /// ([`Rssm::observe_taped`]): in f32. Mixed precision keeps autograd.
+    taped: bool,
 }
 
 impl WorldModel {
@@ -259,6 +264,7 @@ impl WorldModel {
             decoder,
             reward,
             discount,
+            taped: compute == Compute::F32,
         }
     }
 
@@ -315,9 +321,13 @@ impl WorldModel {
         let x = self.preprocess(&batch.obs);
         let embed = self.encode(&x);
         let tm = |t: &Tensor| t.transpose(0, 1);
-        let post = self
-            .rssm
-            .observe(&embed, &tm(&batch.action), &tm(&batch.is_first), uniform);
+        let (action, is_first) = (tm(&batch.action), tm(&batch.is_first));
+        let (post, tape) = if self.taped {
+            let (post, tape) = self.rssm.observe_taped(&embed, &action, &is_first, uniform);
+            (post, Some(tape))
+        } else {
+            (self.rssm.observe(&embed, &action, &is_first, uniform), None)
+        };
         let (kl_loss, kl_value) = kl_balance(
             &post.post_logits,
             &post.prior_logits,
@@ -361,6 +371,17 @@ impl WorldModel {
             post,
             reward_pred: reward_pred.detach(),
             discount_prob: disc_logits.detach().sigmoid(),
+            tape,
+        }
+    }
+
+    /// The gradients of `out.loss` into every parameter's `.grad`. Call this, not
+    /// `out.loss.backward()`: with the RSSM's hand-written backward, autograd alone stops at
+    /// the RSSM's states.
+    pub fn backward(&self, out: &WorldModelOutput) {
+        out.loss.backward();
+        if let Some(tape) = &out.tape {
+            tape.backward(&self.rssm);
         }
     }
 }

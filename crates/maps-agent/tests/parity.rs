@@ -265,7 +265,7 @@ fn run_case_with(dir: &std::path::Path, case: &Case, compute: Compute, tol: f64)
     vs.trainable_variables()
         .iter()
         .for_each(|v| v.shallow_clone().zero_grad());
-    out.loss.backward();
+    wm.backward(&out);
     for (name, var) in &vars {
         if name.starts_with("world_model.") {
             report.push((

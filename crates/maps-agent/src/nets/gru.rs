@@ -1,7 +1,7 @@
 //! DreamerV2's GRU cell with layer normalisation.
 
 use tch::nn::{Init, Path};
-use tch::Tensor;
+use tch::{Kind, Tensor};
 
 use super::{Compute, Linear};
 
@@ -55,18 +55,97 @@ impl LayerNormGru {
 
     /// The cell given its pre-activations `linear([x, h])`.
     pub(crate) fn finish(&self, parts: &Tensor, h: &Tensor) -> Tensor {
-        let parts = parts.layer_norm(
+        self.cell(parts, h).out
+    }
+
+    /// [`Self::finish`], keeping the values that [`Self::cell_backward`] reads.
+    pub(crate) fn cell(&self, pre: &Tensor, h: &Tensor) -> GruValues {
+        let (norm, mean, rstd) = pre.native_layer_norm(
             [3 * self.deter],
             Some(&self.norm_weight),
             Some(&self.norm_bias),
             self.eps,
-            false,
         );
-        let chunks = parts.chunk(3, -1);
+        let chunks = norm.chunk(3, -1);
         let reset = chunks[0].sigmoid();
         let cand = (&reset * &chunks[1]).tanh();
         let update = (&chunks[2] - 1.0).sigmoid();
         // update · cand + (1 − update) · h, as one fused op.
-        h.lerp_tensor(&cand, &update)
+        let out = h.lerp_tensor(&cand, &update);
+        GruValues {
+            pre: pre.shallow_clone(),
+            mean,
+            rstd,
+            cand_in: chunks[1].shallow_clone(),
+            reset,
+            cand,
+            update,
+            out,
+        }
     }
+
+    /// The gradients of [`Self::cell`] for `g_out = dL/dh'`, by hand (no autograd).
+    ///
+    /// # Shapes
+    /// `h: [B, deter]` (the cell's input state), `g_out: [B, deter]` → [`GruGrads`].
+    pub(crate) fn cell_backward(&self, v: &GruValues, h: &Tensor, g_out: &Tensor) -> GruGrads {
+        let g_update = g_out * (&v.cand - h);
+        let g_cand = g_out * &v.update;
+        let g_h = g_out - &g_cand;
+        // cand = tanh(reset · c): the gradient of the product, then of each factor.
+        let g_product = Tensor::tanh_backward(&g_cand, &v.cand);
+        let g_norm = Tensor::cat(
+            &[
+                Tensor::sigmoid_backward(&(&g_product * &v.cand_in), &v.reset),
+                &g_product * &v.reset,
+                Tensor::sigmoid_backward(&g_update, &v.update),
+            ],
+            -1,
+        );
+        // LayerNorm: with x̂ = (pre − mean)·rstd and g = g_norm·γ,
+        // dL/dpre = rstd · (g − mean(g) − x̂ · mean(g · x̂)).
+        let hat = v.normalized();
+        let g = &g_norm * &self.norm_weight;
+        let g_pre = (&g
+            - g.mean_dim(-1, true, Kind::Float)
+            - &hat * (&g * &hat).mean_dim(-1, true, Kind::Float))
+            * &v.rstd;
+        GruGrads { g_norm, g_pre, g_h }
+    }
+}
+
+/// What one step of [`LayerNormGru::cell`] computed.
+#[derive(Debug)]
+pub(crate) struct GruValues {
+    /// The pre-activations `linear([x, h])`, `[B, 3·deter]`.
+    pub pre: Tensor,
+    /// LayerNorm's mean and reciprocal standard deviation, `[B, 1]`.
+    pub mean: Tensor,
+    pub rstd: Tensor,
+    /// The normalised candidate part `c`, `[B, deter]`.
+    cand_in: Tensor,
+    reset: Tensor,
+    cand: Tensor,
+    update: Tensor,
+    /// `h'`.
+    pub out: Tensor,
+}
+
+impl GruValues {
+    /// LayerNorm's `x̂ = (pre − mean) · rstd`, before gain and bias.
+    pub fn normalized(&self) -> Tensor {
+        (&self.pre - &self.mean) * &self.rstd
+    }
+}
+
+/// The gradients of one [`LayerNormGru::cell`] step.
+#[derive(Debug)]
+pub(crate) struct GruGrads {
+    /// dL/d(normalised pre-activations with gain and bias), `[B, 3·deter]`: with
+    /// [`GruValues::normalized`] it gives the gain's and bias' gradients.
+    pub g_norm: Tensor,
+    /// dL/dpre, `[B, 3·deter]`: the linear layer's output gradient.
+    pub g_pre: Tensor,
+    /// The part of dL/dh that does not pass through the linear layer, `[B, deter]`.
+    pub g_h: Tensor,
 }

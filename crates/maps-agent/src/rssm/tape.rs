@@ -1,0 +1,234 @@
+//! The observation pass with a hand-written backward: backpropagation through time without
+//! autograd.
+//!
+//! Autograd records some thirty nodes per step of the recurrence and replays each through its
+//! engine; at the small sizes of `microgrid-cpu` that bookkeeping costs more than the maths.
+//! [`Rssm::observe_taped`] runs the recurrence without recording, keeps each step's values on a
+//! [`Tape`], and hands the loss leaves instead of the recurrent states. After the loss'
+//! backward has filled the leaves' gradients, [`Tape::backward`] walks the steps in reverse
+//! with a handful of products and fused element-wise backward kernels per step, and forms the
+//! weights' gradients as one product over the whole sequence per layer.
+//!
+//! The maths is that of [`Rssm::observe`] and its autograd backward (the gradient test in
+//! `tests/rssm_backward.rs` compares the two); the posterior sample is the exact one-hot vector
+//! where autograd's straight-through sum `onehot + probs − probs` can differ from it by a
+//! rounding.
+
+use tch::{Kind, Tensor};
+
+use super::{ObsStep, Observed, Rssm, State};
+
+/// What [`Rssm::observe_taped`] kept for [`Tape::backward`].
+#[derive(Debug)]
+pub struct Tape {
+    steps: Vec<ObsStep>,
+    /// `1 − is_first`, `[T, B, 1]`, and the steps where some sequence resets.
+    keep: Tensor,
+    resets: Vec<bool>,
+    /// The masked actions, `[T, B, A]`.
+    action: Tensor,
+    /// The encoder's output, still in its autograd graph.
+    embed: Tensor,
+    /// The leaves handed to the loss: `[T, B, D]`, `[T, B, S·C]`, `[T, B, S, C]`.
+    deter: Tensor,
+    stoch: Tensor,
+    post_logits: Tensor,
+}
+
+impl Rssm {
+    /// [`Rssm::observe`] for training in f32, with the backward of [`Tape::backward`]. The
+    /// returned `deter`, `stoch` and `post_logits` are leaves of the loss' autograd graph (the
+    /// prior is computed from `deter` by autograd); call [`Tape::backward`] after the loss'
+    /// backward to carry their gradients into the RSSM's weights and the embedding.
+    pub fn observe_taped(
+        &self,
+        embed: &Tensor,
+        action: &Tensor,
+        is_first: &Tensor,
+        uniform: &Tensor,
+    ) -> (Observed, Tape) {
+        let b = embed.size()[1];
+        let (w, steps) = tch::no_grad(|| {
+            let w = self.sequence_weights(embed, action, is_first);
+            let mut state = State::zeros(b, &self.sizes, embed.device());
+            let mut steps = Vec::with_capacity(w.len());
+            for t in 0..w.len() {
+                let v = self.filter_step(&w, t, &state, &uniform.get(t as i64));
+                state = State {
+                    deter: v.gru.out.shallow_clone(),
+                    stoch: v.onehot.shallow_clone(),
+                };
+                steps.push(v);
+            }
+            (w, steps)
+        });
+        let stack = |f: &dyn Fn(&ObsStep) -> &Tensor| {
+            let parts: Vec<&Tensor> = steps.iter().map(f).collect();
+            Tensor::stack(&parts, 0).set_requires_grad(true)
+        };
+        let deter = stack(&|v| &v.gru.out);
+        let stoch = stack(&|v| &v.onehot);
+        let post_logits = stack(&|v| &v.logits);
+        let prior_logits = self.prior(&deter);
+        let observed = Observed {
+            deter: deter.shallow_clone(),
+            stoch: stoch.shallow_clone(),
+            post_logits: post_logits.shallow_clone(),
+            prior_logits,
+        };
+        let tape = Tape {
+            steps,
+            keep: w.keep,
+            resets: w.resets,
+            action: w.action,
+            embed: embed.shallow_clone(),
+            deter,
+            stoch,
+            post_logits,
+        };
+        (observed, tape)
+    }
+}
+
+impl Tape {
+    /// Adds the gradients of the loss to the RSSM's weights' `.grad` and carries them on into
+    /// the encoder, once the loss' own backward has filled the leaves' gradients.
+    pub fn backward(&self, rssm: &Rssm) {
+        let grads = tch::no_grad(|| self.gradients(rssm));
+        // One backward through `Σ ⟨p, dL/dp⟩` accumulates each weight's gradient where
+        // autograd keeps it and sends dL/d embed through the encoder.
+        // Frozen weights (`Dreamer::freeze`) and a frozen encoder take no part.
+        let terms: Vec<Tensor> = grads
+            .iter()
+            .filter(|(p, _)| p.requires_grad())
+            .map(|(p, g)| (*p * g).sum(Kind::Float))
+            .collect();
+        if !terms.is_empty() {
+            Tensor::stack(&terms, 0).sum(Kind::Float).backward();
+        }
+    }
+
+    /// `(tensor, dL/d tensor)` for the RSSM's posterior-side weights and the embedding.
+    fn gradients<'a>(&'a self, rssm: &'a Rssm) -> Vec<(&'a Tensor, Tensor)> {
+        let s = rssm.sizes;
+        let (b, hidden, deter) = (self.keep.size()[1], s.hidden, s.deter);
+        let leaf = |t: &Tensor| {
+            let g = t.grad();
+            if g.defined() {
+                g
+            } else {
+                t.zeros_like()
+            }
+        };
+        let (g_deter, g_stoch, g_post) = (
+            leaf(&self.deter),
+            leaf(&self.stoch),
+            leaf(&self.post_logits),
+        );
+        let w_stoch = rssm.img_in.weight.narrow(1, 0, s.stoch_flat());
+        let w_gru = &rssm.gru.linear.weight;
+        let w_deter = rssm.post_hidden.weight.narrow(1, 0, deter);
+        let w_logits = &rssm.post_logits.weight;
+
+        // dL/d(h_t) and dL/d(z_t) from the later steps, walking back.
+        let mut carry_h = Tensor::zeros([b, deter], (Kind::Float, g_deter.device()));
+        let mut carry_z = Tensor::zeros([b, s.stoch_flat()], (Kind::Float, g_deter.device()));
+        let len = self.steps.len();
+        let mut back: Vec<StepGrads> = Vec::with_capacity(len);
+        for (t, v) in self.steps.iter().enumerate().rev() {
+            let ti = t as i64;
+            let g_z = g_stoch.get(ti) + &carry_z;
+            // The straight-through sample passes dL/dz to the probabilities, then the softmax.
+            let g_logits = Tensor::internal_softmax_backward_data(
+                &g_z.reshape([b, s.stoch, s.classes]),
+                &v.probs,
+                -1,
+                Kind::Float,
+            ) + g_post.get(ti);
+            let g_logits = g_logits.reshape([b, s.stoch_flat()]);
+            let g_hp_pre = Tensor::elu_backward(&g_logits.mm(w_logits), 1.0, 1.0, 1.0, true, &v.hp);
+            let g_h = (g_deter.get(ti) + &carry_h).addmm(&g_hp_pre, &w_deter);
+            let gru = rssm.gru.cell_backward(&v.gru, &v.prev_deter, &g_h);
+            let g_xh = gru.g_pre.mm(w_gru);
+            let g_x_pre =
+                Tensor::elu_backward(&g_xh.narrow(1, 0, hidden), 1.0, 1.0, 1.0, true, &v.x);
+            if t > 0 {
+                let g_prev_h = gru.g_h + g_xh.narrow(1, hidden, deter);
+                let g_prev_z = g_x_pre.mm(&w_stoch);
+                (carry_h, carry_z) = if self.resets[t] {
+                    let keep = self.keep.get(ti);
+                    (g_prev_h * &keep, g_prev_z * &keep)
+                } else {
+                    (g_prev_h, g_prev_z)
+                };
+            }
+            back.push(StepGrads {
+                g_logits,
+                g_hp_pre,
+                g_norm: gru.g_norm,
+                g_pre: gru.g_pre,
+                g_x_pre,
+            });
+        }
+        back.reverse();
+
+        // The weights' gradients: one product over all T·B rows per layer.
+        let rows = |f: &dyn Fn(&StepGrads) -> &Tensor| {
+            let parts: Vec<&Tensor> = back.iter().map(f).collect();
+            Tensor::cat(&parts, 0)
+        };
+        let values = |f: &dyn Fn(&ObsStep) -> Tensor| {
+            let parts: Vec<Tensor> = self.steps.iter().map(f).collect();
+            Tensor::cat(&parts, 0)
+        };
+        let (g_logits, g_hp_pre, g_norm, g_pre, g_x_pre) = (
+            rows(&|g| &g.g_logits),
+            rows(&|g| &g.g_hp_pre),
+            rows(&|g| &g.g_norm),
+            rows(&|g| &g.g_pre),
+            rows(&|g| &g.g_x_pre),
+        );
+        let hp = values(&|v| v.hp.shallow_clone());
+        let xh = values(&|v| v.xh.shallow_clone());
+        let normalized = values(&|v| v.gru.normalized());
+        let flat = |t: &Tensor| t.flatten(0, 1);
+        let post_in = Tensor::cat(
+            &[flat(&self.deter.detach()), flat(&self.embed.detach())],
+            -1,
+        );
+        let img_in = Tensor::cat(
+            &[
+                values(&|v| v.prev_stoch.shallow_clone()),
+                flat(&self.action),
+            ],
+            -1,
+        );
+        let g_embed = g_hp_pre
+            .mm(&rssm.post_hidden.weight.narrow(1, deter, s.embed))
+            .reshape(self.embed.size());
+        let weight = |g: &Tensor, x: &Tensor| g.tr().mm(x);
+        let bias = |g: &Tensor| g.sum_dim_intlist(0, false, Kind::Float);
+        vec![
+            (&rssm.post_logits.weight, weight(&g_logits, &hp)),
+            (&rssm.post_logits.bias, bias(&g_logits)),
+            (&rssm.post_hidden.weight, weight(&g_hp_pre, &post_in)),
+            (&rssm.post_hidden.bias, bias(&g_hp_pre)),
+            (&rssm.gru.norm_weight, bias(&(&g_norm * normalized))),
+            (&rssm.gru.norm_bias, bias(&g_norm)),
+            (&rssm.gru.linear.weight, weight(&g_pre, &xh)),
+            (&rssm.gru.linear.bias, bias(&g_pre)),
+            (&rssm.img_in.weight, weight(&g_x_pre, &img_in)),
+            (&rssm.img_in.bias, bias(&g_x_pre)),
+            (&self.embed, g_embed),
+        ]
+    }
+}
+
+/// One step's gradients at the layers' outputs (pre-activations), for the weights' gradients.
+struct StepGrads {
+    g_logits: Tensor,
+    g_hp_pre: Tensor,
+    g_norm: Tensor,
+    g_pre: Tensor,
+    g_x_pre: Tensor,
+}
