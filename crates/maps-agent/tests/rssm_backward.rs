@@ -101,7 +101,9 @@ fn assert_same_gradients(is_first: &Tensor) {
     // The forward values agree (autograd's straight-through sum may differ by a rounding).
     let e = max_rel_err(&taped.values, &auto.values);
     assert!(e < 1e-6, "forward values: relative error {e}");
-    assert_eq!(auto.params.len(), 14,
+    assert_eq!(
+        auto.params.len(),
+        14,
         "every RSSM weight: {:?}",
         auto.params.iter().map(|p| &p.0).collect::<Vec<_>>()
     );
