@@ -110,7 +110,12 @@ impl LayerNormGru {
             - g.mean_dim(-1, true, Kind::Float)
             - &hat * (&g * &hat).mean_dim(-1, true, Kind::Float))
             * &v.rstd;
-        GruGrads { g_norm, g_pre, g_h }
+        GruGrads {
+            g_norm,
+            g_pre,
+            g_h,
+            normalized: hat,
+        }
     }
 }
 
@@ -148,4 +153,6 @@ pub(crate) struct GruGrads {
     pub g_pre: Tensor,
     /// The part of dL/dh that does not pass through the linear layer, `[B, deter]`.
     pub g_h: Tensor,
+    /// [`GruValues::normalized`] of the step.
+    pub normalized: Tensor,
 }

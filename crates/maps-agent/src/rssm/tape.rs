@@ -166,6 +166,7 @@ impl Tape {
                 g_logits,
                 g_hp_pre,
                 g_norm: gru.g_norm,
+                normalized: gru.normalized,
                 g_pre: gru.g_pre,
                 g_x_pre,
             });
@@ -188,9 +189,9 @@ impl Tape {
             rows(&|g| &g.g_pre),
             rows(&|g| &g.g_x_pre),
         );
+        let normalized = rows(&|g| &g.normalized);
         let hp = values(&|v| v.hp.shallow_clone());
         let xh = values(&|v| v.xh.shallow_clone());
-        let normalized = values(&|v| v.gru.normalized());
         let flat = |t: &Tensor| t.flatten(0, 1);
         let post_in = Tensor::cat(
             &[flat(&self.deter.detach()), flat(&self.embed.detach())],
@@ -229,6 +230,8 @@ struct StepGrads {
     g_logits: Tensor,
     g_hp_pre: Tensor,
     g_norm: Tensor,
+    /// The step's LayerNorm input, normalised (for the gain's gradient).
+    normalized: Tensor,
     g_pre: Tensor,
     g_x_pre: Tensor,
 }
