@@ -3,7 +3,7 @@
 use tch::nn::{Init, Path};
 use tch::{Kind, Tensor};
 
-use super::{Compute, Linear};
+use super::{cpu, Compute, Linear};
 
 /// One Linear over `[input, h]` to `3·deter` (`linear`), LayerNorm on those pre-activations
 /// (`norm`, with gain and bias), split into reset, candidate and update parts:
@@ -76,7 +76,7 @@ impl LayerNormGru {
             pre: pre.shallow_clone(),
             mean,
             rstd,
-            cand_in: chunks[1].shallow_clone(),
+            norm: norm.shallow_clone(),
             reset,
             cand,
             update,
@@ -89,6 +89,32 @@ impl LayerNormGru {
     /// # Shapes
     /// `h: [B, deter]` (the cell's input state), `g_out: [B, deter]` → [`GruGrads`].
     pub(crate) fn cell_backward(&self, v: &GruValues, h: &Tensor, g_out: &Tensor) -> GruGrads {
+        let step = cpu::GruStep {
+            pre: &v.pre,
+            mean: &v.mean,
+            rstd: &v.rstd,
+            norm: &v.norm,
+            reset: &v.reset,
+            cand: &v.cand,
+            update: &v.update,
+            h,
+            gain: &self.norm_weight,
+        };
+        if let Some((g_norm, g_pre, g_h, normalized)) = cpu::gru_cell_backward(&step, g_out) {
+            return GruGrads {
+                g_norm,
+                g_pre,
+                g_h,
+                normalized,
+            };
+        }
+        self.cell_backward_ops(v, h, g_out)
+    }
+
+    /// [`Self::cell_backward`] as libtorch ops, for tensors that [`cpu::gru_cell_backward`]
+    /// does not take (a GPU's).
+    pub(crate) fn cell_backward_ops(&self, v: &GruValues, h: &Tensor, g_out: &Tensor) -> GruGrads {
+        let d = self.deter;
         let g_update = g_out * (&v.cand - h);
         let g_cand = g_out * &v.update;
         let g_h = g_out - &g_cand;
@@ -96,7 +122,7 @@ impl LayerNormGru {
         let g_product = Tensor::tanh_backward(&g_cand, &v.cand);
         let g_norm = Tensor::cat(
             &[
-                Tensor::sigmoid_backward(&(&g_product * &v.cand_in), &v.reset),
+                Tensor::sigmoid_backward(&(&g_product * v.norm.narrow(1, d, d)), &v.reset),
                 &g_product * &v.reset,
                 Tensor::sigmoid_backward(&g_update, &v.update),
             ],
@@ -127,8 +153,9 @@ pub(crate) struct GruValues {
     /// LayerNorm's mean and reciprocal standard deviation, `[B, 1]`.
     pub mean: Tensor,
     pub rstd: Tensor,
-    /// The normalised candidate part `c`, `[B, deter]`.
-    cand_in: Tensor,
+    /// LayerNorm's output with gain and bias, `[B, 3·deter]`: the reset, candidate (`c`) and
+    /// update parts.
+    norm: Tensor,
     reset: Tensor,
     cand: Tensor,
     update: Tensor,
@@ -155,4 +182,54 @@ pub(crate) struct GruGrads {
     pub g_h: Tensor,
     /// [`GruValues::normalized`] of the step.
     pub normalized: Tensor,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tch::nn::VarStore;
+    use tch::Device;
+
+    /// The Rust kernel and the libtorch ops give the same gradients, on a LayerNorm gain and
+    /// bias away from their initial 1 and 0.
+    #[test]
+    fn the_cpu_kernel_matches_the_libtorch_ops() {
+        tch::manual_seed(7);
+        let vs = VarStore::new(Device::Cpu);
+        let mut gru = LayerNormGru::new(&vs.root(), 5, 6, 1e-3, Compute::F32);
+        tch::no_grad(|| {
+            gru.norm_weight
+                .copy_(&(Tensor::rand([18], (Kind::Float, Device::Cpu)) + 0.5));
+            gru.norm_bias
+                .copy_(&Tensor::randn([18], (Kind::Float, Device::Cpu)));
+        });
+        let (x, h) = (
+            Tensor::randn([4, 5], (Kind::Float, Device::Cpu)),
+            Tensor::randn([4, 6], (Kind::Float, Device::Cpu)),
+        );
+        let g_out = Tensor::randn([4, 6], (Kind::Float, Device::Cpu));
+        tch::no_grad(|| {
+            let v = gru.cell(&gru.linear.forward(&Tensor::cat(&[&x, &h], -1)), &h);
+            let (fused, ops) = (
+                gru.cell_backward(&v, &h, &g_out),
+                gru.cell_backward_ops(&v, &h, &g_out),
+            );
+            let pairs = [
+                ("g_norm", &fused.g_norm, &ops.g_norm),
+                ("g_pre", &fused.g_pre, &ops.g_pre),
+                ("g_h", &fused.g_h, &ops.g_h),
+                ("x̂", &fused.normalized, &ops.normalized),
+            ];
+            for (name, a, b) in pairs {
+                assert_eq!(a.size(), b.size(), "{name}");
+                let err = (a - b).abs().max().double_value(&[]);
+                let scale = b.abs().max().double_value(&[]);
+                assert!(scale > 1e-3, "{name}: a vanishing gradient tests nothing");
+                assert!(
+                    err <= 1e-6 * scale,
+                    "{name}: max error {err} at scale {scale}"
+                );
+            }
+        });
+    }
 }

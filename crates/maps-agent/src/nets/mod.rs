@@ -3,6 +3,7 @@
 //! the checkpoint format and the component-transfer interface (spec §6).
 
 pub mod conv;
+pub(crate) mod cpu;
 pub mod gru;
 pub mod linear;
 pub mod mlp;

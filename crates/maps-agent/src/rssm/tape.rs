@@ -17,6 +17,7 @@
 use tch::{Kind, Tensor};
 
 use super::{ObsStep, Observed, Rssm, State};
+use crate::nets::cpu;
 
 /// What [`Rssm::observe_taped`] kept for [`Tape::backward`].
 #[derive(Debug)]
@@ -112,6 +113,7 @@ impl Tape {
     fn gradients<'a>(&'a self, rssm: &'a Rssm) -> Vec<(&'a Tensor, Tensor)> {
         let s = rssm.sizes;
         let (b, hidden, deter) = (self.keep.size()[1], s.hidden, s.deter);
+        let c = s.classes as usize;
         let leaf = |t: &Tensor| {
             let g = t.grad();
             if g.defined() {
@@ -137,23 +139,27 @@ impl Tape {
         let mut back: Vec<StepGrads> = Vec::with_capacity(len);
         for (t, v) in self.steps.iter().enumerate().rev() {
             let ti = t as i64;
-            let g_z = g_stoch.get(ti) + &carry_z;
             // The straight-through sample passes dL/dz to the probabilities, then the softmax.
-            let g_logits = Tensor::internal_softmax_backward_data(
-                &g_z.reshape([b, s.stoch, s.classes]),
-                &v.probs,
-                -1,
-                Kind::Float,
-            ) + g_post.get(ti);
-            let g_logits = g_logits.reshape([b, s.stoch_flat()]);
+            let (g_z, g_post_t) = (g_stoch.get(ti), g_post.get(ti));
+            let g_logits = cpu::categorical_backward(&g_z, &carry_z, &v.probs, &g_post_t, c)
+                .unwrap_or_else(|| {
+                    let g = (g_z + &carry_z).reshape([b, s.stoch, s.classes]);
+                    let g = Tensor::internal_softmax_backward_data(&g, &v.probs, -1, Kind::Float);
+                    (g + g_post_t).reshape([b, s.stoch_flat()])
+                });
             let g_hp_pre = Tensor::elu_backward(&g_logits.mm(w_logits), 1.0, 1.0, 1.0, true, &v.hp);
             let g_h = (g_deter.get(ti) + &carry_h).addmm(&g_hp_pre, &w_deter);
             let gru = rssm.gru.cell_backward(&v.gru, &v.prev_deter, &g_h);
             let g_xh = gru.g_pre.mm(w_gru);
-            let g_x_pre =
-                Tensor::elu_backward(&g_xh.narrow(1, 0, hidden), 1.0, 1.0, 1.0, true, &v.x);
+            let (g_x_pre, g_prev_h) = cpu::gru_input_backward(&g_xh, &v.x, &gru.g_h)
+                .unwrap_or_else(|| {
+                    let g_x = g_xh.narrow(1, 0, hidden);
+                    (
+                        Tensor::elu_backward(&g_x, 1.0, 1.0, 1.0, true, &v.x),
+                        &gru.g_h + g_xh.narrow(1, hidden, deter),
+                    )
+                });
             if t > 0 {
-                let g_prev_h = gru.g_h + g_xh.narrow(1, hidden, deter);
                 let g_prev_z = g_x_pre.mm(&w_stoch);
                 (carry_h, carry_z) = if self.resets[t] {
                     let keep = self.keep.get(ti);
