@@ -209,23 +209,25 @@ pub(crate) fn gru_input_backward(
     Some((t_x, t_h))
 }
 
+/// For the tests: `a` equals `b` within 1e-6 of `b`'s largest element, which must not vanish.
+#[cfg(test)]
+pub(crate) fn assert_close(name: &str, a: &Tensor, b: &Tensor) {
+    assert_eq!(a.size(), b.size(), "{name}");
+    let err = (a - b).abs().max().double_value(&[]);
+    let scale = b.abs().max().double_value(&[]);
+    assert!(scale > 1e-3, "{name}: a vanishing gradient tests nothing");
+    assert!(
+        err <= 1e-6 * scale,
+        "{name}: max error {err} at scale {scale}"
+    );
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     fn randn(shape: &[i64]) -> Tensor {
         Tensor::randn(shape, (Kind::Float, Device::Cpu))
-    }
-
-    fn assert_close(name: &str, a: &Tensor, b: &Tensor) {
-        assert_eq!(a.size(), b.size(), "{name}");
-        let err = (a - b).abs().max().double_value(&[]);
-        let scale = b.abs().max().double_value(&[]);
-        assert!(scale > 1e-3, "{name}: a vanishing gradient tests nothing");
-        assert!(
-            err <= 1e-6 * scale,
-            "{name}: max error {err} at scale {scale}"
-        );
     }
 
     #[test]

@@ -221,14 +221,7 @@ mod tests {
                 ("x̂", &fused.normalized, &ops.normalized),
             ];
             for (name, a, b) in pairs {
-                assert_eq!(a.size(), b.size(), "{name}");
-                let err = (a - b).abs().max().double_value(&[]);
-                let scale = b.abs().max().double_value(&[]);
-                assert!(scale > 1e-3, "{name}: a vanishing gradient tests nothing");
-                assert!(
-                    err <= 1e-6 * scale,
-                    "{name}: max error {err} at scale {scale}"
-                );
+                cpu::assert_close(name, a, b);
             }
         });
     }
