@@ -6,6 +6,8 @@
 
 use tch::{Kind, Tensor};
 
+use crate::nets::cpu;
+
 /// A one-hot sample by inverse CDF: class `k` is drawn when `cdf[k-1] ≤ u < cdf[k]`, with
 /// straight-through gradients (`sample + probs − stopgrad(probs)`).
 ///
@@ -32,7 +34,11 @@ pub fn sample_onehot(probs: &Tensor, uniform: &Tensor) -> Tensor {
         .size()
         .last()
         .expect("probabilities need a class dimension");
-    sample_index(probs, uniform)
+    // On the CPU one pass in Rust, the same draw as the ops below (nets/cpu.rs).
+    if let Some(onehot) = cpu::sample_onehot(probs, uniform, classes as usize) {
+        return onehot;
+    }
+    sample_index_ops(probs, uniform, classes)
         .one_hot(classes)
         .to_kind(Kind::Float)
 }
@@ -46,6 +52,14 @@ pub fn sample_index(probs: &Tensor, uniform: &Tensor) -> Tensor {
         .size()
         .last()
         .expect("probabilities need a class dimension");
+    if let Some(index) = cpu::sample_index(probs, uniform, classes as usize) {
+        return index;
+    }
+    sample_index_ops(probs, uniform, classes)
+}
+
+/// [`sample_index`] as libtorch ops (on a GPU, or a tensor the CPU kernel does not take).
+pub(crate) fn sample_index_ops(probs: &Tensor, uniform: &Tensor, classes: i64) -> Tensor {
     let cdf = probs.detach().cumsum(-1, Kind::Float);
     cdf.lt_tensor(&uniform.unsqueeze(-1))
         .sum_dim_intlist(-1, false, Kind::Int64)

@@ -1,9 +1,9 @@
 //! Element-wise kernels written in Rust for contiguous f32 tensors on the CPU.
 //!
-//! At the small sizes of `microgrid-cpu` a libtorch op costs a few microseconds of dispatch and
-//! allocation for well under a microsecond of arithmetic, so a chain of some twenty of them
-//! per step of a recurrence costs more than its matrix products. Each kernel here does such a
-//! chain in one pass over the rows. They only read and write the tensors' memory; a caller
+//! At the small sizes of `microgrid-cpu` a libtorch op costs microseconds of dispatch and
+//! allocation for less arithmetic than that, and a recurrence pays for a chain of them at
+//! every step. Each kernel here does one such chain (the categorical sampler, element-wise
+//! backward steps) in one pass over the rows; bench/README.md has what each saved. They only read and write the tensors' memory; a caller
 //! falls back to its libtorch ops when [`floats`] says a tensor is not a contiguous CPU f32
 //! tensor (on a GPU, say).
 
@@ -31,8 +31,11 @@ fn output(shape: &[i64]) -> Tensor {
 
 fn floats_mut(t: &mut Tensor) -> &mut [f32] {
     let n = t.numel();
-    // SAFETY: `t` was made by `output`: contiguous, f32, CPU, `n` elements, and no other
-    // handle to its storage exists yet.
+    if n == 0 {
+        return &mut [];
+    }
+    // SAFETY: `t` was made here (by `output` or `Tensor::zeros`): contiguous, f32, CPU, `n`
+    // elements, and no other handle to its storage exists yet.
     unsafe { std::slice::from_raw_parts_mut(t.data_ptr() as *mut f32, n) }
 }
 
@@ -209,6 +212,48 @@ pub(crate) fn gru_input_backward(
     Some((t_x, t_h))
 }
 
+/// The class each group of `probs` draws by inverse CDF from its uniform number: the number of
+/// classes whose cumulative probability is below `u`, at most `classes − 1`. The cumulative
+/// sums are libtorch's CPU `cumsum` exactly (accumulated in f64, each prefix rounded to f32),
+/// so the draw is the one of `dist::sample_index`'s ops. `probs: [..., C]`, `uniform: [...]`;
+/// calls `draw(group, class)` for each group in order.
+pub(crate) fn inverse_cdf(
+    probs: &Tensor,
+    uniform: &Tensor,
+    classes: usize,
+    mut draw: impl FnMut(usize, usize),
+) -> Option<()> {
+    let (p, u) = (floats(probs)?, floats(uniform)?);
+    if classes == 0 || p.len() != u.len() * classes {
+        return None;
+    }
+    for (g, (row, &ug)) in p.chunks_exact(classes).zip(u).enumerate() {
+        let mut acc = 0f64;
+        let mut below = 0;
+        for &pi in row {
+            acc += f64::from(pi);
+            below += usize::from((acc as f32) < ug);
+        }
+        draw(g, below.min(classes - 1));
+    }
+    Some(())
+}
+
+/// [`inverse_cdf`]'s draws as one-hot vectors, shaped like `probs`.
+pub(crate) fn sample_onehot(probs: &Tensor, uniform: &Tensor, classes: usize) -> Option<Tensor> {
+    let mut out = Tensor::zeros(probs.size(), (Kind::Float, Device::Cpu));
+    let o = floats_mut(&mut out);
+    inverse_cdf(probs, uniform, classes, |g, c| o[g * classes + c] = 1.0)?;
+    Some(out)
+}
+
+/// [`inverse_cdf`]'s draws as class indices (int64), shaped like `uniform`.
+pub(crate) fn sample_index(probs: &Tensor, uniform: &Tensor, classes: usize) -> Option<Tensor> {
+    let mut index = vec![0i64; uniform.numel()];
+    inverse_cdf(probs, uniform, classes, |g, c| index[g] = c as i64)?;
+    Some(Tensor::from_slice(&index).reshape(uniform.size()))
+}
+
 /// For the tests: `a` equals `b` within 1e-6 of `b`'s largest element, which must not vanish.
 #[cfg(test)]
 pub(crate) fn assert_close(name: &str, a: &Tensor, b: &Tensor) {
@@ -254,6 +299,38 @@ mod tests {
         let ops_x = Tensor::elu_backward(&g_xh.narrow(1, 0, hidden), 1.0, 1.0, 1.0, true, &x);
         assert_close("g_x", &g_x, &ops_x);
         assert_close("g_prev_h", &g_prev, &(&g_h + g_xh.narrow(1, hidden, d)));
+    }
+
+    #[test]
+    fn the_sampler_draws_what_the_libtorch_ops_draw() {
+        tch::manual_seed(5);
+        for (groups, classes) in [(4096, 8), (512, 32), (64, 3)] {
+            let probs = (randn(&[groups, classes]) * 3.0).softmax(-1, Kind::Float);
+            let cdf = probs.cumsum(-1, Kind::Float);
+            // Random numbers, and the edges: exactly on a cumulative sum, 0, and above every
+            // sum (1 − 2⁻²⁴ can exceed the last sum's rounding).
+            let picks = Tensor::randint(classes, [groups], (Kind::Int64, Device::Cpu));
+            let on_cdf = cdf.gather(1, &picks.unsqueeze(1), false).squeeze_dim(1);
+            let edges = Tensor::cat(
+                &[
+                    Tensor::rand([groups], (Kind::Float, Device::Cpu)),
+                    on_cdf,
+                    Tensor::zeros([groups], (Kind::Float, Device::Cpu)),
+                    Tensor::full(
+                        [groups],
+                        1.0 - f64::powi(2.0, -24),
+                        (Kind::Float, Device::Cpu),
+                    ),
+                ],
+                0,
+            );
+            let probs = probs.repeat([4, 1]);
+            let ops = crate::dist::sample_index_ops(&probs, &edges, classes);
+            let index = sample_index(&probs, &edges, classes as usize).unwrap();
+            assert!(index.equal(&ops), "{groups} × {classes}: the draws differ");
+            let onehot = sample_onehot(&probs, &edges, classes as usize).unwrap();
+            assert!(onehot.equal(&ops.one_hot(classes).to_kind(Kind::Float)));
+        }
     }
 
     #[test]
