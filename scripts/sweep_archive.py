@@ -9,6 +9,13 @@ a sweep root, where `maps sweep` then skips those runs as finished (it reads the
 
     python3 scripts/sweep_archive.py save    RUNS/EXPERIMENT  ARCHIVE
     python3 scripts/sweep_archive.py restore ARCHIVE          RUNS/EXPERIMENT
+    python3 scripts/sweep_archive.py rows    ARCHIVE  [THRESHOLD]
+
+`rows` prints one Markdown table row per finished run of a directory (an archive or a sweep's
+experiment directory), from its log.txt: when it finished (UTC), the minutes it ran (the sum of
+its segments, each from a start or resume to the segment's last line, so time between sessions
+does not count), its last three evaluations, and its first evaluation at or above THRESHOLD
+(default 0.9) with the updates made by then.
 
 What is kept of each finished run (unfinished ones are left out: a session's end kills them
 and the next sweep starts them again): config.toml, run.json, metrics.jsonl, episodes.csv,
@@ -22,6 +29,7 @@ missing). `save` adds to an existing archive and never removes a run from it; `r
 refuses to overwrite a run directory that exists.
 """
 import json
+import re
 import shutil
 import sys
 import tomllib
@@ -103,9 +111,81 @@ def restore(archive, dest):
     print(f"restored {len(restored)} runs into {dest}; {len(present)} were there already and were left alone")
 
 
+LINE = re.compile(r"^(\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ) (.*)$")
+EVAL = re.compile(r"^eval at step (\d+): return (-?[\d.]+)")
+STEP = re.compile(r"^step (\d+): (\d+) updates")
+
+
+def updates_by(updates_at, step):
+    """Updates made by `step`, from the log's progress lines (every 1,000 steps): exact on such
+    a line, else interpolated between the two around it (updates come every train_every steps,
+    so the error is under one update). None when no line follows the step."""
+    if step in updates_at:
+        return updates_at[step]
+    before = max((s for s in updates_at if s < step), default=None)
+    after = min((s for s in updates_at if s > step), default=None)
+    if before is None or after is None:
+        return None
+    u0, u1 = updates_at[before], updates_at[after]
+    return round(u0 + (u1 - u0) * (step - before) / (after - before))
+
+
+def summarize(log_text, threshold):
+    """One run's row values from its log.txt: (finished, minutes, segments, last three
+    evaluations, (step, updates) of the first evaluation >= threshold or None)."""
+    from datetime import datetime
+
+    def when(stamp):
+        return datetime.strptime(stamp, "%Y-%m-%dT%H:%M:%SZ")
+
+    segments, evals, updates_at, finished_at = [], [], {}, None
+    for line in log_text.splitlines():
+        m = LINE.match(line)
+        if not m:
+            continue
+        stamp, text = when(m.group(1)), m.group(2)
+        if text.startswith("started ") or text.startswith("resumed "):
+            segments.append([stamp, stamp])
+        elif segments:
+            segments[-1][1] = stamp
+        if e := EVAL.match(text):
+            evals.append((int(e.group(1)), float(e.group(2))))
+        if s := STEP.match(text):
+            updates_at[int(s.group(1))] = int(s.group(2))
+        if text.startswith("finished:"):
+            finished_at = stamp
+    minutes = sum((end - start).total_seconds() for start, end in segments) / 60
+    first = next(((step, updates_by(updates_at, step)) for step, ret in evals if ret >= threshold), None)
+    return finished_at, minutes, len(segments), [r for _, r in evals[-3:]], first
+
+
+def rows(directory, threshold):
+    if not directory.is_dir():
+        fail(f"{directory} is not a directory", "give an archive or a sweep's experiment directory, e.g. docs/results/ablation-same-task/runs")
+    print(f"| run | finished (UTC) | minutes | last three evaluations | first >= {threshold} (updates by then) |")
+    print("|---|---|---:|---|---|")
+    for run in sorted(p for p in directory.iterdir() if (p / "log.txt").exists()):
+        finished_at, minutes, segments, last, first = summarize((run / "log.txt").read_text(), threshold)
+        if finished_at is None:
+            continue
+        resumed = f" ({segments} segments)" if segments > 1 else ""
+        passed = "never" if first is None else f"{first[0]:,} ({first[1]:,})" if first[1] is not None else f"{first[0]:,}"
+        print(f"| {run.name} | {finished_at:%Y-%m-%d %H:%M} | {minutes:.1f}{resumed} | "
+              f"{', '.join(f'{r:.3f}' for r in last)} | {passed} |")
+
+
 def main():
+    usage = "usage: sweep_archive.py save|restore FROM TO, or sweep_archive.py rows DIR [THRESHOLD]"
+    hint = "the commands are in the docstring: sed -n 2,30p scripts/sweep_archive.py"
+    if len(sys.argv) >= 3 and sys.argv[1] == "rows" and len(sys.argv) <= 4:
+        try:
+            threshold = float(sys.argv[3]) if len(sys.argv) == 4 else 0.9
+        except ValueError:
+            fail(f"threshold {sys.argv[3]!r} is not a number", "give a return such as 0.9")
+        rows(Path(sys.argv[2]), threshold)
+        return
     if len(sys.argv) != 4 or sys.argv[1] not in ("save", "restore"):
-        fail("usage: sweep_archive.py save|restore FROM TO", "the commands are in the docstring: sed -n 2,22p scripts/sweep_archive.py")
+        fail(usage, hint)
     command, a, b = sys.argv[1], Path(sys.argv[2]), Path(sys.argv[3])
     (save if command == "save" else restore)(a, b)
 

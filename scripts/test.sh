@@ -39,6 +39,12 @@ python3 python/compare_rollout.py --maps target/debug/maps --cases 60 --seed-bas
 python3 python/dreamer_reference.py --out "$live/agent" --seed "$(( seed_base % 100000 ))"
 MAPS_AGENT_FIXTURES="$live/agent" cargo test -q --workspace --test parity
 
+# The archive's summary rows, on committed runs: a run resumed once counts its two segments only,
+# and the updates at its first evaluation >= 0.9 are interpolated between progress lines.
+rows=$(python3 scripts/sweep_archive.py rows docs/results/ablation-same-task/runs)
+grep -qF '| source-seed2 | 2026-12-22 05:49 | 27.7 (2 segments) | 0.478, 0.415, 0.919 | 72,500 (10,600) |' <<<"$rows" \
+  || { echo "sweep_archive.py rows: source-seed2's row changed:"; echo "$rows"; exit 1; }
+
 # maps-eval's statistics against rliable on fresh random score matrices (about 25 s, most of it
 # scipy's Mann-Whitney test inside rliable's probability-of-improvement bootstrap).
 python3 python/rliable_reference.py --out "$live/rliable.json" --seed "$(( seed_base % 100000 ))" --reps 1000 --poi-reps 1000
