@@ -9,13 +9,14 @@ a sweep root, where `maps sweep` then skips those runs as finished (it reads the
 
     python3 scripts/sweep_archive.py save    RUNS/EXPERIMENT  ARCHIVE
     python3 scripts/sweep_archive.py restore ARCHIVE          RUNS/EXPERIMENT
-    python3 scripts/sweep_archive.py rows    ARCHIVE  [THRESHOLD]
+    python3 scripts/sweep_archive.py rows    ARCHIVE  [THRESHOLD] [--into FILE.md]
 
 `rows` prints one Markdown table row per finished run of a directory (an archive or a sweep's
 experiment directory), from its log.txt: when it finished (UTC), the minutes it ran (the sum of
 its segments, each from a start or resume to the segment's last line, so time between sessions
 does not count), its last three evaluations, and its first evaluation at or above THRESHOLD
-(default 0.9) with the updates made by then.
+(default 0.9) with the updates made by then. With `--into FILE.md` it replaces the table in
+that file whose header starts with `| run |` instead of printing, and keeps the rest of the file.
 
 What is kept of each finished run (unfinished ones are left out: a session's end kills them
 and the next sweep starts them again): config.toml, run.json, metrics.jsonl, episodes.csv,
@@ -159,34 +160,67 @@ def summarize(log_text, threshold):
     return finished_at, minutes, len(segments), [r for _, r in evals[-3:]], first
 
 
-def rows(directory, threshold):
+def table(directory, threshold):
+    """The Markdown table `rows` prints, as a list of lines."""
     if not directory.is_dir():
         fail(f"{directory} is not a directory", "give an archive or a sweep's experiment directory, e.g. docs/results/ablation-same-task/runs")
-    print(f"| run | finished (UTC) | minutes | last three evaluations | first >= {threshold} (updates by then) |")
-    print("|---|---|---:|---|---|")
+    lines = [f"| run | finished (UTC) | minutes | last three evaluations | first >= {threshold} (updates by then) |",
+             "|---|---|---:|---|---|"]
     for run in sorted(p for p in directory.iterdir() if (p / "log.txt").exists()):
         finished_at, minutes, segments, last, first = summarize((run / "log.txt").read_text(), threshold)
         if finished_at is None:
             continue
         resumed = f" ({segments} segments)" if segments > 1 else ""
         passed = "never" if first is None else f"{first[0]:,} ({first[1]:,})" if first[1] is not None else f"{first[0]:,}"
-        print(f"| {run.name} | {finished_at:%Y-%m-%d %H:%M} | {minutes:.1f}{resumed} | "
-              f"{', '.join(f'{r:.3f}' for r in last)} | {passed} |")
+        lines.append(f"| {run.name} | {finished_at:%Y-%m-%d %H:%M} | {minutes:.1f}{resumed} | "
+                     f"{', '.join(f'{r:.3f}' for r in last)} | {passed} |")
+    return lines
+
+
+def replace_table(document, lines):
+    """Replaces the table in a Markdown file whose header line starts with `| run |` (through its
+    last consecutive line starting with `|`) by `lines`; the rest of the file is kept as it is."""
+    if not document.is_file():
+        fail(f"{document} is not a file", "give the Markdown file that holds the runs' table, e.g. docs/results/ablation-same-task/runs/README.md")
+    old = document.read_text().split("\n")
+    start = next((i for i, line in enumerate(old) if line.startswith("| run |")), None)
+    if start is None:
+        fail(f"{document} has no table whose header starts with '| run |'",
+             "print the table with `sweep_archive.py rows DIR` and paste it into the file once; --into then keeps it current")
+    end = start
+    while end < len(old) and old[end].startswith("|"):
+        end += 1
+    document.write_text("\n".join(old[:start] + lines + old[end:]))
+    print(f"{document}: table replaced, {len(lines) - 2} runs (was {end - start - 2})")
 
 
 def main():
-    usage = "usage: sweep_archive.py save|restore FROM TO, or sweep_archive.py rows DIR [THRESHOLD]"
-    hint = "the commands are in the docstring: sed -n 2,30p scripts/sweep_archive.py"
-    if len(sys.argv) >= 3 and sys.argv[1] == "rows" and len(sys.argv) <= 4:
+    usage = "usage: sweep_archive.py save|restore FROM TO, or sweep_archive.py rows DIR [THRESHOLD] [--into FILE.md]"
+    hint = "the commands are in the docstring: sed -n 2,35p scripts/sweep_archive.py"
+    args = sys.argv[1:]
+    if args[:1] == ["rows"]:
+        into = None
+        if "--into" in args:
+            at = args.index("--into")
+            if at + 1 >= len(args):
+                fail("--into needs a file", "give the Markdown file whose '| run |' table to replace")
+            into = Path(args[at + 1])
+            del args[at:at + 2]
+        if not 2 <= len(args) <= 3:
+            fail(usage, hint)
         try:
-            threshold = float(sys.argv[3]) if len(sys.argv) == 4 else 0.9
+            threshold = float(args[2]) if len(args) == 3 else 0.9
         except ValueError:
-            fail(f"threshold {sys.argv[3]!r} is not a number", "give a return such as 0.9")
-        rows(Path(sys.argv[2]), threshold)
+            fail(f"threshold {args[2]!r} is not a number", "give a return such as 0.9")
+        lines = table(Path(args[1]), threshold)
+        if into is None:
+            print("\n".join(lines))
+        else:
+            replace_table(into, lines)
         return
-    if len(sys.argv) != 4 or sys.argv[1] not in ("save", "restore"):
+    if len(args) != 3 or args[0] not in ("save", "restore"):
         fail(usage, hint)
-    command, a, b = sys.argv[1], Path(sys.argv[2]), Path(sys.argv[3])
+    command, a, b = args[0], Path(args[1]), Path(args[2])
     (save if command == "save" else restore)(a, b)
 
 

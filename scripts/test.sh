@@ -44,6 +44,11 @@ MAPS_AGENT_FIXTURES="$live/agent" cargo test -q --workspace --test parity
 rows=$(python3 scripts/sweep_archive.py rows docs/results/ablation-same-task/runs)
 grep -qF '| source-seed2 | 2026-12-22 05:49 | 27.7 (2 segments) | 0.478, 0.415, 0.919 | 72,500 (10,600) |' <<<"$rows" \
   || { echo "sweep_archive.py rows: source-seed2's row changed:"; echo "$rows"; exit 1; }
+# `rows --into` replaces a file's '| run |' table, whatever its length, and keeps the text around it.
+printf '# runs\n\n| run | old header |\n|---|---|\n| stale | row |\n\nThe text after.\n' > "$live/runs.md"
+python3 scripts/sweep_archive.py rows docs/results/ablation-same-task/runs --into "$live/runs.md" >/dev/null
+diff <(printf '# runs\n\n%s\n\nThe text after.\n' "$rows") "$live/runs.md" \
+  || { echo "sweep_archive.py rows --into: the file differs from its text around the fresh table"; exit 1; }
 
 # maps-eval's statistics against rliable on fresh random score matrices (about 25 s, most of it
 # scipy's Mann-Whitney test inside rliable's probability-of-improvement bootstrap).
