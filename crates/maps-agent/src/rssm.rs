@@ -8,6 +8,7 @@ use crate::dist::{sample_index, sample_onehot, sample_onehot_st, straight_throug
 use crate::nets::gru::GruValues;
 use crate::nets::{Compute, LayerNormGru, Linear, OneHotTable, PreparedLinear};
 
+mod fused;
 mod tape;
 pub use tape::Tape;
 

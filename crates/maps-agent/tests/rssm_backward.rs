@@ -1,6 +1,7 @@
 //! The RSSM's hand-written backward (`Rssm::observe_taped`, `Tape::backward`) against autograd
 //! through `Rssm::observe`: the same weights, inputs, noise and loss of the states give the
-//! same gradient in every RSSM weight and in the embedding.
+//! same gradient in every RSSM weight and in the embedding, for both tapes: the fused Rust loop
+//! that the CPU runs and the libtorch ops of other devices.
 
 use maps_agent::nets::Compute;
 use maps_agent::rssm::{Observed, Rssm, RssmSizes};
@@ -36,7 +37,17 @@ struct Grads {
     values: Tensor,
 }
 
-fn gradients(taped: bool, is_first: &Tensor) -> Grads {
+/// How the pass and its backward run.
+#[derive(Clone, Copy, Debug)]
+enum Pass {
+    Autograd,
+    /// `observe_taped`: on the CPU, the fused loop.
+    Fused,
+    /// `observe_taped_with_ops`: libtorch's ops step by step.
+    Ops,
+}
+
+fn gradients(pass: Pass, is_first: &Tensor) -> Grads {
     tch::manual_seed(7);
     let s = sizes();
     let vs = VarStore::new(Device::Cpu);
@@ -51,25 +62,40 @@ fn gradients(taped: bool, is_first: &Tensor) -> Grads {
         },
     );
     let embed = &encoder * 1.5;
-    let action = Tensor::randint(s.actions, [T, B], (Kind::Int64, Device::Cpu))
+    // Time-major views of batch-major tensors, as the world model hands them.
+    let action = Tensor::randint(s.actions, [B, T], (Kind::Int64, Device::Cpu))
         .one_hot(s.actions)
-        .to_kind(Kind::Float);
-    let uniform = Tensor::rand([T, B, s.stoch], (Kind::Float, Device::Cpu));
+        .to_kind(Kind::Float)
+        .transpose(0, 1);
+    let uniform = Tensor::rand([B, T, s.stoch], (Kind::Float, Device::Cpu)).transpose(0, 1);
+    let is_first = &is_first.transpose(0, 1).contiguous().transpose(0, 1);
     let w = [
         Tensor::randn([T, B, s.deter], (Kind::Float, Device::Cpu)),
         Tensor::randn([T, B, s.stoch_flat()], (Kind::Float, Device::Cpu)),
         Tensor::randn([T, B, s.stoch, s.classes], (Kind::Float, Device::Cpu)),
         Tensor::rand([T, B, s.stoch], (Kind::Float, Device::Cpu)),
     ];
-    let post = if taped {
-        let (post, tape) = rssm.observe_taped(&embed, &action, is_first, &uniform);
-        loss_of(&post, &w).backward();
-        tape.backward(&rssm);
-        post
-    } else {
-        let post = rssm.observe(&embed, &action, is_first, &uniform);
-        loss_of(&post, &w).backward();
-        post
+    let taped = match pass {
+        Pass::Autograd => None,
+        Pass::Fused => Some(rssm.observe_taped(&embed, &action, is_first, &uniform)),
+        Pass::Ops => Some(rssm.observe_taped_with_ops(&embed, &action, is_first, &uniform)),
+    };
+    let post = match taped {
+        Some((post, tape)) => {
+            assert_eq!(
+                tape.fused(),
+                matches!(pass, Pass::Fused),
+                "{pass:?} ran the other tape"
+            );
+            loss_of(&post, &w).backward();
+            tape.backward(&rssm);
+            post
+        }
+        None => {
+            let post = rssm.observe(&embed, &action, is_first, &uniform);
+            loss_of(&post, &w).backward();
+            post
+        }
     };
     let mut params: Vec<(String, Tensor)> = vs
         .variables()
@@ -96,28 +122,34 @@ static SEED: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 fn assert_same_gradients(is_first: &Tensor) {
     let _turn = SEED.lock().unwrap_or_else(|e| e.into_inner());
-    let auto = gradients(false, is_first);
-    let taped = gradients(true, is_first);
-    // The forward values agree (autograd's straight-through sum may differ by a rounding).
-    let e = max_rel_err(&taped.values, &auto.values);
-    assert!(e < 1e-6, "forward values: relative error {e}");
+    let auto = gradients(Pass::Autograd, is_first);
     assert_eq!(
         auto.params.len(),
         14,
         "every RSSM weight: {:?}",
         auto.params.iter().map(|p| &p.0).collect::<Vec<_>>()
     );
-    for ((name, a), (_, t)) in auto.params.iter().zip(&taped.params) {
-        assert!(a.defined() && t.defined(), "{name} has a gradient");
-        assert!(
-            a.abs().max().double_value(&[]) > 0.0,
-            "{name}'s gradient is not zero"
-        );
-        let e = max_rel_err(t, a);
-        assert!(e < 1e-5, "{name}: relative error {e}");
+    for pass in [Pass::Fused, Pass::Ops] {
+        let taped = gradients(pass, is_first);
+        // The forward values agree (autograd's straight-through sum may differ by a rounding,
+        // the fused loop's sums by their order).
+        let e = max_rel_err(&taped.values, &auto.values);
+        assert!(e < 1e-5, "{pass:?}: forward values: relative error {e}");
+        for ((name, a), (_, t)) in auto.params.iter().zip(&taped.params) {
+            assert!(
+                a.defined() && t.defined(),
+                "{pass:?}: {name} has a gradient"
+            );
+            assert!(
+                a.abs().max().double_value(&[]) > 0.0,
+                "{name}'s gradient is not zero"
+            );
+            let e = max_rel_err(t, a);
+            assert!(e < 1e-5, "{pass:?}: {name}: relative error {e}");
+        }
+        let e = max_rel_err(&taped.embed, &auto.embed);
+        assert!(e < 1e-5, "{pass:?}: embedding: relative error {e}");
     }
-    let e = max_rel_err(&taped.embed, &auto.embed);
-    assert!(e < 1e-5, "embedding: relative error {e}");
 }
 
 #[test]

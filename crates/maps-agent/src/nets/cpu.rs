@@ -25,11 +25,11 @@ pub(crate) fn floats(t: &Tensor) -> Option<&[f32]> {
 }
 
 /// A new uninitialised CPU f32 tensor and a writer for its elements.
-fn output(shape: &[i64]) -> Tensor {
+pub(crate) fn output(shape: &[i64]) -> Tensor {
     Tensor::empty(shape, (Kind::Float, Device::Cpu))
 }
 
-fn floats_mut(t: &mut Tensor) -> &mut [f32] {
+pub(crate) fn floats_mut(t: &mut Tensor) -> &mut [f32] {
     let n = t.numel();
     if n == 0 {
         return &mut [];
@@ -97,45 +97,267 @@ pub(crate) fn gru_cell_backward(
         let (g_h, hat) = (floats_mut(&mut t_h), floats_mut(&mut t_hat));
         for b in 0..rows {
             let (rd, rw) = (b * d..(b + 1) * d, b * w..(b + 1) * w);
-            let gn = &mut g_norm[rw.clone()];
-            let (go, c, u, hh, r) = (
-                &go[rd.clone()],
-                &cand[rd.clone()],
-                &update[rd.clone()],
-                &h[rd.clone()],
-                &reset[rd.clone()],
-            );
-            let c_in = &norm[b * w + d..b * w + 2 * d];
-            let gh = &mut g_h[rd];
-            for j in 0..d {
-                // h' = u·cand + (1 − u)·h; cand = tanh(σ(r)·c); σ' = y(1 − y), tanh' = 1 − y².
-                let g_update = go[j] * (c[j] - hh[j]);
-                let g_cand = go[j] * u[j];
-                gh[j] = go[j] - g_cand;
-                let g_product = g_cand * (1.0 - c[j] * c[j]);
-                gn[j] = g_product * c_in[j] * (1.0 - r[j]) * r[j];
-                gn[d + j] = g_product * r[j];
-                gn[2 * d + j] = g_update * (1.0 - u[j]) * u[j];
-            }
-            // LayerNorm: with x̂ = (pre − mean)·rstd and g = g_norm·γ,
-            // dL/dpre = rstd · (g − mean(g) − x̂ · mean(g · x̂)).
-            let (x, xh, gp) = (&pre[rw.clone()], &mut hat[rw.clone()], &mut g_pre[rw]);
-            let (m, rs) = (mean[b], rstd[b]);
-            let (mut sum_g, mut sum_gx) = (0.0f32, 0.0f32);
-            for k in 0..w {
-                xh[k] = (x[k] - m) * rs;
-                let g = gn[k] * gain[k];
-                gp[k] = g;
-                sum_g += g;
-                sum_gx += g * xh[k];
-            }
-            let (mean_g, mean_gx) = (sum_g / w as f32, sum_gx / w as f32);
-            for k in 0..w {
-                gp[k] = (gp[k] - mean_g - xh[k] * mean_gx) * rs;
-            }
+            let row = GruRow {
+                pre: &pre[rw.clone()],
+                mean: mean[b],
+                rstd: rstd[b],
+                norm: &norm[rw.clone()],
+                reset: &reset[rd.clone()],
+                cand: &cand[rd.clone()],
+                update: &update[rd.clone()],
+                h: &h[rd.clone()],
+            };
+            let out = GruRowGrads {
+                g_norm: &mut g_norm[rw.clone()],
+                g_pre: &mut g_pre[rw.clone()],
+                g_h: &mut g_h[rd.clone()],
+                hat: &mut hat[rw],
+            };
+            gru_row_backward(&row, gain, &go[rd], out);
         }
     }
     Some((t_norm, t_pre, t_h, t_hat))
+}
+
+/// One row of a GRU step's values (see [`GruStep`]): `pre`, `norm` of `3D`, the rest of `D`.
+pub(crate) struct GruRow<'a> {
+    pub pre: &'a [f32],
+    pub mean: f32,
+    pub rstd: f32,
+    pub norm: &'a [f32],
+    pub reset: &'a [f32],
+    pub cand: &'a [f32],
+    pub update: &'a [f32],
+    pub h: &'a [f32],
+}
+
+/// Where [`gru_row_backward`] writes one row's gradients (and `x̂`).
+pub(crate) struct GruRowGrads<'a> {
+    pub g_norm: &'a mut [f32],
+    pub g_pre: &'a mut [f32],
+    pub g_h: &'a mut [f32],
+    pub hat: &'a mut [f32],
+}
+
+/// The backward of one row of a GRU step for `go = dL/dh'`.
+pub(crate) fn gru_row_backward(v: &GruRow, gain: &[f32], go: &[f32], out: GruRowGrads) {
+    let d = v.h.len();
+    let w = 3 * d;
+    let (gn, gh) = (out.g_norm, out.g_h);
+    let c_in = &v.norm[d..2 * d];
+    for j in 0..d {
+        // h' = u·cand + (1 − u)·h; cand = tanh(σ(r)·c); σ' = y(1 − y), tanh' = 1 − y².
+        let (c, u, r) = (v.cand[j], v.update[j], v.reset[j]);
+        let g_update = go[j] * (c - v.h[j]);
+        let g_cand = go[j] * u;
+        gh[j] = go[j] - g_cand;
+        let g_product = g_cand * (1.0 - c * c);
+        gn[j] = g_product * c_in[j] * (1.0 - r) * r;
+        gn[d + j] = g_product * r;
+        gn[2 * d + j] = g_update * (1.0 - u) * u;
+    }
+    // LayerNorm: with x̂ = (pre − mean)·rstd and g = g_norm·γ,
+    // dL/dpre = rstd · (g − mean(g) − x̂ · mean(g · x̂)).
+    let (xh, gp) = (out.hat, out.g_pre);
+    let (m, rs) = (v.mean, v.rstd);
+    let (mut sum_g, mut sum_gx) = (0.0f32, 0.0f32);
+    for k in 0..w {
+        xh[k] = (v.pre[k] - m) * rs;
+        let g = gn[k] * gain[k];
+        gp[k] = g;
+        sum_g += g;
+        sum_gx += g * xh[k];
+    }
+    let (mean_g, mean_gx) = (sum_g / w as f32, sum_gx / w as f32);
+    for k in 0..w {
+        gp[k] = (gp[k] - mean_g - xh[k] * mean_gx) * rs;
+    }
+}
+
+/// One group's straight-through categorical backward (see [`categorical_backward`]): `out =
+/// p · (g − Σ g·p) + g_logits` with `g = g_sample + carry`.
+pub(crate) fn categorical_group_backward(
+    gs: &[f32],
+    cz: &[f32],
+    p: &[f32],
+    gl: &[f32],
+    out: &mut [f32],
+) {
+    let dot: f32 = (0..p.len()).map(|i| (gs[i] + cz[i]) * p[i]).sum();
+    for i in 0..p.len() {
+        out[i] = p[i] * ((gs[i] + cz[i]) - dot) + gl[i];
+    }
+}
+
+/// The class of one group drawn by inverse CDF from `u` (see [`inverse_cdf`]).
+pub(crate) fn draw_class(probs: &[f32], u: f32) -> usize {
+    let mut acc = 0f64;
+    let mut below = 0;
+    for &pi in probs {
+        acc += f64::from(pi);
+        below += usize::from((acc as f32) < u);
+    }
+    below.min(probs.len() - 1)
+}
+
+/// Where [`gru_row_forward`] writes one row of a GRU step (the values [`GruRow`] reads).
+pub(crate) struct GruRowValues<'a> {
+    pub mean: &'a mut f32,
+    pub rstd: &'a mut f32,
+    pub norm: &'a mut [f32],
+    pub reset: &'a mut [f32],
+    pub cand: &'a mut [f32],
+    pub update: &'a mut [f32],
+    pub out: &'a mut [f32],
+}
+
+/// One row of `LayerNormGru::cell` from its pre-activations `pre` (`3D`) and state `h` (`D`):
+/// LayerNorm with gain and bias (mean and biased variance, two passes), then the gates.
+pub(crate) fn gru_row_forward(
+    pre: &[f32],
+    h: &[f32],
+    gain: &[f32],
+    bias: &[f32],
+    eps: f64,
+    v: GruRowValues,
+) {
+    let (d, w) = (h.len(), pre.len());
+    let mean = pre.iter().sum::<f32>() / w as f32;
+    let var = pre.iter().map(|&x| (x - mean) * (x - mean)).sum::<f32>() / w as f32;
+    let rstd = 1.0 / (var + eps as f32).sqrt();
+    (*v.mean, *v.rstd) = (mean, rstd);
+    for k in 0..w {
+        v.norm[k] = (pre[k] - mean) * rstd * gain[k] + bias[k];
+    }
+    let (r, rest) = v.norm.split_at(d);
+    let (c, u) = rest.split_at(d);
+    for j in 0..d {
+        v.reset[j] = sigmoid(r[j]);
+    }
+    for j in 0..d {
+        v.cand[j] = tanh(v.reset[j] * c[j]);
+    }
+    for j in 0..d {
+        v.update[j] = sigmoid(u[j] - 1.0);
+    }
+    for j in 0..d {
+        v.out[j] = h[j] + v.update[j] * (v.cand[j] - h[j]);
+    }
+}
+
+/// `eˣ` in f32 without a libm call, so that loops over slices vectorise: Cephes' `expf` (range
+/// reduction by ln 2, a degree-6 polynomial, the power of two set in the exponent bits), within
+/// a few ulp; `x` is clamped to [−87.3, 88], where the result stays a normal f32.
+#[inline(always)]
+pub(crate) fn exp(x: f32) -> f32 {
+    // Adding 1.5·2²³ rounds to an integer, which then sits in the low mantissa bits.
+    const ROUND: f32 = 12_582_912.0;
+    let x = x.clamp(-87.3, 88.0);
+    let shifted = x * std::f32::consts::LOG2_E + ROUND;
+    let n = shifted - ROUND;
+    let k = shifted.to_bits().wrapping_sub(ROUND.to_bits()) as i32;
+    let r = x - n * 0.693_359_4 - n * -2.121_944_4e-4;
+    let p = ((((1.987_569_1e-4 * r + 1.398_199_9e-3) * r + 8.333_452e-3) * r + 4.166_579_6e-2) * r
+        + 1.666_666_5e-1)
+        * r
+        + 0.5;
+    let e = p * r * r + r + 1.0;
+    e * f32::from_bits(((k + 127) << 23) as u32)
+}
+
+/// `σ(x) = 1 / (1 + e⁻ˣ)` with [`exp`].
+#[inline(always)]
+pub(crate) fn sigmoid(x: f32) -> f32 {
+    1.0 / (1.0 + exp(-x))
+}
+
+/// `tanh(x) = sign(x) · (1 − e) / (1 + e)` with `e = e^(−2|x|)` from [`exp`]: an absolute error
+/// of about 1e-7 (near 0 a relative one larger than libm's).
+#[inline(always)]
+pub(crate) fn tanh(x: f32) -> f32 {
+    let e = exp(-2.0 * x.abs());
+    ((1.0 - e) / (1.0 + e)).copysign(x)
+}
+
+/// ELU (α = 1) in place: `eˣ − 1` where `x ≤ 0`, with [`exp`].
+pub(crate) fn elu(x: &mut [f32]) {
+    for v in x {
+        let negative = exp(v.min(0.0)) - 1.0;
+        *v = if *v > 0.0 { *v } else { negative };
+    }
+}
+
+/// ELU's backward in place on `g`, given ELU's output `y`: `g · (y + 1)` where `y ≤ 0`.
+pub(crate) fn elu_backward(g: &mut [f32], y: &[f32]) {
+    for (g, &y) in g.iter_mut().zip(y) {
+        *g = if y <= 0.0 { *g * (y + 1.0) } else { *g };
+    }
+}
+
+/// The softmax of each group of `classes` logits, with [`exp`].
+pub(crate) fn softmax(logits: &[f32], probs: &mut [f32], classes: usize) {
+    for (l, p) in logits
+        .chunks_exact(classes)
+        .zip(probs.chunks_exact_mut(classes))
+    {
+        let max = l.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        for (p, &l) in p.iter_mut().zip(l) {
+            *p = exp(l - max);
+        }
+        let sum: f32 = p.iter().sum();
+        for p in p.iter_mut() {
+            *p /= sum;
+        }
+    }
+}
+
+/// `c = β·c + a · b` for row-major `a` `[m, k]` and `c` `[m, n]` with row strides `lda` and
+/// `ldc`, and `b` `[k, n]` given by its element strides `(rsb, csb)` (a transposed weight
+/// `[n, k]` is `(1, k)`); `β = 0` overwrites `c`. matrixmultiply's kernels: no dispatch, no
+/// allocation, for the small products of one step of a recurrence.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn gemm(
+    (m, k, n): (usize, usize, usize),
+    a: &[f32],
+    lda: usize,
+    b: &[f32],
+    (rsb, csb): (usize, usize),
+    beta: f32,
+    c: &mut [f32],
+    ldc: usize,
+) {
+    if m == 0 || n == 0 {
+        return;
+    }
+    assert!(
+        k == 0 || a.len() >= (m - 1) * lda + k,
+        "gemm: a is too short"
+    );
+    assert!(
+        k == 0 || b.len() > (k - 1) * rsb + (n - 1) * csb,
+        "gemm: b is too short"
+    );
+    assert!(c.len() >= (m - 1) * ldc + n, "gemm: c is too short");
+    // SAFETY: the asserts keep every element the strides address inside its slice; `c` is a
+    // unique borrow, so it overlaps neither `a` nor `b`.
+    unsafe {
+        matrixmultiply::sgemm(
+            m,
+            k,
+            n,
+            1.0,
+            a.as_ptr(),
+            lda as isize,
+            1,
+            b.as_ptr(),
+            rsb as isize,
+            csb as isize,
+            beta,
+            c.as_mut_ptr(),
+            ldc as isize,
+            1,
+        );
+    }
 }
 
 /// The gradient of a straight-through categorical sample's logits: with `g = g_sample + carry`
@@ -165,11 +387,14 @@ pub(crate) fn categorical_backward(
     {
         let o = floats_mut(&mut out);
         for start in (0..n).step_by(classes) {
-            let group = start..start + classes;
-            let dot: f32 = group.clone().map(|i| (gs[i] + cz[i]) * p[i]).sum();
-            for i in group {
-                o[i] = p[i] * ((gs[i] + cz[i]) - dot) + gl[i];
-            }
+            let g = start..start + classes;
+            categorical_group_backward(
+                &gs[g.clone()],
+                &cz[g.clone()],
+                &p[g.clone()],
+                &gl[g.clone()],
+                &mut o[g],
+            );
         }
     }
     Some(out)
@@ -228,13 +453,7 @@ pub(crate) fn inverse_cdf(
         return None;
     }
     for (g, (row, &ug)) in p.chunks_exact(classes).zip(u).enumerate() {
-        let mut acc = 0f64;
-        let mut below = 0;
-        for &pi in row {
-            acc += f64::from(pi);
-            below += usize::from((acc as f32) < ug);
-        }
-        draw(g, below.min(classes - 1));
+        draw(g, draw_class(row, ug));
     }
     Some(())
 }
@@ -331,6 +550,68 @@ mod tests {
             let onehot = sample_onehot(&probs, &edges, classes as usize).unwrap();
             assert!(onehot.equal(&ops.one_hot(classes).to_kind(Kind::Float)));
         }
+    }
+
+    #[test]
+    fn the_fast_exponentials_are_within_a_few_ulp() {
+        let (mut exp_rel, mut tanh_abs, mut sigmoid_abs, mut elu_abs) = (0f64, 0f64, 0f64, 0f64);
+        for i in 0..400_001 {
+            let x = -40.0 + 80.0 * i as f32 / 400_000.0;
+            let xd = f64::from(x);
+            exp_rel = exp_rel.max((f64::from(exp(x)) - xd.exp()).abs() / xd.exp());
+            tanh_abs = tanh_abs.max((f64::from(tanh(x)) - xd.tanh()).abs());
+            sigmoid_abs =
+                sigmoid_abs.max((f64::from(sigmoid(x)) - 1.0 / (1.0 + (-xd).exp())).abs());
+            let mut y = [x];
+            elu(&mut y);
+            let want = if x > 0.0 { xd } else { xd.exp_m1() };
+            elu_abs = elu_abs.max((f64::from(y[0]) - want).abs());
+        }
+        assert!(exp_rel < 2e-7, "exp: relative error {exp_rel}");
+        assert!(tanh_abs < 2e-7, "tanh: absolute error {tanh_abs}");
+        assert!(sigmoid_abs < 2e-7, "sigmoid: absolute error {sigmoid_abs}");
+        assert!(elu_abs < 2e-7, "elu: absolute error {elu_abs}");
+        assert_eq!((tanh(0.0), sigmoid(0.0)), (0.0, 0.5));
+        assert!(
+            exp(-1e4) > 0.0 && exp(1e4).is_finite(),
+            "clamped, never 0 or infinite"
+        );
+    }
+
+    #[test]
+    fn the_gemm_matches_libtorch_with_both_weight_layouts() {
+        tch::manual_seed(6);
+        let (m, k, n) = (5, 7, 3);
+        let a = randn(&[m, k]);
+        let w = randn(&[n, k]);
+        // a · wᵀ, reading w [n, k] by the strides (1, k), onto an accumulator (β = 1).
+        let acc = randn(&[m, n]);
+        let mut c = acc.copy();
+        gemm(
+            (5, 7, 3),
+            floats(&a).unwrap(),
+            7,
+            floats(&w).unwrap(),
+            (1, 7),
+            1.0,
+            floats_mut(&mut c),
+            3,
+        );
+        assert_close("a · wᵀ + acc", &c, &(acc + a.mm(&w.tr())));
+        // g · w, reading w [n, k] as it is (β = 0 overwrites).
+        let g = randn(&[m, n]);
+        let mut d = Tensor::full([m, k], f64::NAN, (Kind::Float, Device::Cpu));
+        gemm(
+            (5, 3, 7),
+            floats(&g).unwrap(),
+            3,
+            floats(&w).unwrap(),
+            (7, 1),
+            0.0,
+            floats_mut(&mut d),
+            7,
+        );
+        assert_close("g · w", &d, &g.mm(&w));
     }
 
     #[test]

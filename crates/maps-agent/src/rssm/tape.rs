@@ -12,17 +12,27 @@
 //! The maths is that of [`Rssm::observe`] and its autograd backward (the gradient test in
 //! `tests/rssm_backward.rs` compares the two); the posterior sample is the exact one-hot vector
 //! where autograd's straight-through sum `onehot + probs − probs` can differ from it by a
-//! rounding.
+//! rounding. On the CPU in f32 both passes of the recurrence run as one Rust loop instead of
+//! libtorch ops ([`super::fused`]); elsewhere (a GPU) each step is libtorch ops.
 
 use tch::{Kind, Tensor};
 
+use super::fused::{Flat, Values};
 use super::{ObsStep, Observed, Rssm, State};
 use crate::nets::cpu;
+
+/// What the forward pass recorded: libtorch's tensors step by step, or the fused loop's
+/// `[T, B, ·]` buffers.
+#[derive(Debug)]
+enum Recorded {
+    Steps(Vec<ObsStep>),
+    Fused(Values),
+}
 
 /// What [`Rssm::observe_taped`] kept for [`Tape::backward`].
 #[derive(Debug)]
 pub struct Tape {
-    steps: Vec<ObsStep>,
+    recorded: Recorded,
     /// `1 − is_first`, `[T, B, 1]`, and the steps where some sequence resets.
     keep: Tensor,
     resets: Vec<bool>,
@@ -48,28 +58,63 @@ impl Rssm {
         is_first: &Tensor,
         uniform: &Tensor,
     ) -> (Observed, Tape) {
+        self.taped_pass(embed, action, is_first, uniform, true)
+    }
+
+    /// [`Self::observe_taped`] with libtorch's ops at every step, as on a GPU, whatever the
+    /// device: for comparisons with the fused CPU loop.
+    pub fn observe_taped_with_ops(
+        &self,
+        embed: &Tensor,
+        action: &Tensor,
+        is_first: &Tensor,
+        uniform: &Tensor,
+    ) -> (Observed, Tape) {
+        self.taped_pass(embed, action, is_first, uniform, false)
+    }
+
+    fn taped_pass(
+        &self,
+        embed: &Tensor,
+        action: &Tensor,
+        is_first: &Tensor,
+        uniform: &Tensor,
+        fuse: bool,
+    ) -> (Observed, Tape) {
         let b = embed.size()[1];
-        let (w, steps) = tch::no_grad(|| {
-            let w = self.sequence_weights(embed, action, is_first);
-            let mut state = State::zeros(b, &self.sizes, embed.device());
-            let mut steps = Vec::with_capacity(w.len());
-            for t in 0..w.len() {
-                let v = self.filter_step(&w, t, &state, &uniform.get(t as i64));
-                state = State {
-                    deter: v.gru.out.shallow_clone(),
-                    stoch: v.onehot.shallow_clone(),
-                };
-                steps.push(v);
+        let w = tch::no_grad(|| self.sequence_weights(embed, action, is_first));
+        let fused = fuse
+            .then(|| tch::no_grad(|| self.observe_fused(&w, uniform)))
+            .flatten();
+        let (recorded, deter, stoch, post_logits) = match fused {
+            Some(v) => {
+                let leaf = |t: &Tensor| t.shallow_clone().set_requires_grad(true);
+                let leaves = (leaf(&v.deter), leaf(&v.onehot), leaf(&v.logits));
+                (Recorded::Fused(v), leaves.0, leaves.1, leaves.2)
             }
-            (w, steps)
-        });
-        let stack = |f: &dyn Fn(&ObsStep) -> &Tensor| {
-            let parts: Vec<&Tensor> = steps.iter().map(f).collect();
-            Tensor::stack(&parts, 0).set_requires_grad(true)
+            None => {
+                let steps = tch::no_grad(|| {
+                    let mut state = State::zeros(b, &self.sizes, embed.device());
+                    let mut steps = Vec::with_capacity(w.len());
+                    for t in 0..w.len() {
+                        let v = self.filter_step(&w, t, &state, &uniform.get(t as i64));
+                        state = State {
+                            deter: v.gru.out.shallow_clone(),
+                            stoch: v.onehot.shallow_clone(),
+                        };
+                        steps.push(v);
+                    }
+                    steps
+                });
+                let stack = |f: &dyn Fn(&ObsStep) -> &Tensor| {
+                    let parts: Vec<&Tensor> = steps.iter().map(f).collect();
+                    Tensor::stack(&parts, 0).set_requires_grad(true)
+                };
+                let (deter, stoch) = (stack(&|v| &v.gru.out), stack(&|v| &v.onehot));
+                let post_logits = stack(&|v| &v.logits);
+                (Recorded::Steps(steps), deter, stoch, post_logits)
+            }
         };
-        let deter = stack(&|v| &v.gru.out);
-        let stoch = stack(&|v| &v.onehot);
-        let post_logits = stack(&|v| &v.logits);
         let prior_logits = self.prior(&deter);
         let observed = Observed {
             deter: deter.shallow_clone(),
@@ -78,7 +123,7 @@ impl Rssm {
             prior_logits,
         };
         let tape = Tape {
-            steps,
+            recorded,
             keep: w.keep,
             resets: w.resets,
             action: w.action,
@@ -92,6 +137,12 @@ impl Rssm {
 }
 
 impl Tape {
+    /// Whether the recurrence ran as the fused CPU loop ([`super::fused`]) rather than as
+    /// libtorch's ops.
+    pub fn fused(&self) -> bool {
+        matches!(self.recorded, Recorded::Fused(_))
+    }
+
     /// Adds the gradients of the loss to the RSSM's weights' `.grad` and carries them on into
     /// the encoder, once the loss' own backward has filled the leaves' gradients.
     pub fn backward(&self, rssm: &Rssm) {
@@ -111,9 +162,6 @@ impl Tape {
 
     /// `(tensor, dL/d tensor)` for the RSSM's posterior-side weights and the embedding.
     fn gradients<'a>(&'a self, rssm: &'a Rssm) -> Vec<(&'a Tensor, Tensor)> {
-        let s = rssm.sizes;
-        let (b, hidden, deter) = (self.keep.size()[1], s.hidden, s.deter);
-        let c = s.classes as usize;
         let leaf = |t: &Tensor| {
             let g = t.grad();
             if g.defined() {
@@ -122,11 +170,35 @@ impl Tape {
                 t.zeros_like()
             }
         };
-        let (g_deter, g_stoch, g_post) = (
+        let leaves = (
             leaf(&self.deter),
             leaf(&self.stoch),
             leaf(&self.post_logits),
         );
+        let flat = match &self.recorded {
+            Recorded::Fused(v) => rssm
+                .backward_fused(
+                    v,
+                    &self.keep,
+                    &self.resets,
+                    (&leaves.0, &leaves.1, &leaves.2),
+                )
+                .expect("the fused pass' tensors stay contiguous CPU f32 ones"),
+            Recorded::Steps(steps) => self.walk_steps(rssm, steps, leaves),
+        };
+        self.weight_gradients(rssm, flat)
+    }
+
+    /// The backward through the recurrence with libtorch's ops, step by step in reverse.
+    fn walk_steps(
+        &self,
+        rssm: &Rssm,
+        steps: &[ObsStep],
+        (g_deter, g_stoch, g_post): (Tensor, Tensor, Tensor),
+    ) -> Flat {
+        let s = rssm.sizes;
+        let (b, hidden, deter) = (self.keep.size()[1], s.hidden, s.deter);
+        let c = s.classes as usize;
         let w_stoch = rssm.img_in.weight.narrow(1, 0, s.stoch_flat());
         let w_gru = &rssm.gru.linear.weight;
         let w_deter = rssm.post_hidden.weight.narrow(1, 0, deter);
@@ -135,9 +207,8 @@ impl Tape {
         // dL/d(h_t) and dL/d(z_t) from the later steps, walking back.
         let mut carry_h = Tensor::zeros([b, deter], (Kind::Float, g_deter.device()));
         let mut carry_z = Tensor::zeros([b, s.stoch_flat()], (Kind::Float, g_deter.device()));
-        let len = self.steps.len();
-        let mut back: Vec<StepGrads> = Vec::with_capacity(len);
-        for (t, v) in self.steps.iter().enumerate().rev() {
+        let mut back: Vec<StepGrads> = Vec::with_capacity(steps.len());
+        for (t, v) in steps.iter().enumerate().rev() {
             let ti = t as i64;
             // The straight-through sample passes dL/dz to the probabilities, then the softmax.
             let (g_z, g_post_t) = (g_stoch.get(ti), g_post.get(ti));
@@ -179,53 +250,60 @@ impl Tape {
         }
         back.reverse();
 
-        // The weights' gradients: one product over all T·B rows per layer.
+        // Every step's rows, stacked: `[T·B, ·]`.
         let rows = |f: &dyn Fn(&StepGrads) -> &Tensor| {
             let parts: Vec<&Tensor> = back.iter().map(f).collect();
             Tensor::cat(&parts, 0)
         };
         let values = |f: &dyn Fn(&ObsStep) -> Tensor| {
-            let parts: Vec<Tensor> = self.steps.iter().map(f).collect();
+            let parts: Vec<Tensor> = steps.iter().map(f).collect();
             Tensor::cat(&parts, 0)
         };
-        let (g_logits, g_hp_pre, g_norm, g_pre, g_x_pre) = (
-            rows(&|g| &g.g_logits),
-            rows(&|g| &g.g_hp_pre),
-            rows(&|g| &g.g_norm),
-            rows(&|g| &g.g_pre),
-            rows(&|g| &g.g_x_pre),
-        );
-        let normalized = rows(&|g| &g.normalized);
-        let hp = values(&|v| v.hp.shallow_clone());
-        let xh = values(&|v| v.xh.shallow_clone());
+        Flat {
+            g_logits: rows(&|g| &g.g_logits),
+            g_hp_pre: rows(&|g| &g.g_hp_pre),
+            g_norm: rows(&|g| &g.g_norm),
+            normalized: rows(&|g| &g.normalized),
+            g_pre: rows(&|g| &g.g_pre),
+            g_x_pre: rows(&|g| &g.g_x_pre),
+            hp: values(&|v| v.hp.shallow_clone()),
+            xh: values(&|v| v.xh.shallow_clone()),
+            img_x: Tensor::cat(
+                &[
+                    values(&|v| v.prev_stoch.shallow_clone()),
+                    self.action.flatten(0, 1),
+                ],
+                -1,
+            ),
+        }
+    }
+
+    /// The weights' gradients from every step's rows: one product over all `T·B` rows per
+    /// layer.
+    fn weight_gradients<'a>(&'a self, rssm: &'a Rssm, g: Flat) -> Vec<(&'a Tensor, Tensor)> {
+        let (deter, embed) = (rssm.sizes.deter, rssm.sizes.embed);
         let flat = |t: &Tensor| t.flatten(0, 1);
         let post_in = Tensor::cat(
             &[flat(&self.deter.detach()), flat(&self.embed.detach())],
             -1,
         );
-        let img_in = Tensor::cat(
-            &[
-                values(&|v| v.prev_stoch.shallow_clone()),
-                flat(&self.action),
-            ],
-            -1,
-        );
-        let g_embed = g_hp_pre
-            .mm(&rssm.post_hidden.weight.narrow(1, deter, s.embed))
+        let g_embed = g
+            .g_hp_pre
+            .mm(&rssm.post_hidden.weight.narrow(1, deter, embed))
             .reshape(self.embed.size());
         let weight = |g: &Tensor, x: &Tensor| g.tr().mm(x);
         let bias = |g: &Tensor| g.sum_dim_intlist(0, false, Kind::Float);
         vec![
-            (&rssm.post_logits.weight, weight(&g_logits, &hp)),
-            (&rssm.post_logits.bias, bias(&g_logits)),
-            (&rssm.post_hidden.weight, weight(&g_hp_pre, &post_in)),
-            (&rssm.post_hidden.bias, bias(&g_hp_pre)),
-            (&rssm.gru.norm_weight, bias(&(&g_norm * normalized))),
-            (&rssm.gru.norm_bias, bias(&g_norm)),
-            (&rssm.gru.linear.weight, weight(&g_pre, &xh)),
-            (&rssm.gru.linear.bias, bias(&g_pre)),
-            (&rssm.img_in.weight, weight(&g_x_pre, &img_in)),
-            (&rssm.img_in.bias, bias(&g_x_pre)),
+            (&rssm.post_logits.weight, weight(&g.g_logits, &g.hp)),
+            (&rssm.post_logits.bias, bias(&g.g_logits)),
+            (&rssm.post_hidden.weight, weight(&g.g_hp_pre, &post_in)),
+            (&rssm.post_hidden.bias, bias(&g.g_hp_pre)),
+            (&rssm.gru.norm_weight, bias(&(&g.g_norm * &g.normalized))),
+            (&rssm.gru.norm_bias, bias(&g.g_norm)),
+            (&rssm.gru.linear.weight, weight(&g.g_pre, &g.xh)),
+            (&rssm.gru.linear.bias, bias(&g.g_pre)),
+            (&rssm.img_in.weight, weight(&g.g_x_pre, &g.img_x)),
+            (&rssm.img_in.bias, bias(&g.g_x_pre)),
             (&self.embed, g_embed),
         ]
     }
