@@ -70,6 +70,15 @@ fn obs(v: u8) -> Observation {
     Observation::new(ObsKind::Symbolic, [7, 7, 3], vec![v; 147])
 }
 
+/// libtorch's generator is global and the agent seeds it before each act and update: tests
+/// that compare two runs take turns, so that a test on another thread (under `cargo test`; each
+/// test of `cargo nextest` has its own process) cannot draw in between.
+static SEED: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn turn() -> std::sync::MutexGuard<'static, ()> {
+    SEED.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 fn agent(sets: &[&str], seed: u64) -> Dreamer {
     Dreamer::new(&config(sets), &space(), &ActionSpace { n: 7 }, seed).unwrap()
 }
@@ -83,6 +92,7 @@ fn params_equal(a: &Dreamer, b: &Dreamer, prefix: &str) -> bool {
 
 #[test]
 fn acts_and_trains_with_finite_metrics() {
+    let _turn = turn();
     let mut a = agent(&[], 0);
     let acts = a.act(
         ActMode::Train,
@@ -120,6 +130,7 @@ fn params_equal_prefix_pair(a: &Dreamer, p: &str, q: &str) -> bool {
 
 #[test]
 fn same_seed_same_run_and_other_seed_other_run() {
+    let _turn = turn();
     let run = |seed| {
         let mut a = agent(&[], seed);
         let acts = a.act(ActMode::Train, &[obs(4), obs(5)], &[true, true]);
@@ -137,6 +148,7 @@ fn same_seed_same_run_and_other_seed_other_run() {
 
 #[test]
 fn resume_from_a_checkpoint_continues_exactly() {
+    let _turn = turn();
     let dir = std::env::temp_dir().join(format!("maps-agent-resume-{}", std::process::id()));
     let mut a = agent(&[], 5);
     a.act(ActMode::Train, &[obs(1), obs(2)], &[true, true]);
@@ -157,6 +169,7 @@ fn resume_from_a_checkpoint_continues_exactly() {
 
 #[test]
 fn loading_a_checkpoint_of_another_architecture_names_the_tensor_and_both_shapes() {
+    let _turn = turn();
     let dir = std::env::temp_dir().join(format!("maps-agent-shape-{}", std::process::id()));
     agent(&[], 0).save(&dir).unwrap();
     let mut other = agent(&["agent.rssm.deter=24"], 0);
@@ -189,6 +202,7 @@ fn loading_a_checkpoint_of_another_architecture_names_the_tensor_and_both_shapes
 #[cfg(target_os = "linux")]
 #[test]
 fn a_save_on_a_full_disk_is_an_io_error_of_the_write() {
+    let _turn = turn();
     use maps_error::{Diagnostic, ExitClass};
     let dir = std::env::temp_dir().join(format!("maps-agent-full-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
@@ -225,6 +239,7 @@ fn a_save_on_a_full_disk_is_an_io_error_of_the_write() {
 
 #[test]
 fn component_transfer_loads_only_the_chosen_prefixes() {
+    let _turn = turn();
     let dir = std::env::temp_dir().join(format!("maps-agent-transfer-{}", std::process::id()));
     let mut source = agent(&[], 1);
     source.train_step(&batch(4, 8, 4));
@@ -263,6 +278,7 @@ fn component_transfer_loads_only_the_chosen_prefixes() {
 
 #[test]
 fn frozen_components_stay_fixed_while_the_rest_trains() {
+    let _turn = turn();
     let mut a = agent(&[], 3);
     let before = agent(&[], 3);
     let frozen = Component::Transition.prefixes();
@@ -279,6 +295,7 @@ fn frozen_components_stay_fixed_while_the_rest_trains() {
 
 #[test]
 fn tensors_are_plain_f32_on_the_cpu_by_default() {
+    let _turn = turn();
     let a = agent(&[], 0);
     let w = &a.vs.variables()["world_model.rssm.img_in.weight"];
     assert_eq!(w.kind(), tch::Kind::Float);
