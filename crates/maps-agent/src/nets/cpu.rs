@@ -360,6 +360,65 @@ pub(crate) fn gemm(
     }
 }
 
+/// A linear layer's weight `[out, ld]`, or its first `inputs` columns, read in place as the
+/// right operand of [`gemm`].
+#[derive(Clone, Copy)]
+pub(crate) struct Weight<'a> {
+    pub data: &'a [f32],
+    pub out: usize,
+    pub inputs: usize,
+    /// The weight's row stride: its full number of inputs.
+    pub ld: usize,
+}
+
+impl Weight<'_> {
+    /// `y = β·y + x · Wᵀ` for `m` rows of `x` (`inputs` wide, row stride `ldx`) into `y`
+    /// (`out` wide, row stride `ldy`).
+    pub(crate) fn forward(
+        &self,
+        m: usize,
+        x: &[f32],
+        ldx: usize,
+        beta: f32,
+        y: &mut [f32],
+        ldy: usize,
+    ) {
+        gemm(
+            (m, self.inputs, self.out),
+            x,
+            ldx,
+            self.data,
+            (1, self.ld),
+            beta,
+            y,
+            ldy,
+        );
+    }
+
+    /// `gx = β·gx + g · W` for `m` rows of `g` (`out` wide, row stride `ldg`) into `gx`
+    /// (`inputs` wide, row stride `ldgx`): the gradient at the layer's input.
+    pub(crate) fn backward(
+        &self,
+        m: usize,
+        g: &[f32],
+        ldg: usize,
+        beta: f32,
+        gx: &mut [f32],
+        ldgx: usize,
+    ) {
+        gemm(
+            (m, self.out, self.inputs),
+            g,
+            ldg,
+            self.data,
+            (self.ld, 1),
+            beta,
+            gx,
+            ldgx,
+        );
+    }
+}
+
 /// The gradient of a straight-through categorical sample's logits: with `g = g_sample + carry`
 /// reaching the sample (and so, straight through, the probabilities `p`) and `g_logits`
 /// reaching the logits directly, `p · (g − Σ_class g·p) + g_logits` per group of `classes`.
@@ -579,39 +638,27 @@ mod tests {
     }
 
     #[test]
-    fn the_gemm_matches_libtorch_with_both_weight_layouts() {
+    fn a_weight_s_products_match_libtorch() {
         tch::manual_seed(6);
         let (m, k, n) = (5, 7, 3);
-        let a = randn(&[m, k]);
-        let w = randn(&[n, k]);
-        // a · wᵀ, reading w [n, k] by the strides (1, k), onto an accumulator (β = 1).
+        let (a, w) = (randn(&[m, k]), randn(&[n, k + 2]));
+        let cols = w.narrow(1, 0, k);
+        let weight = Weight {
+            data: floats(&w).unwrap(),
+            out: 3,
+            inputs: 7,
+            ld: 9,
+        };
+        // a · Wᵀ over the first 7 of 9 columns, onto an accumulator (β = 1).
         let acc = randn(&[m, n]);
-        let mut c = acc.copy();
-        gemm(
-            (5, 7, 3),
-            floats(&a).unwrap(),
-            7,
-            floats(&w).unwrap(),
-            (1, 7),
-            1.0,
-            floats_mut(&mut c),
-            3,
-        );
-        assert_close("a · wᵀ + acc", &c, &(acc + a.mm(&w.tr())));
-        // g · w, reading w [n, k] as it is (β = 0 overwrites).
+        let mut y = acc.copy();
+        weight.forward(5, floats(&a).unwrap(), 7, 1.0, floats_mut(&mut y), 3);
+        assert_close("a · Wᵀ + acc", &y, &(acc + a.mm(&cols.tr())));
+        // g · W (β = 0 overwrites, even NaN).
         let g = randn(&[m, n]);
-        let mut d = Tensor::full([m, k], f64::NAN, (Kind::Float, Device::Cpu));
-        gemm(
-            (5, 3, 7),
-            floats(&g).unwrap(),
-            3,
-            floats(&w).unwrap(),
-            (7, 1),
-            0.0,
-            floats_mut(&mut d),
-            7,
-        );
-        assert_close("g · w", &d, &g.mm(&w));
+        let mut gx = Tensor::full([m, k], f64::NAN, (Kind::Float, Device::Cpu));
+        weight.backward(5, floats(&g).unwrap(), 3, 0.0, floats_mut(&mut gx), 7);
+        assert_close("g · W", &gx, &g.mm(&cols));
     }
 
     #[test]

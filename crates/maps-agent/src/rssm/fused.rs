@@ -15,7 +15,7 @@
 use tch::{Device, Kind, Tensor};
 
 use super::{Rssm, SeqWeights};
-use crate::nets::cpu::{self, floats, floats_mut, gemm};
+use crate::nets::cpu::{self, floats, floats_mut, Weight};
 
 /// The largest GRU weight (`3D × (hidden + D)` elements) that the fused loop takes when libtorch
 /// runs on several threads: `microgrid-cpu`'s is 24,576 (1.2× faster fused with two threads),
@@ -65,15 +65,17 @@ pub(super) struct Flat {
     pub img_x: Tensor,
 }
 
-/// The RSSM's weights as slices (`None` when one is not a contiguous CPU f32 tensor).
+/// The RSSM's weights read in place (`None` when one is not a contiguous CPU f32 tensor).
 struct Weights<'a> {
-    img_in: &'a [f32],
-    gru: &'a [f32],
+    /// `img_in`'s columns that read the stochastic state.
+    img_z: Weight<'a>,
+    gru: Weight<'a>,
     gru_bias: &'a [f32],
     gain: &'a [f32],
     norm_bias: &'a [f32],
-    post_hidden: &'a [f32],
-    post_logits: &'a [f32],
+    /// `posterior.hidden`'s columns that read the deterministic state.
+    post_h: Weight<'a>,
+    post_logits: Weight<'a>,
     post_logits_bias: &'a [f32],
 }
 
@@ -117,15 +119,25 @@ impl Rssm {
         }
     }
 
-    fn weight_slices(&self) -> Option<Weights<'_>> {
+    fn weights(&self, z: &Dims) -> Option<Weights<'_>> {
+        let (sc, d, hid) = (z.sc(), z.deter, z.hidden);
+        fn weight(t: &Tensor, out: usize, inputs: usize, ld: usize) -> Option<Weight<'_>> {
+            let data = floats(t)?;
+            (data.len() == out * ld).then_some(Weight {
+                data,
+                out,
+                inputs,
+                ld,
+            })
+        }
         Some(Weights {
-            img_in: floats(&self.img_in.weight)?,
-            gru: floats(&self.gru.linear.weight)?,
+            img_z: weight(&self.img_in.weight, hid, sc, z.img())?,
+            gru: weight(&self.gru.linear.weight, 3 * d, z.xh(), z.xh())?,
             gru_bias: floats(&self.gru.linear.bias)?,
             gain: floats(&self.gru.norm_weight)?,
             norm_bias: floats(&self.gru.norm_bias)?,
-            post_hidden: floats(&self.post_hidden.weight)?,
-            post_logits: floats(&self.post_logits.weight)?,
+            post_h: weight(&self.post_hidden.weight, hid, d, d + z.embed)?,
+            post_logits: weight(&self.post_logits.weight, sc, hid, hid)?,
             post_logits_bias: floats(&self.post_logits.bias)?,
         })
     }
@@ -138,7 +150,6 @@ impl Rssm {
         if tch::get_num_threads() > 1 && self.gru.linear.weight.numel() > FUSED_MAX_GRU_WEIGHTS {
             return None;
         }
-        let wt = self.weight_slices()?;
         // The world model hands time-major views of batch-major tensors.
         let [action_part, embed_part, action, keep, uniform] =
             [&w.action_part, &w.embed_part, &w.action, &w.keep, uniform].map(Tensor::contiguous);
@@ -146,6 +157,7 @@ impl Rssm {
         let (action, keep, u) = (floats(&action)?, floats(&keep)?, floats(&uniform)?);
         let size = w.action_part.size();
         let z = self.dims(size[0] as usize, size[1] as usize);
+        let wt = self.weights(&z)?;
         let (tb, sc, img, xhw, d, hid) = (z.t * z.b, z.sc(), z.img(), z.xh(), z.deter, z.hidden);
         if action_part.len() != tb * hid
             || embed_part.len() != tb * hid
@@ -222,30 +234,14 @@ impl Rssm {
             }
             let (i0, b) = (rows.start, z.b);
             // x = ELU(img_in's action part + z · W_zᵀ), into the first columns of [x, h].
-            gemm(
-                (b, sc, hid),
-                &img_x[i0 * img..],
-                img,
-                wt.img_in,
-                (1, img),
-                1.0,
-                &mut xh[i0 * xhw..],
-                xhw,
-            );
+            wt.img_z
+                .forward(b, &img_x[i0 * img..], img, 1.0, &mut xh[i0 * xhw..], xhw);
             for r in rows.clone() {
                 cpu::elu(&mut xh[r * xhw..r * xhw + hid]);
             }
             // The GRU's pre-activations, then LayerNorm and the gates, row by row.
-            gemm(
-                (b, xhw, 3 * d),
-                &xh[i0 * xhw..],
-                xhw,
-                wt.gru,
-                (1, xhw),
-                1.0,
-                &mut pre[i0 * 3 * d..],
-                3 * d,
-            );
+            wt.gru
+                .forward(b, &xh[i0 * xhw..], xhw, 1.0, &mut pre[i0 * 3 * d..], 3 * d);
             for r in rows.clone() {
                 let (rd, rw) = (r * d..(r + 1) * d, r * 3 * d..(r + 1) * 3 * d);
                 let h = &xh[r * xhw + hid..(r + 1) * xhw];
@@ -262,28 +258,11 @@ impl Rssm {
             }
             // The posterior: ELU(posterior.hidden's embedding part + h · W_hᵀ), its logits,
             // their softmax per group and a draw.
-            let ph = d + z.embed;
-            gemm(
-                (b, d, hid),
-                &deter[i0 * d..],
-                d,
-                wt.post_hidden,
-                (1, ph),
-                1.0,
-                &mut hp[i0 * hid..],
-                hid,
-            );
+            wt.post_h
+                .forward(b, &deter[i0 * d..], d, 1.0, &mut hp[i0 * hid..], hid);
             cpu::elu(&mut hp[i0 * hid..(i0 + b) * hid]);
-            gemm(
-                (b, hid, sc),
-                &hp[i0 * hid..],
-                hid,
-                wt.post_logits,
-                (1, hid),
-                1.0,
-                &mut logits[i0 * sc..],
-                sc,
-            );
+            wt.post_logits
+                .forward(b, &hp[i0 * hid..], hid, 1.0, &mut logits[i0 * sc..], sc);
             let group = i0 * sc..(i0 + b) * sc;
             cpu::softmax(&logits[group.clone()], &mut probs[group], z.classes);
             for g in i0 * z.stoch..(i0 + b) * z.stoch {
@@ -303,13 +282,13 @@ impl Rssm {
         resets: &[bool],
         (g_deter, g_stoch, g_post): (&Tensor, &Tensor, &Tensor),
     ) -> Option<Flat> {
-        let wt = self.weight_slices()?;
         let [g_deter, g_stoch, g_post, keep] =
             [g_deter, g_stoch, g_post, keep].map(Tensor::contiguous);
         let (gd, gz, gp) = (floats(&g_deter)?, floats(&g_stoch)?, floats(&g_post)?);
         let keep = floats(&keep)?;
         let size = v.deter.size();
         let z = self.dims(size[0] as usize, size[1] as usize);
+        let wt = self.weights(&z)?;
         let (tb, sc, img, xhw, d, hid) = (z.t * z.b, z.sc(), z.img(), z.xh(), z.deter, z.hidden);
         let (xh, hp, probs) = (floats(&v.xh)?, floats(&v.hp)?, floats(&v.probs)?);
         let (pre, mean, rstd, norm) = (
@@ -343,7 +322,6 @@ impl Rssm {
         let mut g_h = vec![0f32; z.b * d];
         let mut g_h_direct = vec![0f32; z.b * d];
         let mut g_xh = vec![0f32; z.b * xhw];
-        let ph = d + z.embed;
         for t in (0..z.t).rev() {
             let (i0, b) = (t * z.b, z.b);
             let rows = i0..i0 + b;
@@ -363,12 +341,10 @@ impl Rssm {
                 }
             }
             // Into posterior.hidden: through the logits layer and the ELU.
-            gemm(
-                (b, sc, hid),
+            wt.post_logits.backward(
+                b,
                 &g_logits[i0 * sc..],
                 sc,
-                wt.post_logits,
-                (hid, 1),
                 0.0,
                 &mut g_hp_pre[i0 * hid..],
                 hid,
@@ -381,16 +357,8 @@ impl Rssm {
             for j in 0..b * d {
                 g_h[j] = gd[i0 * d + j] + carry_h[j];
             }
-            gemm(
-                (b, hid, d),
-                &g_hp_pre[i0 * hid..],
-                hid,
-                wt.post_hidden,
-                (ph, 1),
-                1.0,
-                &mut g_h,
-                d,
-            );
+            wt.post_h
+                .backward(b, &g_hp_pre[i0 * hid..], hid, 1.0, &mut g_h, d);
             for r in rows.clone() {
                 let c = r - i0;
                 let (rd, rw) = (r * d..(r + 1) * d, r * 3 * d..(r + 1) * 3 * d);
@@ -413,16 +381,8 @@ impl Rssm {
                 cpu::gru_row_backward(&row, wt.gain, &g_h[c * d..(c + 1) * d], grads);
             }
             // Into [x, h] through the GRU's linear layer; x's part through img_in's ELU.
-            gemm(
-                (b, 3 * d, xhw),
-                &g_pre[i0 * 3 * d..],
-                3 * d,
-                wt.gru,
-                (xhw, 1),
-                0.0,
-                &mut g_xh,
-                xhw,
-            );
+            wt.gru
+                .backward(b, &g_pre[i0 * 3 * d..], 3 * d, 0.0, &mut g_xh, xhw);
             for r in rows.clone() {
                 let c = r - i0;
                 let (gx, x) = (&g_xh[c * xhw..c * xhw + hid], &xh[r * xhw..r * xhw + hid]);
@@ -435,16 +395,8 @@ impl Rssm {
                 }
             }
             if t > 0 {
-                gemm(
-                    (b, hid, sc),
-                    &g_x_pre[i0 * hid..],
-                    hid,
-                    wt.img_in,
-                    (img, 1),
-                    0.0,
-                    &mut carry_z,
-                    sc,
-                );
+                wt.img_z
+                    .backward(b, &g_x_pre[i0 * hid..], hid, 0.0, &mut carry_z, sc);
                 if resets[t] {
                     for (c, r) in rows.enumerate() {
                         carry_z[c * sc..(c + 1) * sc]
