@@ -7,6 +7,8 @@ use crate::dist::{bernoulli_log_prob, categorical_kl, normal_log_prob};
 use crate::nets::{Compute, ConvDecoder, ConvEncoder, Mlp};
 use crate::rssm::{Observed, Rssm, RssmSizes, Tape};
 
+mod heads;
+
 /// How observations enter the network.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ObsLayout {
@@ -335,11 +337,23 @@ impl WorldModel {
             l.kl_free,
         );
         let feat = post.feat();
+        let mut hand = HandGrads::default();
 
-        let mean = self.decode(&feat);
-        let event_dims: Vec<i64> = (2..x.dim() as i64).collect();
-        let image_nll =
-            -normal_log_prob(&mean, &x).sum_dim_intlist(event_dims.as_slice(), false, Kind::Float);
+        let image_nll = match &self.decoder {
+            Decoder::Mlp(m) => {
+                self.head_nll(m, &feat, &x, true, l.image_scale, &mut hand)
+                    .0
+            }
+            Decoder::Conv(_) => {
+                let mean = self.decode(&feat);
+                let event_dims: Vec<i64> = (2..x.dim() as i64).collect();
+                -normal_log_prob(&mean, &x).sum_dim_intlist(
+                    event_dims.as_slice(),
+                    false,
+                    Kind::Float,
+                )
+            }
+        };
         let image_loss = image_nll.mean(Kind::Float);
 
         let reward = tm(&batch.reward);
@@ -347,19 +361,37 @@ impl WorldModel {
             maps_config::RewardTransform::Tanh => reward.tanh(),
             maps_config::RewardTransform::None => reward,
         };
-        let reward_pred = self.reward.forward(&feat).squeeze_dim(-1);
-        let reward_nll = -normal_log_prob(&reward_pred, &reward);
+        let (reward_nll, reward_pred) = self.head_nll(
+            &self.reward,
+            &feat,
+            &reward.unsqueeze(-1),
+            true,
+            l.reward_scale,
+            &mut hand,
+        );
+        let reward_pred = reward_pred.squeeze_dim(-1);
         let reward_loss = reward_nll.mean(Kind::Float);
 
         let disc_target = (tm(&batch.is_terminal).neg() + 1.0) * cfg.discount;
-        let disc_logits = self.discount.forward(&feat).squeeze_dim(-1);
-        let discount_nll = -bernoulli_log_prob(&disc_logits, &disc_target);
+        let (discount_nll, disc_logits) = self.head_nll(
+            &self.discount,
+            &feat,
+            &disc_target.unsqueeze(-1),
+            false,
+            l.discount_scale,
+            &mut hand,
+        );
+        let disc_logits = disc_logits.squeeze_dim(-1);
         let discount_loss = discount_nll.mean(Kind::Float);
 
         let loss = &kl_loss * l.kl_scale
             + &image_loss * l.image_scale
             + &reward_loss * l.reward_scale
             + &discount_loss * l.discount_scale;
+        let loss = match hand.surrogate(&feat) {
+            Some(grads) => loss + grads,
+            None => loss,
+        };
         WorldModelOutput {
             loss,
             kl_loss,
@@ -375,6 +407,45 @@ impl WorldModel {
         }
     }
 
+    /// A head's negative log-likelihood per step `[T, B]` and its output `[T, B, O]` for a
+    /// target `[T, B, O]` (a unit-variance normal, or a Bernoulli of the output's logits). In
+    /// f32 on the CPU the head runs with its hand-written backward ([`heads::head_pass`]): the
+    /// returned values carry no autograd graph and the gradients of `scale · mean nll` go to
+    /// `hand`; elsewhere autograd records the head.
+    fn head_nll(
+        &self,
+        mlp: &Mlp,
+        feat: &Tensor,
+        target: &Tensor,
+        normal: bool,
+        scale: f64,
+        hand: &mut HandGrads,
+    ) -> (Tensor, Tensor) {
+        let size = target.size();
+        let (t, b) = (size[0], size[1]);
+        let rows = |x: &Tensor| x.reshape([t * b, -1]);
+        let by_hand = self.taped.then(|| {
+            let flat = rows(target);
+            let likelihood = if normal {
+                heads::Likelihood::Normal(&flat)
+            } else {
+                heads::Likelihood::Bernoulli(&flat)
+            };
+            heads::head_pass(mlp, &rows(feat), likelihood, scale, feat.requires_grad())
+        });
+        if let Some(Some(pass)) = by_hand {
+            hand.add(pass.g_input, pass.grads);
+            return (pass.nll.reshape([t, b]), pass.out.reshape([t, b, -1]));
+        }
+        let out = mlp.forward(feat);
+        let log_prob = if normal {
+            normal_log_prob(&out, target)
+        } else {
+            bernoulli_log_prob(&out, target)
+        };
+        (-log_prob.sum_dim_intlist(-1, false, Kind::Float), out)
+    }
+
     /// The gradients of `out.loss` into every parameter's `.grad`. Call this, not
     /// `out.loss.backward()`: with the RSSM's hand-written backward, autograd alone stops at
     /// the RSSM's states.
@@ -383,6 +454,44 @@ impl WorldModel {
         if let Some(tape) = &out.tape {
             tape.backward(&self.rssm);
         }
+    }
+}
+
+/// The gradients of the heads that ran by hand ([`heads::head_pass`]), for autograd.
+#[derive(Default)]
+struct HandGrads {
+    /// `dL/d feat`, summed over the heads, `[T·B, F]`.
+    feat: Option<Tensor>,
+    params: Vec<(Tensor, Tensor)>,
+}
+
+impl HandGrads {
+    fn add(&mut self, g_feat: Option<Tensor>, params: Vec<(Tensor, Tensor)>) {
+        if let Some(g) = g_feat {
+            self.feat = Some(match self.feat.take() {
+                Some(sum) => sum + g,
+                None => g,
+            });
+        }
+        self.params.extend(params);
+    }
+
+    /// `s − sg(s)` with `s = ⟨feat, dL/d feat⟩ + Σ ⟨p, dL/dp⟩`: zero in value, and the hand-made
+    /// gradients under autograd's backward (into the RSSM's leaves and the heads' weights).
+    fn surrogate(&self, feat: &Tensor) -> Option<Tensor> {
+        let mut terms: Vec<Tensor> = self
+            .params
+            .iter()
+            .map(|(p, g)| (p * g).sum(Kind::Float))
+            .collect();
+        if let Some(g) = &self.feat {
+            terms.push((feat * g.reshape(feat.size())).sum(Kind::Float));
+        }
+        if terms.is_empty() {
+            return None;
+        }
+        let s = Tensor::stack(&terms, 0).sum(Kind::Float);
+        Some(&s - s.detach())
     }
 }
 

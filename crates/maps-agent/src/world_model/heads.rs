@@ -1,0 +1,237 @@
+//! The world model's likelihood heads (decoder, reward, discount) with a hand-written backward.
+//!
+//! Each head is an MLP of ELU layers whose loss is a mean negative log-likelihood over the
+//! batch and time. Through autograd a head and its loss record some twenty nodes (products,
+//! ELUs, the likelihood's element-wise chain and its reductions), each a pass over `T·B` rows
+//! with its own allocation. [`head_pass`] computes the same loss and its gradients in one
+//! forward and one backward: the products as libtorch's matrix products, the ELUs and the
+//! likelihood's gradient as single passes in Rust, ELU's backward from its output. It returns
+//! the gradients at the head's input and at its weights; [`super::WorldModel::loss`] hands
+//! them to autograd as `Σ ⟨p, dL/dp⟩`, the way the RSSM's tape does.
+//!
+//! The maths is that of `Mlp::forward` with [`normal_log_prob`](crate::dist::normal_log_prob)
+//! or [`bernoulli_log_prob`](crate::dist::bernoulli_log_prob); the tests below compare the
+//! two. CPU f32 only: elsewhere the world model keeps autograd.
+
+use tch::{Kind, Tensor};
+
+use crate::nets::{cpu, Mlp};
+
+/// The likelihood of a head's output and its target, `[N, O]` like the output.
+pub(crate) enum Likelihood<'a> {
+    /// `N(target; mean = output, 1)`, summed over the `O` outputs.
+    Normal(&'a Tensor),
+    /// `Bernoulli(target; σ(output))` for soft targets in `[0, 1]` (`O = 1`).
+    Bernoulli(&'a Tensor),
+}
+
+/// One head's loss terms and gradients.
+#[derive(Debug)]
+pub(crate) struct HeadPass {
+    /// The negative log-likelihood of each row, `[N]`.
+    pub nll: Tensor,
+    /// The head's output (a mean or logits), `[N, O]`.
+    pub out: Tensor,
+    /// `d(scale · mean nll)/d input`, `[N, F]`; `None` when `input_grad` was false.
+    pub g_input: Option<Tensor>,
+    /// `(parameter, d(scale · mean nll)/d parameter)` for each trainable parameter.
+    pub grads: Vec<(Tensor, Tensor)>,
+}
+
+/// The head `mlp` on `input` `[N, F]` with the loss `scale · mean_rows nll`, forward and
+/// backward, without autograd. `None` when a tensor is not a contiguous CPU f32 one, or the
+/// MLP has no output layer.
+pub(crate) fn head_pass(
+    mlp: &Mlp,
+    input: &Tensor,
+    likelihood: Likelihood,
+    scale: f64,
+    input_grad: bool,
+) -> Option<HeadPass> {
+    let out_layer = mlp.out.as_ref()?;
+    let input = input.detach();
+    cpu::floats(&input)?;
+    tch::no_grad(|| {
+        // Forward: each hidden layer's ELU output, kept for the backward.
+        let mut acts: Vec<Tensor> = Vec::with_capacity(mlp.hidden.len());
+        for layer in &mlp.hidden {
+            let x = acts.last().unwrap_or(&input);
+            let mut a = layer.bias.addmm(x, &layer.weight.tr());
+            cpu::elu(cpu::floats_mut(&mut a));
+            acts.push(a);
+        }
+        let last = acts.last().unwrap_or(&input);
+        let out = out_layer.bias.addmm(last, &out_layer.weight.tr());
+        let (nll, mut g) = nll_and_gradient(&out, likelihood, scale)?;
+
+        // Backward, from the output layer down.
+        let mut grads = Vec::new();
+        let mut take = |p: &Tensor, grad: Tensor| {
+            if p.requires_grad() {
+                grads.push((p.shallow_clone(), grad));
+            }
+        };
+        let layers: Vec<_> = mlp
+            .hidden
+            .iter()
+            .chain(std::iter::once(out_layer))
+            .collect();
+        let mut g_input = None;
+        for (i, layer) in layers.iter().enumerate().rev() {
+            let x = if i == 0 { &input } else { &acts[i - 1] };
+            take(&layer.weight, g.tr().mm(x));
+            take(&layer.bias, g.sum_dim_intlist(0, false, Kind::Float));
+            if i > 0 {
+                let mut below = g.mm(&layer.weight);
+                cpu::elu_backward(cpu::floats_mut(&mut below), cpu::floats(x)?);
+                g = below;
+            } else if input_grad {
+                g_input = Some(g.mm(&layer.weight));
+            }
+        }
+        Some(HeadPass {
+            nll,
+            out,
+            g_input,
+            grads,
+        })
+    })
+}
+
+/// Each row's negative log-likelihood `[N]` and the gradient of `scale · mean_rows nll` at the
+/// output `[N, O]`, in one pass.
+fn nll_and_gradient(out: &Tensor, likelihood: Likelihood, scale: f64) -> Option<(Tensor, Tensor)> {
+    let size = out.size();
+    let (rows, width) = (size[0], size[1]);
+    let (target, normal) = match likelihood {
+        Likelihood::Normal(t) => (t, true),
+        Likelihood::Bernoulli(t) => (t, false),
+    };
+    let target = target.contiguous();
+    let (o, y) = (cpu::floats(out)?, cpu::floats(&target)?);
+    if y.len() != o.len() {
+        return None;
+    }
+    let mut nll = cpu::output(&[rows]);
+    let mut grad = cpu::output(&[rows, width]);
+    {
+        let (nll_rows, g) = (cpu::floats_mut(&mut nll), cpu::floats_mut(&mut grad));
+        let per_row = (scale / rows.max(1) as f64) as f32;
+        let w = width as usize;
+        let half_log_2pi = 0.5 * (2.0 * std::f64::consts::PI).ln();
+        for (r, value) in nll_rows.iter_mut().enumerate() {
+            let cols = r * w..(r + 1) * w;
+            let (o, y, g) = (&o[cols.clone()], &y[cols.clone()], &mut g[cols]);
+            *value = if normal {
+                // −log N(y; o, 1) = ½ (o − y)² + ½ log 2π.
+                let mut sum = 0f64;
+                for k in 0..w {
+                    let d = o[k] - y[k];
+                    sum += f64::from(d * d);
+                    g[k] = d * per_row;
+                }
+                (0.5 * sum + w as f64 * half_log_2pi) as f32
+            } else {
+                // −log Bernoulli(y; σ(l)) = softplus(l) − y·l, gradient σ(l) − y.
+                let mut sum = 0f32;
+                for k in 0..w {
+                    let l = o[k];
+                    sum += l.max(0.0) + (-l.abs()).exp().ln_1p() - y[k] * l;
+                    g[k] = (cpu::sigmoid(l) - y[k]) * per_row;
+                }
+                sum
+            };
+        }
+    }
+    Some((nll, grad))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dist::{bernoulli_log_prob, normal_log_prob};
+    use crate::nets::Compute;
+    use tch::nn::VarStore;
+    use tch::Device;
+
+    fn close(name: &str, a: &Tensor, b: &Tensor, tol: f64) {
+        let err = (a - b).abs().max().double_value(&[]);
+        let scale = b.abs().max().double_value(&[]).max(1e-6);
+        assert!(
+            err <= tol * scale,
+            "{name}: max error {err} (scale {scale})"
+        );
+    }
+
+    /// The same loss through `Mlp::forward` and autograd.
+    fn autograd(mlp: &Mlp, input: &Tensor, target: &Tensor, normal: bool, scale: f64) -> Tensor {
+        let out = mlp.forward(input);
+        let nll = if normal {
+            -normal_log_prob(&out, target).sum_dim_intlist(-1, false, Kind::Float)
+        } else {
+            -bernoulli_log_prob(&out, target).sum_dim_intlist(-1, false, Kind::Float)
+        };
+        (nll.mean(Kind::Float) * scale).backward();
+        nll
+    }
+
+    fn check(layers: usize, outputs: i64, normal: bool) {
+        tch::manual_seed(3);
+        let vs = VarStore::new(Device::Cpu);
+        let mlp = Mlp::new(&vs.root(), 12, layers, 16, Some(outputs), Compute::F32);
+        let input =
+            (Tensor::randn([40, 12], (Kind::Float, Device::Cpu)) * 2.0).set_requires_grad(true);
+        let target = if normal {
+            Tensor::randn([40, outputs], (Kind::Float, Device::Cpu))
+        } else {
+            Tensor::rand([40, outputs], (Kind::Float, Device::Cpu)) * 0.99
+        };
+        let likelihood = if normal {
+            Likelihood::Normal(&target)
+        } else {
+            Likelihood::Bernoulli(&target)
+        };
+        let pass = head_pass(&mlp, &input, likelihood, 5.0, true).expect("a CPU f32 head");
+        let nll = autograd(&mlp, &input, &target, normal, 5.0);
+        close("nll", &pass.nll, &nll, 1e-6);
+        close(
+            "input gradient",
+            pass.g_input.as_ref().unwrap(),
+            &input.grad(),
+            1e-5,
+        );
+        assert_eq!(pass.grads.len(), 2 * (layers + 1));
+        for (p, g) in &pass.grads {
+            close("weight gradient", g, &p.grad(), 1e-5);
+        }
+    }
+
+    #[test]
+    fn a_normal_head_matches_autograd() {
+        check(1, 7, true);
+        check(2, 3, true);
+    }
+
+    #[test]
+    fn a_bernoulli_head_matches_autograd() {
+        check(1, 1, false);
+    }
+
+    #[test]
+    fn a_single_layer_head_matches_autograd() {
+        check(0, 1, true);
+    }
+
+    #[test]
+    fn frozen_weights_get_no_gradient() {
+        let vs = VarStore::new(Device::Cpu);
+        let mlp = Mlp::new(&vs.root(), 4, 1, 8, Some(1), Compute::F32);
+        let _ = mlp.hidden[0].weight.set_requires_grad(false);
+        let input = Tensor::randn([5, 4], (Kind::Float, Device::Cpu));
+        let target = Tensor::zeros([5, 1], (Kind::Float, Device::Cpu));
+        let pass = head_pass(&mlp, &input, Likelihood::Normal(&target), 1.0, false).unwrap();
+        assert!(pass.g_input.is_none());
+        assert_eq!(pass.grads.len(), 3);
+        assert!(pass.grads.iter().all(|(p, _)| p.requires_grad()));
+    }
+}
