@@ -8,6 +8,7 @@ use crate::nets::{Compute, ConvDecoder, ConvEncoder, Mlp};
 use crate::rssm::{Observed, Rssm, RssmSizes, Tape};
 
 mod heads;
+mod kl;
 
 /// How observations enter the network.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -133,8 +134,10 @@ pub struct WorldModelOutput {
     pub image_loss: Tensor,
     pub reward_loss: Tensor,
     pub discount_loss: Tensor,
-    /// The same per step, `[T, B]`, for [`WorldModelOutput::per_sequence`].
+    /// The same per step, `[T, B]`, for [`WorldModelOutput::per_sequence`], and each step's
+    /// `KL(post ‖ prior)` summed over the stochastic variables (detached).
     nll: [Tensor; 3],
+    kl_steps: Tensor,
     /// The posterior states.
     pub post: Observed,
     /// The reward head's mean (in the transformed scale) and the discount head's Bernoulli
@@ -155,17 +158,12 @@ impl WorldModelOutput {
     /// Each `[B]`.
     pub fn per_sequence(&self) -> Vec<(&'static str, Tensor)> {
         let over_time = |t: &Tensor| t.detach().mean_dim(0, false, Kind::Float);
-        let kl = categorical_kl(
-            &self.post.post_logits.detach(),
-            &self.post.prior_logits.detach(),
-        )
-        .sum_dim_intlist(-1, false, Kind::Float);
         let [image, reward, discount] = &self.nll;
         vec![
             ("image_loss", over_time(image)),
             ("reward_loss", over_time(reward)),
             ("discount_loss", over_time(discount)),
-            ("model_kl", over_time(&kl)),
+            ("model_kl", over_time(&self.kl_steps)),
         ]
     }
 }
@@ -330,14 +328,9 @@ impl WorldModel {
         } else {
             (self.rssm.observe(&embed, &action, &is_first, uniform), None)
         };
-        let (kl_loss, kl_value) = kl_balance(
-            &post.post_logits,
-            &post.prior_logits,
-            l.kl_balance,
-            l.kl_free,
-        );
-        let feat = post.feat();
         let mut hand = HandGrads::default();
+        let (kl_loss, kl_value, kl_steps) = self.kl_loss(&post, l, &mut hand);
+        let feat = post.feat();
 
         let image_nll = match &self.decoder {
             Decoder::Mlp(m) => {
@@ -400,10 +393,33 @@ impl WorldModel {
             reward_loss,
             discount_loss,
             nll: [image_nll, reward_nll, discount_nll],
+            kl_steps,
             post,
             reward_pred: reward_pred.detach(),
             discount_prob: disc_logits.detach().sigmoid(),
             tape,
+        }
+    }
+
+    /// [`kl_balance`] of the posterior states: the loss, the mean KL and each step's KL. In f32
+    /// on the CPU by hand ([`kl::kl_balance_pass`]), its gradients going to `hand`.
+    fn kl_loss(
+        &self,
+        post: &Observed,
+        l: &maps_config::LossConfig,
+        hand: &mut HandGrads,
+    ) -> (Tensor, Tensor, Tensor) {
+        let (a, b) = (&post.post_logits, &post.prior_logits);
+        let by_hand = self
+            .taped
+            .then(|| kl::kl_balance_pass(a, b, l.kl_balance, l.kl_free));
+        match by_hand.flatten() {
+            Some(pass) => {
+                hand.terms.push((a.shallow_clone(), pass.g_post));
+                hand.terms.push((b.shallow_clone(), pass.g_prior));
+                (pass.loss, pass.value, pass.per_step)
+            }
+            None => kl_balance(a, b, l.kl_balance, l.kl_free),
         }
     }
 
@@ -457,32 +473,36 @@ impl WorldModel {
     }
 }
 
-/// The gradients of the heads that ran by hand ([`heads::head_pass`]), for autograd.
+/// The gradients of the parts of the loss that ran by hand ([`heads::head_pass`],
+/// [`kl::kl_balance_pass`]), for autograd.
 #[derive(Default)]
 struct HandGrads {
     /// `dL/d feat`, summed over the heads, `[T·B, F]`.
     feat: Option<Tensor>,
-    params: Vec<(Tensor, Tensor)>,
+    /// `(x, dL/dx)` for the other tensors: the heads' weights, the logits of the KL.
+    terms: Vec<(Tensor, Tensor)>,
 }
 
 impl HandGrads {
-    fn add(&mut self, g_feat: Option<Tensor>, params: Vec<(Tensor, Tensor)>) {
+    fn add(&mut self, g_feat: Option<Tensor>, terms: Vec<(Tensor, Tensor)>) {
         if let Some(g) = g_feat {
             self.feat = Some(match self.feat.take() {
                 Some(sum) => sum + g,
                 None => g,
             });
         }
-        self.params.extend(params);
+        self.terms.extend(terms);
     }
 
-    /// `s − sg(s)` with `s = ⟨feat, dL/d feat⟩ + Σ ⟨p, dL/dp⟩`: zero in value, and the hand-made
-    /// gradients under autograd's backward (into the RSSM's leaves and the heads' weights).
+    /// `s − sg(s)` with `s = ⟨feat, dL/d feat⟩ + Σ ⟨x, dL/dx⟩`: zero in value, and the hand-made
+    /// gradients under autograd's backward (into the RSSM's leaves, the prior and the heads'
+    /// weights).
     fn surrogate(&self, feat: &Tensor) -> Option<Tensor> {
         let mut terms: Vec<Tensor> = self
-            .params
+            .terms
             .iter()
-            .map(|(p, g)| (p * g).sum(Kind::Float))
+            .filter(|(x, _)| x.requires_grad())
+            .map(|(x, g)| (x * g).sum(Kind::Float))
             .collect();
         if let Some(g) = &self.feat {
             terms.push((feat * g.reshape(feat.size())).sum(Kind::Float));
@@ -498,24 +518,24 @@ impl HandGrads {
 /// KL balancing:
 /// `balance · max(mean KL(sg(post) ‖ prior), free) + (1 − balance) · max(mean KL(post ‖ sg(prior)), free)`,
 /// the KL summed over the stochastic variables and averaged over batch and time (DreamerV2's
-/// `free_avg`). Returns the loss and the mean KL value.
+/// `free_avg`). Returns the loss, the mean KL value and each step's KL (detached).
 ///
 /// # Shapes
-/// `post_logits, prior_logits: [..., S, C]` → two scalars.
+/// `post_logits, prior_logits: [..., S, C]` → two scalars and `[...]`.
 pub fn kl_balance(
     post_logits: &Tensor,
     prior_logits: &Tensor,
     balance: f64,
     free: f64,
-) -> (Tensor, Tensor) {
+) -> (Tensor, Tensor, Tensor) {
     let sum_vars = |t: Tensor| t.sum_dim_intlist(-1, false, Kind::Float);
     let train_prior =
         sum_vars(categorical_kl(&post_logits.detach(), prior_logits)).mean(Kind::Float);
-    let train_post =
-        sum_vars(categorical_kl(post_logits, &prior_logits.detach())).mean(Kind::Float);
+    let post_steps = sum_vars(categorical_kl(post_logits, &prior_logits.detach()));
+    let train_post = post_steps.mean(Kind::Float);
     let value = train_post.detach();
     let loss = train_prior.clamp_min(free) * balance + train_post.clamp_min(free) * (1.0 - balance);
-    (loss, value)
+    (loss, value, post_steps.detach())
 }
 
 #[cfg(test)]
@@ -530,7 +550,7 @@ mod tests {
         let prior = Tensor::from_slice(&[-0.1f32, 0.4, 0.0, 0.2])
             .reshape([1, 2, 2])
             .set_requires_grad(true);
-        let (loss, value) = kl_balance(&post, &prior, 0.8, 0.0);
+        let (loss, value, _) = kl_balance(&post, &prior, 0.8, 0.0);
         let kl = categorical_kl(&post, &prior).sum(Kind::Float);
         // The loss value equals the plain KL (both halves have the same value)...
         assert!((loss.double_value(&[]) - kl.double_value(&[])).abs() < 1e-6);
@@ -550,7 +570,7 @@ mod tests {
     fn free_nats_floor_the_averaged_kl() {
         let post = Tensor::from_slice(&[0.3f32, -0.2]).reshape([1, 1, 2]);
         let prior = Tensor::from_slice(&[0.2f32, -0.1]).reshape([1, 1, 2]);
-        let (loss, value) = kl_balance(&post, &prior, 0.8, 1.0);
+        let (loss, value, _) = kl_balance(&post, &prior, 0.8, 1.0);
         assert_eq!(loss.double_value(&[]), 1.0);
         assert!(value.double_value(&[]) < 0.1);
     }
