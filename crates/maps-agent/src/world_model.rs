@@ -4,6 +4,7 @@ use tch::nn::Path;
 use tch::{Kind, Tensor};
 
 use crate::dist::{bernoulli_log_prob, categorical_kl, normal_log_prob};
+use crate::nets::dense::{Forward, Layers};
 use crate::nets::{Compute, ConvDecoder, ConvEncoder, Mlp};
 use crate::rssm::{Observed, Rssm, RssmSizes, Tape};
 
@@ -146,6 +147,8 @@ pub struct WorldModelOutput {
     pub discount_prob: Tensor,
     /// The RSSM's hand-written backward, where the loss was computed with it.
     tape: Option<Tape>,
+    /// The gradients of the parts that ran by hand.
+    hand: HandGrads,
 }
 
 impl WorldModelOutput {
@@ -319,16 +322,34 @@ impl WorldModel {
     ) -> WorldModelOutput {
         let l = &cfg.loss;
         let x = self.preprocess(&batch.obs);
-        let embed = self.encode(&x);
         let tm = |t: &Tensor| t.transpose(0, 1);
         let (action, is_first) = (tm(&batch.action), tm(&batch.is_first));
-        let (post, tape) = if self.taped {
-            let (post, tape) = self.rssm.observe_taped(&embed, &action, &is_first, uniform);
-            (post, Some(tape))
-        } else {
-            (self.rssm.observe(&embed, &action, &is_first, uniform), None)
+        // The whole loss by hand where every part can run so; else the RSSM by hand (f32) or
+        // autograd throughout (mixed precision).
+        let by_hand = self.encode_by_hand(&x).and_then(|encoder| {
+            let embed = encoder.out().reshape([x.size()[0], x.size()[1], -1]);
+            let (post, tape) = self
+                .rssm
+                .observe_by_hand(&embed, &action, &is_first, uniform)?;
+            Some((post, tape, encoder))
+        });
+        let (post, tape, encoder) = match by_hand {
+            Some((post, tape, encoder)) => (post, Some(tape), Some(encoder)),
+            None => {
+                let embed = self.encode(&x);
+                if self.taped {
+                    let (post, tape) = self.rssm.observe_taped(&embed, &action, &is_first, uniform);
+                    (post, Some(tape), None)
+                } else {
+                    let post = self.rssm.observe(&embed, &action, &is_first, uniform);
+                    (post, None, None)
+                }
+            }
         };
-        let mut hand = HandGrads::default();
+        let mut hand = HandGrads {
+            whole: encoder,
+            ..HandGrads::default()
+        };
         let (kl_loss, kl_value, kl_steps) = self.kl_loss(&post, l, &mut hand);
         let feat = post.feat();
 
@@ -381,7 +402,7 @@ impl WorldModel {
             + &image_loss * l.image_scale
             + &reward_loss * l.reward_scale
             + &discount_loss * l.discount_scale;
-        let loss = match hand.surrogate(&feat) {
+        let loss = match hand.surrogate(&post, &feat) {
             Some(grads) => loss + grads,
             None => loss,
         };
@@ -398,7 +419,20 @@ impl WorldModel {
             reward_pred: reward_pred.detach(),
             discount_prob: disc_logits.detach().sigmoid(),
             tape,
+            hand,
         }
+    }
+
+    /// The encoder by hand ([`Layers`]) where the whole loss can run by hand: f32 on the CPU,
+    /// an MLP encoder and decoder.
+    fn encode_by_hand(&self, x: &Tensor) -> Option<Forward> {
+        let (Encoder::Mlp(m), Decoder::Mlp(_)) = (&self.encoder, &self.decoder) else {
+            return None;
+        };
+        let size = x.size();
+        self.taped
+            .then(|| Layers::of(m).forward(&x.reshape([size[0] * size[1], -1])))
+            .flatten()
     }
 
     /// [`kl_balance`] of the posterior states: the loss, the mean KL and each step's KL. In f32
@@ -415,8 +449,9 @@ impl WorldModel {
             .then(|| kl::kl_balance_pass(a, b, l.kl_balance, l.kl_free));
         match by_hand.flatten() {
             Some(pass) => {
-                hand.terms.push((a.shallow_clone(), pass.g_post));
-                hand.terms.push((b.shallow_clone(), pass.g_prior));
+                // The pass' gradients are the balanced KL's; the loss weighs it by kl_scale.
+                let scaled = |g: Tensor| g * l.kl_scale;
+                hand.kl = Some((scaled(pass.g_post), scaled(pass.g_prior)));
                 (pass.loss, pass.value, pass.per_step)
             }
             None => kl_balance(a, b, l.kl_balance, l.kl_free),
@@ -447,7 +482,8 @@ impl WorldModel {
             } else {
                 heads::Likelihood::Bernoulli(&flat)
             };
-            heads::head_pass(mlp, &rows(feat), likelihood, scale, feat.requires_grad())
+            let input_grad = hand.whole.is_some() || feat.requires_grad();
+            heads::head_pass(mlp, &rows(feat), likelihood, scale, input_grad)
         });
         if let Some(Some(pass)) = by_hand {
             hand.add(pass.g_input, pass.grads);
@@ -466,52 +502,112 @@ impl WorldModel {
     /// `out.loss.backward()`: with the RSSM's hand-written backward, autograd alone stops at
     /// the RSSM's states.
     pub fn backward(&self, out: &WorldModelOutput) {
+        if let (Some(encoder), Some(tape)) = (&out.hand.whole, &out.tape) {
+            return self.backward_by_hand(out, encoder, tape);
+        }
         out.loss.backward();
         if let Some(tape) = &out.tape {
             tape.backward(&self.rssm);
         }
     }
+
+    /// [`Self::backward`] of a loss computed entirely by hand: the heads' and the KL's
+    /// gradients at the states, through the prior and the recurrence ([`Tape::backward_by_hand`])
+    /// and the encoder, added to each weight's `.grad` without autograd.
+    fn backward_by_hand(&self, out: &WorldModelOutput, encoder: &Forward, tape: &Tape) {
+        let hand = &out.hand;
+        let (g_feat, (g_post, g_prior)) = match (&hand.feat, &hand.kl) {
+            (Some(f), Some(kl)) => (f, kl),
+            _ => panic!("a loss by hand has the heads' and the KL's gradients"),
+        };
+        let (stoch, deter) = (&out.post.stoch, &out.post.deter);
+        let sc = self.rssm.sizes.stoch_flat();
+        let g_stoch = g_feat.narrow(1, 0, sc).reshape(stoch.size());
+        let g_deter = g_feat
+            .narrow(1, sc, self.rssm.sizes.deter)
+            .reshape(deter.size());
+        let (rssm, g_embed) =
+            tape.backward_by_hand(&self.rssm, (&g_deter, &g_stoch), (g_post, g_prior));
+        let Encoder::Mlp(m) = &self.encoder else {
+            unreachable!("a loss by hand has an MLP encoder")
+        };
+        let rows = encoder.input.size()[0];
+        let g_embed = g_embed.reshape([rows, -1]).contiguous();
+        let (_, enc) = Layers::of(m).backward(encoder, g_embed, false);
+        add_to_grads(hand.params.iter().chain(&rssm).chain(&enc));
+    }
 }
 
 /// The gradients of the parts of the loss that ran by hand ([`heads::head_pass`],
-/// [`kl::kl_balance_pass`]), for autograd.
-#[derive(Default)]
+/// [`kl::kl_balance_pass`]).
+#[derive(Debug, Default)]
 struct HandGrads {
+    /// The encoder's pass when the whole loss ran by hand ([`WorldModel::encode_by_hand`]).
+    whole: Option<Forward>,
     /// `dL/d feat`, summed over the heads, `[T·B, F]`.
     feat: Option<Tensor>,
-    /// `(x, dL/dx)` for the other tensors: the heads' weights, the logits of the KL.
-    terms: Vec<(Tensor, Tensor)>,
+    /// `dL/d post_logits` and `dL/d prior_logits`, `[T, B, S, C]`.
+    kl: Option<(Tensor, Tensor)>,
+    /// `(weight, dL/d weight)` for the heads' weights.
+    params: Vec<(Tensor, Tensor)>,
 }
 
 impl HandGrads {
-    fn add(&mut self, g_feat: Option<Tensor>, terms: Vec<(Tensor, Tensor)>) {
+    fn add(&mut self, g_feat: Option<Tensor>, params: Vec<(Tensor, Tensor)>) {
         if let Some(g) = g_feat {
             self.feat = Some(match self.feat.take() {
                 Some(sum) => sum + g,
                 None => g,
             });
         }
-        self.terms.extend(terms);
+        self.params.extend(params);
     }
 
-    /// `s − sg(s)` with `s = ⟨feat, dL/d feat⟩ + Σ ⟨x, dL/dx⟩`: zero in value, and the hand-made
-    /// gradients under autograd's backward (into the RSSM's leaves, the prior and the heads'
-    /// weights).
-    fn surrogate(&self, feat: &Tensor) -> Option<Tensor> {
-        let mut terms: Vec<Tensor> = self
-            .terms
-            .iter()
+    /// Where only some parts ran by hand: `s − sg(s)` with `s = ⟨feat, dL/d feat⟩ + ⟨logits,
+    /// dL/d logits⟩ + Σ ⟨p, dL/dp⟩`, zero in value, that hands their gradients to autograd's
+    /// backward (into the RSSM's leaves, the prior and the heads' weights). `None` when
+    /// nothing ran by hand, or everything did ([`WorldModel::backward`] takes it from there).
+    fn surrogate(&self, post: &Observed, feat: &Tensor) -> Option<Tensor> {
+        if self.whole.is_some() {
+            return None;
+        }
+        let mut pairs: Vec<(&Tensor, &Tensor)> = self.params.iter().map(|(p, g)| (p, g)).collect();
+        if let Some((g_post, g_prior)) = &self.kl {
+            pairs.push((&post.post_logits, g_post));
+            pairs.push((&post.prior_logits, g_prior));
+        }
+        let g_feat = self.feat.as_ref().map(|g| g.reshape(feat.size()));
+        if let Some(g) = &g_feat {
+            pairs.push((feat, g));
+        }
+        let terms: Vec<Tensor> = pairs
+            .into_iter()
             .filter(|(x, _)| x.requires_grad())
             .map(|(x, g)| (x * g).sum(Kind::Float))
             .collect();
-        if let Some(g) = &self.feat {
-            terms.push((feat * g.reshape(feat.size())).sum(Kind::Float));
-        }
         if terms.is_empty() {
             return None;
         }
         let s = Tensor::stack(&terms, 0).sum(Kind::Float);
         Some(&s - s.detach())
+    }
+}
+
+/// Adds each `g` to `p`'s `.grad` (frozen weights take none). A weight whose `.grad` is not
+/// allocated yet (before its first optimizer step) gets it from autograd, through one
+/// backward of `Σ ⟨p, g⟩`.
+fn add_to_grads<'a>(grads: impl Iterator<Item = &'a (Tensor, Tensor)>) {
+    let mut first = Vec::new();
+    for (p, g) in grads.filter(|(p, _)| p.requires_grad()) {
+        let mut grad = p.grad();
+        if grad.defined() {
+            let _ = tch::no_grad(|| grad.g_add_(g));
+        } else {
+            first.push((p * g).sum(Kind::Float));
+        }
+    }
+    if !first.is_empty() {
+        Tensor::stack(&first, 0).sum(Kind::Float).backward();
     }
 }
 
@@ -541,6 +637,151 @@ pub fn kl_balance(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use tch::nn::VarStore;
+    use tch::Device;
+
+    type Case = (
+        VarStore,
+        WorldModel,
+        WorldModelBatch,
+        Tensor,
+        WorldModelLossConfig,
+    );
+
+    /// A small world model (MicroGrid's, or a small Atari one on 64×64×3 images), a batch with
+    /// an episode reset inside it, and the noise.
+    fn model_and_batch(image: bool) -> Case {
+        let (preset, sets, obs, shape) = if image {
+            let sets = [
+                "rssm.hidden=24",
+                "rssm.deter=20",
+                "rssm.stoch=4",
+                "rssm.classes=6",
+                "encoder.conv_depth=4",
+                "decoder.conv_depth=4",
+            ]
+            .map(|k| format!("agent.{k}"))
+            .to_vec();
+            let obs = ObsLayout::Image {
+                height: 64,
+                width: 64,
+                channels: 3,
+            };
+            ("atari", sets, obs, [64, 64, 3])
+        } else {
+            (
+                "microgrid-cpu",
+                vec![],
+                ObsLayout::Flat { len: 147 },
+                [7, 7, 3],
+            )
+        };
+        let agent = maps_config::resolve(&[preset], &sets).unwrap().0.agent;
+        let config = WorldModelConfig {
+            obs,
+            actions: 7,
+            rssm: agent.rssm.clone(),
+            encoder: agent.encoder.clone(),
+            decoder: agent.decoder.clone(),
+            heads: agent.heads.clone(),
+        };
+        tch::manual_seed(11);
+        let vs = VarStore::new(Device::Cpu);
+        let wm = WorldModel::new(&vs.root(), &config, Compute::F32);
+        let (b, t) = if image { (2, 6) } else { (3, 9) };
+        let opts = (Kind::Float, Device::Cpu);
+        let is_first = Tensor::zeros([b, t], opts);
+        let _ = is_first.narrow(1, 0, 1).fill_(1.0);
+        let _ = is_first.narrow(1, 5, 1).narrow(0, 1, 1).fill_(1.0);
+        let [h, w, c] = shape;
+        let batch = WorldModelBatch {
+            obs: Tensor::randint(11, [b, t, h, w, c], (Kind::Uint8, Device::Cpu)),
+            action: Tensor::randint(7, [b, t], (Kind::Int64, Device::Cpu))
+                .one_hot(7)
+                .to_kind(Kind::Float),
+            reward: Tensor::rand([b, t], opts),
+            is_first,
+            is_terminal: Tensor::rand([b, t], opts).gt(0.8).to_kind(Kind::Float),
+        };
+        let uniform = Tensor::rand([t, b, config.rssm.stoch as i64], opts);
+        let loss = WorldModelLossConfig {
+            loss: agent.loss.clone(),
+            discount: 0.95,
+        };
+        (vs, wm, batch, uniform, loss)
+    }
+
+    fn gradients(vs: &VarStore) -> Vec<(String, Tensor)> {
+        let mut g: Vec<(String, Tensor)> = vs
+            .variables()
+            .into_iter()
+            .map(|(name, v)| (name, v.grad().copy()))
+            .collect();
+        g.sort_by(|a, b| a.0.cmp(&b.0));
+        g
+    }
+
+    fn zero_grads(vs: &VarStore) {
+        vs.variables()
+            .values()
+            .for_each(|v| v.shallow_clone().zero_grad());
+    }
+
+    /// The loss with its parts by hand (all of them for an MLP model; the KL and the reward
+    /// and discount heads beside a convolutional decoder) against autograd throughout, twice:
+    /// the first backward allocates the `.grad`s, the second adds into them.
+    fn check_against_autograd(image: bool) {
+        let (vs, mut wm, batch, uniform, cfg) = model_and_batch(image);
+        assert_ne!(
+            cfg.loss.kl_scale, 1.0,
+            "the KL's weight must show in its gradients"
+        );
+        let out = wm.loss(&batch, &uniform, &cfg);
+        assert_eq!(
+            out.hand.whole.is_some(),
+            !image,
+            "MLP models run wholly by hand"
+        );
+        assert!(out.hand.kl.is_some() && out.hand.feat.is_some());
+        wm.backward(&out);
+        let first = gradients(&vs);
+        zero_grads(&vs);
+        let again = wm.loss(&batch, &uniform, &cfg);
+        wm.backward(&again);
+        let by_hand = gradients(&vs);
+
+        wm.taped = false;
+        zero_grads(&vs);
+        let reference = wm.loss(&batch, &uniform, &cfg);
+        assert!(reference.hand.kl.is_none() && reference.tape.is_none());
+        wm.backward(&reference);
+        let autograd = gradients(&vs);
+
+        let value = |o: &WorldModelOutput| o.loss.double_value(&[]);
+        let (v, r) = (value(&out), value(&reference));
+        assert!((v - r).abs() < 1e-5 * r.abs(), "loss {v} against {r}");
+        assert_eq!(value(&out), value(&again));
+        for ((name, a), ((_, b), (_, c))) in by_hand.iter().zip(first.iter().zip(&autograd)) {
+            let again = (a - b).abs().max().double_value(&[]);
+            assert!(again <= 1e-7, "{name}: the two runs differ by {again}");
+            let scale = c.abs().max().double_value(&[]).max(1e-3);
+            let err = (a - c).abs().max().double_value(&[]);
+            assert!(
+                err < 1e-5 * scale,
+                "{name}: {err} against autograd (scale {scale})"
+            );
+        }
+    }
+
+    #[test]
+    fn the_loss_by_hand_has_the_value_and_gradients_of_autograd() {
+        check_against_autograd(false);
+    }
+
+    #[test]
+    fn the_loss_partly_by_hand_beside_a_conv_decoder_has_the_gradients_of_autograd() {
+        check_against_autograd(true);
+    }
 
     #[test]
     fn kl_balancing_splits_the_gradient_between_prior_and_posterior() {

@@ -4,6 +4,7 @@
 
 pub mod conv;
 pub(crate) mod cpu;
+pub(crate) mod dense;
 pub mod gru;
 pub mod linear;
 pub mod mlp;

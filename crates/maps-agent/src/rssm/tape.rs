@@ -20,6 +20,7 @@ use tch::{Kind, Tensor};
 use super::fused::{Flat, Values};
 use super::{ObsStep, Observed, Rssm, State};
 use crate::nets::cpu;
+use crate::nets::dense::{Forward, Layers};
 
 /// What the forward pass recorded: libtorch's tensors step by step, or the fused loop's
 /// `[T, B, ·]` buffers.
@@ -44,6 +45,8 @@ pub struct Tape {
     deter: Tensor,
     stoch: Tensor,
     post_logits: Tensor,
+    /// The prior's layers on `deter` when [`Rssm::observe_by_hand`] ran them by hand.
+    prior: Option<Forward>,
 }
 
 impl Rssm {
@@ -131,8 +134,54 @@ impl Rssm {
             deter,
             stoch,
             post_logits,
+            prior: None,
         };
         (observed, tape)
+    }
+
+    /// [`Self::observe_taped`] for a loss computed entirely by hand: the fused CPU loop, the
+    /// states outside autograd, and the prior by hand ([`Layers`]). [`Tape::backward_by_hand`]
+    /// then takes the loss' gradients at the states. `None` where the fused loop does not run
+    /// (anywhere but the CPU in f32).
+    pub fn observe_by_hand(
+        &self,
+        embed: &Tensor,
+        action: &Tensor,
+        is_first: &Tensor,
+        uniform: &Tensor,
+    ) -> Option<(Observed, Tape)> {
+        let w = tch::no_grad(|| self.sequence_weights(embed, action, is_first));
+        let v = tch::no_grad(|| self.observe_fused(&w, uniform))?;
+        let size = v.deter.size();
+        let rows = v.deter.reshape([size[0] * size[1], size[2]]);
+        let prior = self.prior_layers().forward(&rows)?;
+        let prior_logits = self.unflatten(prior.out().reshape([size[0], size[1], -1]));
+        let observed = Observed {
+            deter: v.deter.shallow_clone(),
+            stoch: v.onehot.shallow_clone(),
+            post_logits: v.logits.shallow_clone(),
+            prior_logits,
+        };
+        let tape = Tape {
+            keep: w.keep,
+            resets: w.resets,
+            action: w.action,
+            embed: embed.shallow_clone(),
+            deter: v.deter.shallow_clone(),
+            stoch: v.onehot.shallow_clone(),
+            post_logits: v.logits.shallow_clone(),
+            recorded: Recorded::Fused(v),
+            prior: Some(prior),
+        };
+        Some((observed, tape))
+    }
+
+    /// The prior's hidden layer and logits as a stack of dense layers.
+    fn prior_layers(&self) -> Layers<'_> {
+        Layers {
+            hidden: std::slice::from_ref(&self.prior_hidden),
+            out: Some(&self.prior_logits),
+        }
     }
 }
 
@@ -146,22 +195,53 @@ impl Tape {
     /// Adds the gradients of the loss to the RSSM's weights' `.grad` and carries them on into
     /// the encoder, once the loss' own backward has filled the leaves' gradients.
     pub fn backward(&self, rssm: &Rssm) {
-        let grads = tch::no_grad(|| self.gradients(rssm));
+        let grads = tch::no_grad(|| {
+            let (mut grads, g_embed) = self.gradients(rssm);
+            grads.push((self.embed.shallow_clone(), g_embed));
+            grads
+        });
         // One backward through `Σ ⟨p, dL/dp⟩` accumulates each weight's gradient where
         // autograd keeps it and sends dL/d embed through the encoder.
         // Frozen weights (`Dreamer::freeze`) and a frozen encoder take no part.
         let terms: Vec<Tensor> = grads
             .iter()
             .filter(|(p, _)| p.requires_grad())
-            .map(|(p, g)| (*p * g).sum(Kind::Float))
+            .map(|(p, g)| (p * g).sum(Kind::Float))
             .collect();
         if !terms.is_empty() {
             Tensor::stack(&terms, 0).sum(Kind::Float).backward();
         }
     }
 
-    /// `(tensor, dL/d tensor)` for the RSSM's posterior-side weights and the embedding.
-    fn gradients<'a>(&'a self, rssm: &'a Rssm) -> Vec<(&'a Tensor, Tensor)> {
+    /// After [`Rssm::observe_by_hand`], from the loss' gradients at the states (`dL/d deter`
+    /// `[T, B, D]` from the heads, `dL/d stoch` `[T, B, S·C]`, and at the posterior's and the
+    /// prior's logits `[T, B, S, C]`): `(weight, dL/d weight)` for the RSSM's weights (the
+    /// prior's too) and `dL/d embed`, without autograd.
+    pub fn backward_by_hand(
+        &self,
+        rssm: &Rssm,
+        (g_deter, g_stoch): (&Tensor, &Tensor),
+        (g_post, g_prior): (&Tensor, &Tensor),
+    ) -> (Vec<(Tensor, Tensor)>, Tensor) {
+        let (Some(prior), Recorded::Fused(v)) = (&self.prior, &self.recorded) else {
+            panic!("backward_by_hand needs the tape of observe_by_hand");
+        };
+        tch::no_grad(|| {
+            let rows = prior.input.size()[0];
+            let g_prior = g_prior.reshape([rows, -1]).contiguous();
+            let (g_prior_deter, prior_grads) = rssm.prior_layers().backward(prior, g_prior, true);
+            let g_deter = g_deter + g_prior_deter.expect("asked for").reshape(g_deter.size());
+            let flat = rssm
+                .backward_fused(v, &self.keep, &self.resets, (&g_deter, g_stoch, g_post))
+                .expect("the fused pass' tensors stay contiguous CPU f32 ones");
+            let (mut grads, g_embed) = self.weight_gradients(rssm, flat);
+            grads.extend(prior_grads);
+            (grads, g_embed)
+        })
+    }
+
+    /// `(weight, dL/d weight)` for the RSSM's posterior-side weights, and `dL/d embed`.
+    fn gradients(&self, rssm: &Rssm) -> (Vec<(Tensor, Tensor)>, Tensor) {
         let leaf = |t: &Tensor| {
             let g = t.grad();
             if g.defined() {
@@ -278,9 +358,9 @@ impl Tape {
         }
     }
 
-    /// The weights' gradients from every step's rows: one product over all `T·B` rows per
-    /// layer.
-    fn weight_gradients<'a>(&'a self, rssm: &'a Rssm, g: Flat) -> Vec<(&'a Tensor, Tensor)> {
+    /// The weights' gradients from every step's rows (one product over all `T·B` rows per
+    /// layer), and the embedding's.
+    fn weight_gradients(&self, rssm: &Rssm, g: Flat) -> (Vec<(Tensor, Tensor)>, Tensor) {
         let (deter, embed) = (rssm.sizes.deter, rssm.sizes.embed);
         let flat = |t: &Tensor| t.flatten(0, 1);
         let post_in = Tensor::cat(
@@ -293,7 +373,7 @@ impl Tape {
             .reshape(self.embed.size());
         let weight = |g: &Tensor, x: &Tensor| g.tr().mm(x);
         let bias = |g: &Tensor| g.sum_dim_intlist(0, false, Kind::Float);
-        vec![
+        let grads = [
             (&rssm.post_logits.weight, weight(&g.g_logits, &g.hp)),
             (&rssm.post_logits.bias, bias(&g.g_logits)),
             (&rssm.post_hidden.weight, weight(&g.g_hp_pre, &post_in)),
@@ -304,8 +384,9 @@ impl Tape {
             (&rssm.gru.linear.bias, bias(&g.g_pre)),
             (&rssm.img_in.weight, weight(&g.g_x_pre, &g.img_x)),
             (&rssm.img_in.bias, bias(&g.g_x_pre)),
-            (&self.embed, g_embed),
-        ]
+        ];
+        let grads = grads.into_iter().map(|(p, g)| (p.shallow_clone(), g));
+        (grads.collect(), g_embed)
     }
 }
 

@@ -4,8 +4,7 @@
 //! batch and time. Through autograd a head and its loss record some twenty nodes (products,
 //! ELUs, the likelihood's element-wise chain and its reductions), each a pass over `T·B` rows
 //! with its own allocation. [`head_pass`] computes the same loss and its gradients in one
-//! forward and one backward: the products as libtorch's matrix products, the ELUs and the
-//! likelihood's gradient as single passes in Rust, ELU's backward from its output. It returns
+//! forward and one backward ([`Layers`]) with the likelihood's gradient in one pass. It returns
 //! the gradients at the head's input and at its weights; [`super::WorldModel::loss`] hands
 //! them to autograd as `Σ ⟨p, dL/dp⟩`, the way the RSSM's tape does.
 //!
@@ -13,8 +12,9 @@
 //! or [`bernoulli_log_prob`](crate::dist::bernoulli_log_prob); the tests below compare the
 //! two. CPU f32 only: elsewhere the world model keeps autograd.
 
-use tch::{Kind, Tensor};
+use tch::Tensor;
 
+use crate::nets::dense::Layers;
 use crate::nets::{cpu, Mlp};
 
 /// The likelihood of a head's output and its target, `[N, O]` like the output.
@@ -48,53 +48,16 @@ pub(crate) fn head_pass(
     scale: f64,
     input_grad: bool,
 ) -> Option<HeadPass> {
-    let out_layer = mlp.out.as_ref()?;
-    let input = input.detach();
-    cpu::floats(&input)?;
-    tch::no_grad(|| {
-        // Forward: each hidden layer's ELU output, kept for the backward.
-        let mut acts: Vec<Tensor> = Vec::with_capacity(mlp.hidden.len());
-        for layer in &mlp.hidden {
-            let x = acts.last().unwrap_or(&input);
-            let mut a = layer.bias.addmm(x, &layer.weight.tr());
-            cpu::elu(cpu::floats_mut(&mut a));
-            acts.push(a);
-        }
-        let last = acts.last().unwrap_or(&input);
-        let out = out_layer.bias.addmm(last, &out_layer.weight.tr());
-        let (nll, mut g) = nll_and_gradient(&out, likelihood, scale)?;
-
-        // Backward, from the output layer down.
-        let mut grads = Vec::new();
-        let mut take = |p: &Tensor, grad: Tensor| {
-            if p.requires_grad() {
-                grads.push((p.shallow_clone(), grad));
-            }
-        };
-        let layers: Vec<_> = mlp
-            .hidden
-            .iter()
-            .chain(std::iter::once(out_layer))
-            .collect();
-        let mut g_input = None;
-        for (i, layer) in layers.iter().enumerate().rev() {
-            let x = if i == 0 { &input } else { &acts[i - 1] };
-            take(&layer.weight, g.tr().mm(x));
-            take(&layer.bias, g.sum_dim_intlist(0, false, Kind::Float));
-            if i > 0 {
-                let mut below = g.mm(&layer.weight);
-                cpu::elu_backward(cpu::floats_mut(&mut below), cpu::floats(x)?);
-                g = below;
-            } else if input_grad {
-                g_input = Some(g.mm(&layer.weight));
-            }
-        }
-        Some(HeadPass {
-            nll,
-            out,
-            g_input,
-            grads,
-        })
+    mlp.out.as_ref()?;
+    let layers = Layers::of(mlp);
+    let fwd = layers.forward(input)?;
+    let (nll, g) = nll_and_gradient(fwd.out(), likelihood, scale)?;
+    let (g_input, grads) = layers.backward(&fwd, g, input_grad);
+    Some(HeadPass {
+        nll,
+        out: fwd.out().shallow_clone(),
+        g_input,
+        grads,
     })
 }
 
@@ -152,7 +115,7 @@ mod tests {
     use crate::dist::{bernoulli_log_prob, normal_log_prob};
     use crate::nets::Compute;
     use tch::nn::VarStore;
-    use tch::Device;
+    use tch::{Device, Kind};
 
     fn close(name: &str, a: &Tensor, b: &Tensor, tol: f64) {
         let err = (a - b).abs().max().double_value(&[]);
