@@ -95,18 +95,18 @@ pub(crate) fn gru_cell_backward(
     {
         let (g_norm, g_pre) = (floats_mut(&mut t_norm), floats_mut(&mut t_pre));
         let (g_h, hat) = (floats_mut(&mut t_h), floats_mut(&mut t_hat));
+        let values = GruRows {
+            pre,
+            mean,
+            rstd,
+            norm,
+            reset,
+            cand,
+            update,
+        };
         for b in 0..rows {
             let (rd, rw) = (b * d..(b + 1) * d, b * w..(b + 1) * w);
-            let row = GruRow {
-                pre: &pre[rw.clone()],
-                mean: mean[b],
-                rstd: rstd[b],
-                norm: &norm[rw.clone()],
-                reset: &reset[rd.clone()],
-                cand: &cand[rd.clone()],
-                update: &update[rd.clone()],
-                h: &h[rd.clone()],
-            };
+            let row = values.row(b, &h[rd.clone()]);
             let out = GruRowGrads {
                 g_norm: &mut g_norm[rw.clone()],
                 g_pre: &mut g_pre[rw.clone()],
@@ -129,6 +129,36 @@ pub(crate) struct GruRow<'a> {
     pub cand: &'a [f32],
     pub update: &'a [f32],
     pub h: &'a [f32],
+}
+
+/// A GRU step's values for many rows, `[rows, ·]` like [`GruRow`]'s (`mean`, `rstd`: one per
+/// row), read one row at a time.
+pub(crate) struct GruRows<'a> {
+    pub pre: &'a [f32],
+    pub mean: &'a [f32],
+    pub rstd: &'a [f32],
+    pub norm: &'a [f32],
+    pub reset: &'a [f32],
+    pub cand: &'a [f32],
+    pub update: &'a [f32],
+}
+
+impl<'a> GruRows<'a> {
+    /// Row `r`, whose cell read the state `h` (`D` values).
+    pub(crate) fn row(&self, r: usize, h: &'a [f32]) -> GruRow<'a> {
+        let d = h.len();
+        let (rd, rw) = (r * d..(r + 1) * d, r * 3 * d..(r + 1) * 3 * d);
+        GruRow {
+            pre: &self.pre[rw.clone()],
+            mean: self.mean[r],
+            rstd: self.rstd[r],
+            norm: &self.norm[rw],
+            reset: &self.reset[rd.clone()],
+            cand: &self.cand[rd.clone()],
+            update: &self.update[rd],
+            h,
+        }
+    }
 }
 
 /// Where [`gru_row_backward`] writes one row's gradients (and `x̂`).

@@ -298,6 +298,15 @@ impl Rssm {
             floats(&v.norm)?,
         );
         let (reset, cand, update) = (floats(&v.reset)?, floats(&v.cand)?, floats(&v.update)?);
+        let gru = cpu::GruRows {
+            pre,
+            mean,
+            rstd,
+            norm,
+            reset,
+            cand,
+            update,
+        };
         let shape = |width: usize| [tb as i64, width as i64];
         let mut out = Flat {
             g_logits: cpu::output(&shape(sc)),
@@ -361,17 +370,8 @@ impl Rssm {
                 .backward(b, &g_hp_pre[i0 * hid..], hid, 1.0, &mut g_h, d);
             for r in rows.clone() {
                 let c = r - i0;
-                let (rd, rw) = (r * d..(r + 1) * d, r * 3 * d..(r + 1) * 3 * d);
-                let row = cpu::GruRow {
-                    pre: &pre[rw.clone()],
-                    mean: mean[r],
-                    rstd: rstd[r],
-                    norm: &norm[rw.clone()],
-                    reset: &reset[rd.clone()],
-                    cand: &cand[rd.clone()],
-                    update: &update[rd],
-                    h: &xh[r * xhw + hid..(r + 1) * xhw],
-                };
+                let rw = r * 3 * d..(r + 1) * 3 * d;
+                let row = gru.row(r, &xh[r * xhw + hid..(r + 1) * xhw]);
                 let grads = cpu::GruRowGrads {
                     g_norm: &mut g_norm[rw.clone()],
                     g_pre: &mut g_pre[rw.clone()],
