@@ -13,7 +13,8 @@ use maps_config::Config;
 use maps_env::{ActionSpace, ObservationSpace};
 use maps_experiment::component::UnknownComponent;
 use maps_experiment::{
-    Agent, Component, Hooks, Phase, Progress, Provenance, RunDir, RunStart, Source, Transferable,
+    Agent, Build, Component, Hooks, Phase, Progress, Provenance, RunDir, RunStart, Source,
+    Transferable,
 };
 use serde_json::json;
 
@@ -133,7 +134,7 @@ pub fn run_phase(
         Job::Train if config.finetune.from.is_empty() => "train",
         Job::Train => "finetune",
     };
-    let provenance = Provenance::current(env!("CARGO_PKG_VERSION"), device, kind);
+    let provenance = Provenance::current(env!("CARGO_PKG_VERSION"), build(), device, kind);
     let run = RunDir::open(run_dir, config, &provenance)?;
     before(&run)?;
 
@@ -280,5 +281,14 @@ pub fn readable_checkpoint(dir: &Path) -> anyhow::Result<PathBuf> {
 fn warn_fallback(warnings: &[String]) {
     for w in warnings {
         eprintln!("warning: {w}; using the previous checkpoint");
+    }
+}
+
+/// The commit this binary was built from, as its build script read it.
+fn build() -> Build {
+    let some = |s: &'static str| (!s.is_empty()).then(|| s.to_string());
+    Build {
+        commit: some(env!("MAPS_GIT_COMMIT")),
+        dirty: some(env!("MAPS_GIT_DIRTY")).map(|d| d == "true"),
     }
 }

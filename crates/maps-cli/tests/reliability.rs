@@ -271,3 +271,28 @@ fn a_damaged_agent_file_falls_back_to_the_previous_checkpoint_for_eval_and_resum
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// `run.json` names the commit the binary was built from: this checkout's `HEAD`, which the
+/// test binary was built from too (its build script runs again whenever `HEAD` moves or a
+/// tracked file changes).
+#[test]
+fn run_json_names_the_commit_the_binary_was_built_from() {
+    let git = |args: &[&str]| {
+        let out = Command::new("git").args(args).output().ok()?;
+        out.status
+            .success()
+            .then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
+    };
+    let Some(head) = git(&["rev-parse", "HEAD"]) else {
+        eprintln!("not a git checkout: nothing to compare");
+        return;
+    };
+    let dirty = !git(&["status", "--porcelain", "--untracked-files=no"])
+        .unwrap_or_default()
+        .is_empty();
+    let info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(reference().join("run.json")).unwrap())
+            .unwrap();
+    assert_eq!(info["git_commit"], head.as_str());
+    assert_eq!(info["git_dirty"], dirty);
+}

@@ -36,7 +36,7 @@ pub use error::ExperimentError;
 pub use eval::{evaluate, ReturnStats};
 pub use pool::{EnvFactory, EnvPool, PoolError, SerialPool};
 pub use pretrain::pretrain;
-pub use run_dir::{Provenance, RunDir, RunStart};
+pub use run_dir::{Build, Provenance, RunDir, RunStart};
 pub use session::{Hooks, Phase, Progress, Session, Summary, Unit};
 pub use state::LoopState;
 pub use train::train;

@@ -7,7 +7,6 @@
 
 use std::fs;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use maps_config::{diff, parse_config_toml, to_toml_string, Config};
 use serde_json::json;
@@ -34,16 +33,29 @@ pub struct Provenance {
     pub device: String,
     /// What the run is: `train`, `pretrain` or `finetune` (reports tell methods apart by it).
     pub kind: String,
+    /// The source the program was built from.
+    pub build: Build,
+}
+
+/// The commit a binary was built from, and whether its tracked files differed from it: read
+/// when it was compiled (maps-cli's build script), so that a copy of the binary keeps naming
+/// its own source whatever the checkout holds later. `None` where the source was no git
+/// checkout.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Build {
+    pub commit: Option<String>,
+    pub dirty: Option<bool>,
 }
 
 impl Provenance {
-    /// This process's command line with the given version, device and kind of run.
-    pub fn current(version: &str, device: &str, kind: &str) -> Self {
+    /// This process's command line with the given version, build, device and kind of run.
+    pub fn current(version: &str, build: Build, device: &str, kind: &str) -> Self {
         Provenance {
             command: std::env::args().collect(),
             version: version.to_string(),
             device: device.to_string(),
             kind: kind.to_string(),
+            build,
         }
     }
 }
@@ -123,8 +135,8 @@ impl RunDir {
             "command": provenance.command,
             "cwd": std::env::current_dir().ok().map(|p| p.display().to_string()),
             "version": provenance.version,
-            "git_commit": git(&["rev-parse", "HEAD"]),
-            "git_dirty": git(&["status", "--porcelain", "--untracked-files=no"]).map(|s| !s.is_empty()),
+            "git_commit": provenance.build.commit,
+            "git_dirty": provenance.build.dirty,
             "device": provenance.device,
             "host": hostname(),
             "start_time": now_rfc3339(),
@@ -198,7 +210,8 @@ impl RunDir {
             "time": now_rfc3339(),
             "command": provenance.command,
             "version": provenance.version,
-            "git_commit": git(&["rev-parse", "HEAD"]),
+            "git_commit": provenance.build.commit,
+            "git_dirty": provenance.build.dirty,
             "device": provenance.device,
         });
         match info
@@ -223,18 +236,4 @@ fn config_text(config: &Config) -> String {
          # Re-running the same command resumes the run; a different configuration is refused.\n\n{}",
         to_toml_string(config)
     )
-}
-
-/// Output of a git command in the source tree this program was built from, if git and the
-/// tree are there.
-fn git(args: &[&str]) -> Option<String> {
-    let out = Command::new("git")
-        .arg("-C")
-        .arg(env!("CARGO_MANIFEST_DIR"))
-        .args(args)
-        .output()
-        .ok()?;
-    out.status
-        .success()
-        .then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
 }

@@ -86,6 +86,9 @@ fn counts_steps_updates_and_evaluations() {
     }
     let run_json: serde_json::Value = serde_json::from_str(&read(&dir, "run.json")).unwrap();
     assert_eq!(run_json["device"], "none");
+    // The source is the binary's, as built, not whatever checkout the run starts in.
+    assert_eq!(run_json["git_commit"], "0123abc");
+    assert_eq!(run_json["git_dirty"], false);
     let tb = std::fs::read_dir(&dir).unwrap().filter(|e| {
         e.as_ref()
             .unwrap()
@@ -180,6 +183,7 @@ fn resuming_after_a_kill_gives_the_same_run() {
     // run.json keeps the first start and lists every resume.
     let info: serde_json::Value = serde_json::from_str(&read(&parts, "run.json")).unwrap();
     assert_eq!(info["resumes"].as_array().unwrap().len(), 4);
+    assert_eq!(info["resumes"][0]["git_commit"], "0123abc");
     assert_eq!(info["command"][0], "test");
     std::fs::remove_dir_all(&whole).unwrap();
     std::fs::remove_dir_all(&parts).unwrap();

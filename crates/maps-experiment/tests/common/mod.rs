@@ -8,7 +8,7 @@ use maps_env::registry::RegistryError;
 use maps_env::{Action, ActionSpace, Env, EnvError, ObsKind, Observation, ObservationSpace, Step};
 use maps_error::{Diagnostic, DynError, ExitClass};
 use maps_experiment::{
-    train, ActMode, Agent, ExperimentError, Hooks, Provenance, RunDir, Summary, UpdateKind,
+    train, ActMode, Agent, Build, ExperimentError, Hooks, Provenance, RunDir, Summary, UpdateKind,
     UpdateReport,
 };
 use maps_replay::{Rng, SequenceBatch};
@@ -268,6 +268,10 @@ pub fn provenance() -> Provenance {
         version: "0".into(),
         device: "none".into(),
         kind: "train".into(),
+        build: Build {
+            commit: Some("0123abc".into()),
+            dirty: Some(false),
+        },
     }
 }
 
