@@ -3,13 +3,15 @@
 use tch::nn::Path;
 use tch::{Kind, Tensor};
 
-use crate::dist::{bernoulli_log_prob, categorical_kl, normal_log_prob};
+use crate::dist::{categorical_kl, normal_log_prob};
 use crate::nets::dense::{Forward, Layers};
 use crate::nets::{Compute, ConvDecoder, ConvEncoder, Mlp};
 use crate::rssm::{Observed, Rssm, RssmSizes, Tape};
 
 mod heads;
 mod kl;
+
+use heads::Likelihood;
 
 /// How observations enter the network.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -355,7 +357,7 @@ impl WorldModel {
 
         let image_nll = match &self.decoder {
             Decoder::Mlp(m) => {
-                self.head_nll(m, &feat, &x, true, l.image_scale, &mut hand)
+                self.head_nll(m, &feat, &x, Likelihood::Normal, l.image_scale, &mut hand)
                     .0
             }
             Decoder::Conv(_) => {
@@ -379,7 +381,7 @@ impl WorldModel {
             &self.reward,
             &feat,
             &reward.unsqueeze(-1),
-            true,
+            Likelihood::Normal,
             l.reward_scale,
             &mut hand,
         );
@@ -391,7 +393,7 @@ impl WorldModel {
             &self.discount,
             &feat,
             &disc_target.unsqueeze(-1),
-            false,
+            Likelihood::Bernoulli,
             l.discount_scale,
             &mut hand,
         );
@@ -430,7 +432,8 @@ impl WorldModel {
             return None;
         };
         let size = x.size();
-        self.taped
+        // Where the recurrence will not run fused, the encoder runs through autograd instead.
+        (self.taped && self.rssm.fuses())
             .then(|| Layers::of(m).forward(&x.reshape([size[0] * size[1], -1])))
             .flatten()
     }
@@ -446,12 +449,10 @@ impl WorldModel {
         let (a, b) = (&post.post_logits, &post.prior_logits);
         let by_hand = self
             .taped
-            .then(|| kl::kl_balance_pass(a, b, l.kl_balance, l.kl_free));
+            .then(|| kl::kl_balance_pass(a, b, l.kl_balance, l.kl_free, l.kl_scale));
         match by_hand.flatten() {
             Some(pass) => {
-                // The pass' gradients are the balanced KL's; the loss weighs it by kl_scale.
-                let scaled = |g: Tensor| g * l.kl_scale;
-                hand.kl = Some((scaled(pass.g_post), scaled(pass.g_prior)));
+                hand.kl = Some((pass.g_post, pass.g_prior));
                 (pass.loss, pass.value, pass.per_step)
             }
             None => kl_balance(a, b, l.kl_balance, l.kl_free),
@@ -459,16 +460,15 @@ impl WorldModel {
     }
 
     /// A head's negative log-likelihood per step `[T, B]` and its output `[T, B, O]` for a
-    /// target `[T, B, O]` (a unit-variance normal, or a Bernoulli of the output's logits). In
-    /// f32 on the CPU the head runs with its hand-written backward ([`heads::head_pass`]): the
-    /// returned values carry no autograd graph and the gradients of `scale · mean nll` go to
-    /// `hand`; elsewhere autograd records the head.
+    /// target `[T, B, O]`. In f32 on the CPU the head runs with its hand-written backward
+    /// ([`heads::head_pass`]): the returned values carry no autograd graph and the gradients of
+    /// `scale · mean nll` go to `hand`; elsewhere autograd records the head.
     fn head_nll(
         &self,
         mlp: &Mlp,
         feat: &Tensor,
         target: &Tensor,
-        normal: bool,
+        likelihood: Likelihood,
         scale: f64,
         hand: &mut HandGrads,
     ) -> (Tensor, Tensor) {
@@ -476,26 +476,22 @@ impl WorldModel {
         let (t, b) = (size[0], size[1]);
         let rows = |x: &Tensor| x.reshape([t * b, -1]);
         let by_hand = self.taped.then(|| {
-            let flat = rows(target);
-            let likelihood = if normal {
-                heads::Likelihood::Normal(&flat)
-            } else {
-                heads::Likelihood::Bernoulli(&flat)
-            };
             let input_grad = hand.whole.is_some() || feat.requires_grad();
-            heads::head_pass(mlp, &rows(feat), likelihood, scale, input_grad)
+            heads::head_pass(
+                mlp,
+                &rows(feat),
+                &rows(target),
+                likelihood,
+                scale,
+                input_grad,
+            )
         });
         if let Some(Some(pass)) = by_hand {
             hand.add(pass.g_input, pass.grads);
             return (pass.nll.reshape([t, b]), pass.out.reshape([t, b, -1]));
         }
         let out = mlp.forward(feat);
-        let log_prob = if normal {
-            normal_log_prob(&out, target)
-        } else {
-            bernoulli_log_prob(&out, target)
-        };
-        (-log_prob.sum_dim_intlist(-1, false, Kind::Float), out)
+        (likelihood.nll(&out, target), out)
     }
 
     /// The gradients of `out.loss` into every parameter's `.grad`. Call this, not

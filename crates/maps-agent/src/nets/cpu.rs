@@ -64,24 +64,14 @@ pub(crate) fn gru_cell_backward(
     s: &GruStep,
     g_out: &Tensor,
 ) -> Option<(Tensor, Tensor, Tensor, Tensor)> {
-    let (pre, mean, rstd, norm) = (
-        floats(s.pre)?,
-        floats(s.mean)?,
-        floats(s.rstd)?,
-        floats(s.norm)?,
-    );
-    let (reset, cand, update, h, gain, go) = (
-        floats(s.reset)?,
-        floats(s.cand)?,
-        floats(s.update)?,
-        floats(s.h)?,
-        floats(s.gain)?,
-        floats(g_out)?,
-    );
-    let d = h.len() / mean.len().max(1);
-    let (rows, w) = (mean.len(), 3 * d);
-    let sizes_fit = [pre, norm].iter().all(|t| t.len() == rows * w)
-        && [reset, cand, update, h, go]
+    let values = GruRows::of(s.pre, s.mean, s.rstd, s.norm, s.reset, s.cand, s.update)?;
+    let (h, gain, go) = (floats(s.h)?, floats(s.gain)?, floats(g_out)?);
+    let d = h.len() / values.mean.len().max(1);
+    let (rows, w) = (values.mean.len(), 3 * d);
+    let sizes_fit = [values.pre, values.norm]
+        .iter()
+        .all(|t| t.len() == rows * w)
+        && [values.reset, values.cand, values.update, h, go]
             .iter()
             .all(|t| t.len() == rows * d)
         && gain.len() == w;
@@ -95,15 +85,6 @@ pub(crate) fn gru_cell_backward(
     {
         let (g_norm, g_pre) = (floats_mut(&mut t_norm), floats_mut(&mut t_pre));
         let (g_h, hat) = (floats_mut(&mut t_h), floats_mut(&mut t_hat));
-        let values = GruRows {
-            pre,
-            mean,
-            rstd,
-            norm,
-            reset,
-            cand,
-            update,
-        };
         for b in 0..rows {
             let (rd, rw) = (b * d..(b + 1) * d, b * w..(b + 1) * w);
             let row = values.row(b, &h[rd.clone()]);
@@ -144,6 +125,28 @@ pub(crate) struct GruRows<'a> {
 }
 
 impl<'a> GruRows<'a> {
+    /// The values of contiguous CPU f32 tensors, in the order of the fields; `None` when one
+    /// is not.
+    pub(crate) fn of(
+        pre: &'a Tensor,
+        mean: &'a Tensor,
+        rstd: &'a Tensor,
+        norm: &'a Tensor,
+        reset: &'a Tensor,
+        cand: &'a Tensor,
+        update: &'a Tensor,
+    ) -> Option<Self> {
+        Some(GruRows {
+            pre: floats(pre)?,
+            mean: floats(mean)?,
+            rstd: floats(rstd)?,
+            norm: floats(norm)?,
+            reset: floats(reset)?,
+            cand: floats(cand)?,
+            update: floats(update)?,
+        })
+    }
+
     /// Row `r`, whose cell read the state `h` (`D` values).
     pub(crate) fn row(&self, r: usize, h: &'a [f32]) -> GruRow<'a> {
         let d = h.len();

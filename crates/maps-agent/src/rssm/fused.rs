@@ -142,12 +142,18 @@ impl Rssm {
         })
     }
 
+    /// Whether the GRU's size and libtorch's threads let [`Self::observe_fused`] run: it
+    /// declines a GRU too large for one thread while libtorch has several (the loop's products
+    /// run on one thread; libtorch's spread over all).
+    pub(crate) fn fuses(&self) -> bool {
+        tch::get_num_threads() <= 1 || self.gru.linear.weight.numel() <= FUSED_MAX_GRU_WEIGHTS
+    }
+
     /// The observation pass of [`Rssm::observe_taped`] as one Rust loop, or `None` where
-    /// libtorch's ops serve better: a tensor that is not a contiguous CPU f32 one, or a GRU too
-    /// large for one thread while libtorch has several (the loop's products run on one
-    /// thread; libtorch's spread over all).
+    /// libtorch's ops serve better: a tensor that is not a contiguous CPU f32 one, or where
+    /// [`Self::fuses`] says no.
     pub(super) fn observe_fused(&self, w: &SeqWeights, uniform: &Tensor) -> Option<Values> {
-        if tch::get_num_threads() > 1 && self.gru.linear.weight.numel() > FUSED_MAX_GRU_WEIGHTS {
+        if !self.fuses() {
             return None;
         }
         // The world model hands time-major views of batch-major tensors.
@@ -291,22 +297,9 @@ impl Rssm {
         let wt = self.weights(&z)?;
         let (tb, sc, img, xhw, d, hid) = (z.t * z.b, z.sc(), z.img(), z.xh(), z.deter, z.hidden);
         let (xh, hp, probs) = (floats(&v.xh)?, floats(&v.hp)?, floats(&v.probs)?);
-        let (pre, mean, rstd, norm) = (
-            floats(&v.pre)?,
-            floats(&v.mean)?,
-            floats(&v.rstd)?,
-            floats(&v.norm)?,
-        );
-        let (reset, cand, update) = (floats(&v.reset)?, floats(&v.cand)?, floats(&v.update)?);
-        let gru = cpu::GruRows {
-            pre,
-            mean,
-            rstd,
-            norm,
-            reset,
-            cand,
-            update,
-        };
+        let gru = cpu::GruRows::of(
+            &v.pre, &v.mean, &v.rstd, &v.norm, &v.reset, &v.cand, &v.update,
+        )?;
         let shape = |width: usize| [tb as i64, width as i64];
         let mut out = Flat {
             g_logits: cpu::output(&shape(sc)),

@@ -12,17 +12,30 @@
 //! or [`bernoulli_log_prob`](crate::dist::bernoulli_log_prob); the tests below compare the
 //! two. CPU f32 only: elsewhere the world model keeps autograd.
 
-use tch::Tensor;
+use tch::{Kind, Tensor};
 
+use crate::dist::{bernoulli_log_prob, normal_log_prob};
 use crate::nets::dense::Layers;
 use crate::nets::{cpu, Mlp};
 
-/// The likelihood of a head's output and its target, `[N, O]` like the output.
-pub(crate) enum Likelihood<'a> {
+/// The likelihood of a head's target given its output, the two `[…, O]` alike.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Likelihood {
     /// `N(target; mean = output, 1)`, summed over the `O` outputs.
-    Normal(&'a Tensor),
+    Normal,
     /// `Bernoulli(target; σ(output))` for soft targets in `[0, 1]` (`O = 1`).
-    Bernoulli(&'a Tensor),
+    Bernoulli,
+}
+
+impl Likelihood {
+    /// The negative log-likelihood summed over the last dimension, through autograd.
+    pub(crate) fn nll(self, out: &Tensor, target: &Tensor) -> Tensor {
+        let log_prob = match self {
+            Likelihood::Normal => normal_log_prob(out, target),
+            Likelihood::Bernoulli => bernoulli_log_prob(out, target),
+        };
+        -log_prob.sum_dim_intlist(-1, false, Kind::Float)
+    }
 }
 
 /// One head's loss terms and gradients.
@@ -38,12 +51,13 @@ pub(crate) struct HeadPass {
     pub grads: Vec<(Tensor, Tensor)>,
 }
 
-/// The head `mlp` on `input` `[N, F]` with the loss `scale · mean_rows nll`, forward and
-/// backward, without autograd. `None` when a tensor is not a contiguous CPU f32 one, or the
+/// The head `mlp` on `input` `[N, F]` with the loss `scale · mean_rows nll` of `target`
+/// `[N, O]`, forward and backward, without autograd. `None` when a tensor is not a contiguous CPU f32 one, or the
 /// MLP has no output layer.
 pub(crate) fn head_pass(
     mlp: &Mlp,
     input: &Tensor,
+    target: &Tensor,
     likelihood: Likelihood,
     scale: f64,
     input_grad: bool,
@@ -51,7 +65,7 @@ pub(crate) fn head_pass(
     mlp.out.as_ref()?;
     let layers = Layers::of(mlp);
     let fwd = layers.forward(input)?;
-    let (nll, g) = nll_and_gradient(fwd.out(), likelihood, scale)?;
+    let (nll, g) = nll_and_gradient(fwd.out(), target, likelihood, scale)?;
     let (g_input, grads) = layers.backward(&fwd, g, input_grad);
     Some(HeadPass {
         nll,
@@ -63,13 +77,14 @@ pub(crate) fn head_pass(
 
 /// Each row's negative log-likelihood `[N]` and the gradient of `scale · mean_rows nll` at the
 /// output `[N, O]`, in one pass.
-fn nll_and_gradient(out: &Tensor, likelihood: Likelihood, scale: f64) -> Option<(Tensor, Tensor)> {
+fn nll_and_gradient(
+    out: &Tensor,
+    target: &Tensor,
+    likelihood: Likelihood,
+    scale: f64,
+) -> Option<(Tensor, Tensor)> {
     let size = out.size();
     let (rows, width) = (size[0], size[1]);
-    let (target, normal) = match likelihood {
-        Likelihood::Normal(t) => (t, true),
-        Likelihood::Bernoulli(t) => (t, false),
-    };
     let target = target.contiguous();
     let (o, y) = (cpu::floats(out)?, cpu::floats(&target)?);
     if y.len() != o.len() {
@@ -85,7 +100,7 @@ fn nll_and_gradient(out: &Tensor, likelihood: Likelihood, scale: f64) -> Option<
         for (r, value) in nll_rows.iter_mut().enumerate() {
             let cols = r * w..(r + 1) * w;
             let (o, y, g) = (&o[cols.clone()], &y[cols.clone()], &mut g[cols]);
-            *value = if normal {
+            *value = if likelihood == Likelihood::Normal {
                 // −log N(y; o, 1) = ½ (o − y)² + ½ log 2π.
                 let mut sum = 0f64;
                 for k in 0..w {
@@ -112,10 +127,9 @@ fn nll_and_gradient(out: &Tensor, likelihood: Likelihood, scale: f64) -> Option<
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dist::{bernoulli_log_prob, normal_log_prob};
     use crate::nets::Compute;
     use tch::nn::VarStore;
-    use tch::{Device, Kind};
+    use tch::Device;
 
     fn close(name: &str, a: &Tensor, b: &Tensor, tol: f64) {
         let err = (a - b).abs().max().double_value(&[]);
@@ -138,7 +152,8 @@ mod tests {
         nll
     }
 
-    fn check(layers: usize, outputs: i64, normal: bool) {
+    fn check(layers: usize, outputs: i64, likelihood: Likelihood) {
+        let normal = likelihood == Likelihood::Normal;
         tch::manual_seed(3);
         let vs = VarStore::new(Device::Cpu);
         let mlp = Mlp::new(&vs.root(), 12, layers, 16, Some(outputs), Compute::F32);
@@ -149,12 +164,7 @@ mod tests {
         } else {
             Tensor::rand([40, outputs], (Kind::Float, Device::Cpu)) * 0.99
         };
-        let likelihood = if normal {
-            Likelihood::Normal(&target)
-        } else {
-            Likelihood::Bernoulli(&target)
-        };
-        let pass = head_pass(&mlp, &input, likelihood, 5.0, true).expect("a CPU f32 head");
+        let pass = head_pass(&mlp, &input, &target, likelihood, 5.0, true).expect("a CPU f32 head");
         let nll = autograd(&mlp, &input, &target, normal, 5.0);
         close("nll", &pass.nll, &nll, 1e-6);
         close(
@@ -171,18 +181,18 @@ mod tests {
 
     #[test]
     fn a_normal_head_matches_autograd() {
-        check(1, 7, true);
-        check(2, 3, true);
+        check(1, 7, Likelihood::Normal);
+        check(2, 3, Likelihood::Normal);
     }
 
     #[test]
     fn a_bernoulli_head_matches_autograd() {
-        check(1, 1, false);
+        check(1, 1, Likelihood::Bernoulli);
     }
 
     #[test]
     fn a_single_layer_head_matches_autograd() {
-        check(0, 1, true);
+        check(0, 1, Likelihood::Normal);
     }
 
     #[test]
@@ -192,7 +202,7 @@ mod tests {
         let _ = mlp.hidden[0].weight.set_requires_grad(false);
         let input = Tensor::randn([5, 4], (Kind::Float, Device::Cpu));
         let target = Tensor::zeros([5, 1], (Kind::Float, Device::Cpu));
-        let pass = head_pass(&mlp, &input, Likelihood::Normal(&target), 1.0, false).unwrap();
+        let pass = head_pass(&mlp, &input, &target, Likelihood::Normal, 1.0, false).unwrap();
         assert!(pass.g_input.is_none());
         assert_eq!(pass.grads.len(), 3);
         assert!(pass.grads.iter().all(|(p, _)| p.requires_grad()));

@@ -20,18 +20,21 @@ pub(crate) struct KlPass {
     pub value: Tensor,
     /// Each step's KL, summed over the stochastic variables, `[T, B]`.
     pub per_step: Tensor,
-    /// The loss' gradients at the posterior's and the prior's logits, `[T, B, S, C]`.
+    /// The gradients of `scale ×` the loss at the posterior's and the prior's logits,
+    /// `[T, B, S, C]`.
     pub g_post: Tensor,
     pub g_prior: Tensor,
 }
 
-/// [`super::kl_balance`] on logits `[T, B, S, C]`, value and gradients, without autograd.
-/// `None` when a tensor is not on the CPU in f32 or the shapes differ.
+/// [`super::kl_balance`] on logits `[T, B, S, C]`, value and gradients, without autograd;
+/// the gradients are those of `scale ×` the loss (the world model's `kl_scale`). `None` when a
+/// tensor is not on the CPU in f32 or the shapes differ.
 pub(crate) fn kl_balance_pass(
     post_logits: &Tensor,
     prior_logits: &Tensor,
     balance: f64,
     free: f64,
+    scale: f64,
 ) -> Option<KlPass> {
     let size = post_logits.size();
     if size.len() != 4 || prior_logits.size() != size {
@@ -72,7 +75,7 @@ pub(crate) fn kl_balance_pass(
     };
     // clamp_min's gradient passes where the value is at or above the floor.
     let on = if value >= free { 1.0 } else { 0.0 };
-    let per = on / steps.max(1) as f64;
+    let per = scale * on / steps.max(1) as f64;
     let (post_scale, prior_scale) = (((1.0 - balance) * per) as f32, (balance * per) as f32);
     cpu::floats_mut(&mut g_post)
         .iter_mut()
@@ -174,7 +177,7 @@ mod tests {
         let opts = (Kind::Float, Device::Cpu);
         let post = (Tensor::randn([3, 4, 5, 6], opts) * 2.0).set_requires_grad(true);
         let prior = (Tensor::randn([3, 4, 5, 6], opts) * 2.0).set_requires_grad(true);
-        let pass = kl_balance_pass(&post, &prior, 0.8, free).expect("CPU f32 logits");
+        let pass = kl_balance_pass(&post, &prior, 0.8, free, 1.0).expect("CPU f32 logits");
         let (loss, _, per_step) = super::super::kl_balance(&post, &prior, 0.8, free);
         loss.backward();
         assert!((pass.loss.double_value(&[]) - loss.double_value(&[])).abs() < 1e-5);
@@ -198,7 +201,7 @@ mod tests {
     fn free_nats_above_the_kl_stop_its_gradient() {
         check(100.0);
         let post = Tensor::zeros([1, 1, 2, 3], (Kind::Float, Device::Cpu));
-        let pass = kl_balance_pass(&post, &post, 0.8, 1.0).unwrap();
+        let pass = kl_balance_pass(&post, &post, 0.8, 1.0, 1.0).unwrap();
         assert_eq!(pass.loss.double_value(&[]), 1.0);
         assert_eq!(pass.g_post.abs().max().double_value(&[]), 0.0);
     }
