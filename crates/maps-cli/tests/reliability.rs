@@ -9,8 +9,12 @@ use std::time::{Duration, Instant};
 
 const MAPS: &str = env!("CARGO_BIN_EXE_maps");
 
+/// A fresh directory under cargo's scratch folder for integration tests (`target/tmp`), so the
+/// shared reference run, which no test can remove while others may still read it, does not
+/// outlive the test process in the system's temporary folder.
 fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("maps-rel-{name}-{}", std::process::id()));
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("maps-rel-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     dir
 }

@@ -1612,7 +1612,9 @@ task = "microgrid"
                     }
                     _ if run.name == "source" => {
                         assert_eq!(flag_values(run, "--steps"), ["80000"]);
-                        assert!(set.is_empty(), "{}", run.id);
+                        // The prefill the committed sources were trained with (the preset's
+                        // until it took the thesis' 5k).
+                        assert_eq!(set, ["train.prefill=20000"], "{}", run.id);
                     }
                     _ => {
                         assert_eq!(flag_values(run, "--steps"), ["80000"], "{}", run.id);
