@@ -4,6 +4,7 @@ use tch::nn::Path;
 use tch::{Kind, Tensor};
 
 use crate::dist::{categorical_kl, normal_log_prob};
+use crate::nets::cpu;
 use crate::nets::dense::{Forward, Layers};
 use crate::nets::{Compute, ConvDecoder, ConvEncoder, Mlp};
 use crate::rssm::{Observed, Rssm, RssmSizes, Tape};
@@ -597,13 +598,31 @@ fn add_to_grads<'a>(grads: impl Iterator<Item = &'a (Tensor, Tensor)>) {
     for (p, g) in grads.filter(|(p, _)| p.requires_grad()) {
         let mut grad = p.grad();
         if grad.defined() {
-            let _ = tch::no_grad(|| grad.g_add_(g));
+            if !add_in_place(&mut grad, g) {
+                let _ = tch::no_grad(|| grad.g_add_(g));
+            }
         } else {
             first.push((p * g).sum(Kind::Float));
         }
     }
     if !first.is_empty() {
         Tensor::stack(&first, 0).sum(Kind::Float).backward();
+    }
+}
+
+/// `sum += g` in one pass over contiguous CPU f32 memory of the same shape (`false`
+/// otherwise, nothing done): the same sums as libtorch's `add_`.
+fn add_in_place(sum: &mut Tensor, g: &Tensor) -> bool {
+    if sum.size() != g.size() {
+        return false;
+    }
+    // SAFETY: a weight's gradient is a tensor of its own, which no op uses meanwhile.
+    match (unsafe { cpu::floats_in_place(sum) }, cpu::floats(g)) {
+        (Some(sum), Some(g)) => {
+            sum.iter_mut().zip(g).for_each(|(s, &g)| *s += g);
+            true
+        }
+        _ => false,
     }
 }
 

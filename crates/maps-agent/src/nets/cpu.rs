@@ -9,6 +9,8 @@
 
 use tch::{Device, Kind, Tensor};
 
+use super::packed::Packed;
+
 /// The elements of `t` when it is a contiguous f32 tensor on the CPU.
 pub(crate) fn floats(t: &Tensor) -> Option<&[f32]> {
     if t.device() != Device::Cpu || t.kind() != Kind::Float || !t.is_contiguous() {
@@ -37,6 +39,19 @@ pub(crate) fn floats_mut(t: &mut Tensor) -> &mut [f32] {
     // SAFETY: `t` was made here (by `output` or `Tensor::zeros`): contiguous, f32, CPU, `n`
     // elements, and no other handle to its storage exists yet.
     unsafe { std::slice::from_raw_parts_mut(t.data_ptr() as *mut f32, n) }
+}
+
+/// The elements of an existing contiguous CPU f32 tensor, to update in place (an optimizer's
+/// parameters and moments); `None` when `t` is not one.
+///
+/// # Safety
+/// While the slice lives, no other slice or libtorch op reads or writes `t`'s storage, and
+/// no tensor that autograd saved for a backward still to run shares it.
+pub(crate) unsafe fn floats_in_place(t: &mut Tensor) -> Option<&mut [f32]> {
+    floats(t)?;
+    // SAFETY: `floats` checked that `t` holds `numel` contiguous f32 values on the CPU; the
+    // caller promised that nothing else touches them meanwhile.
+    Some(unsafe { std::slice::from_raw_parts_mut(t.data_ptr() as *mut f32, t.numel()) })
 }
 
 /// What [`gru_cell_backward`] reads of one GRU step, each `[B, ·]` and contiguous.
@@ -347,7 +362,7 @@ pub(crate) fn softmax(logits: &[f32], probs: &mut [f32], classes: usize) {
 /// `c = β·c + a · b` for row-major `a` `[m, k]` and `c` `[m, n]` with row strides `lda` and
 /// `ldc`, and `b` `[k, n]` given by its element strides `(rsb, csb)` (a transposed weight
 /// `[n, k]` is `(1, k)`); `β = 0` overwrites `c`. matrixmultiply's kernels: no dispatch, no
-/// allocation, for the small products of one step of a recurrence.
+/// allocation, for small products ([`Packed`] uses it where it has no kernel of its own).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn gemm(
     (m, k, n): (usize, usize, usize),
@@ -394,7 +409,7 @@ pub(crate) fn gemm(
 }
 
 /// A linear layer's weight `[out, ld]`, or its first `inputs` columns, read in place as the
-/// right operand of [`gemm`].
+/// right operand of the recurrence's products.
 #[derive(Clone, Copy)]
 pub(crate) struct Weight<'a> {
     pub data: &'a [f32],
@@ -404,51 +419,17 @@ pub(crate) struct Weight<'a> {
     pub ld: usize,
 }
 
-impl Weight<'_> {
-    /// `y = β·y + x · Wᵀ` for `m` rows of `x` (`inputs` wide, row stride `ldx`) into `y`
-    /// (`out` wide, row stride `ldy`).
-    pub(crate) fn forward(
-        &self,
-        m: usize,
-        x: &[f32],
-        ldx: usize,
-        beta: f32,
-        y: &mut [f32],
-        ldy: usize,
-    ) {
-        gemm(
-            (m, self.inputs, self.out),
-            x,
-            ldx,
-            self.data,
-            (1, self.ld),
-            beta,
-            y,
-            ldy,
-        );
+impl<'a> Weight<'a> {
+    /// `Wᵀ` packed for `y = β·y + x · Wᵀ` ([`Packed::mul`] with `x` `inputs` wide into `y`
+    /// `out` wide): the layer's forward.
+    pub(crate) fn forward(&self) -> Packed<'a> {
+        Packed::new(self.inputs, self.out, self.data, (1, self.ld))
     }
 
-    /// `gx = β·gx + g · W` for `m` rows of `g` (`out` wide, row stride `ldg`) into `gx`
-    /// (`inputs` wide, row stride `ldgx`): the gradient at the layer's input.
-    pub(crate) fn backward(
-        &self,
-        m: usize,
-        g: &[f32],
-        ldg: usize,
-        beta: f32,
-        gx: &mut [f32],
-        ldgx: usize,
-    ) {
-        gemm(
-            (m, self.out, self.inputs),
-            g,
-            ldg,
-            self.data,
-            (self.ld, 1),
-            beta,
-            gx,
-            ldgx,
-        );
+    /// `W` packed for `gx = β·gx + g · W` (`g` `out` wide into `gx` `inputs` wide): the
+    /// gradient at the layer's input.
+    pub(crate) fn backward(&self) -> Packed<'a> {
+        Packed::new(self.out, self.inputs, self.data, (self.ld, 1))
     }
 }
 
@@ -685,12 +666,16 @@ mod tests {
         // a · Wᵀ over the first 7 of 9 columns, onto an accumulator (β = 1).
         let acc = randn(&[m, n]);
         let mut y = acc.copy();
-        weight.forward(5, floats(&a).unwrap(), 7, 1.0, floats_mut(&mut y), 3);
+        weight
+            .forward()
+            .mul(5, floats(&a).unwrap(), 7, 1.0, floats_mut(&mut y), 3);
         assert_close("a · Wᵀ + acc", &y, &(acc + a.mm(&cols.tr())));
         // g · W (β = 0 overwrites, even NaN).
         let g = randn(&[m, n]);
         let mut gx = Tensor::full([m, k], f64::NAN, (Kind::Float, Device::Cpu));
-        weight.backward(5, floats(&g).unwrap(), 3, 0.0, floats_mut(&mut gx), 7);
+        weight
+            .backward()
+            .mul(5, floats(&g).unwrap(), 3, 0.0, floats_mut(&mut gx), 7);
         assert_close("g · W", &gx, &g.mm(&cols));
     }
 

@@ -8,6 +8,7 @@ pub(crate) mod dense;
 pub mod gru;
 pub mod linear;
 pub mod mlp;
+pub(crate) mod packed;
 
 pub use conv::{ConvDecoder, ConvEncoder};
 pub use gru::LayerNormGru;

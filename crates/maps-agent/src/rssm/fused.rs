@@ -2,8 +2,8 @@
 //!
 //! At `microgrid-cpu`'s sizes (32 sequences, 64 units) a step of the recurrence is a few
 //! microseconds of arithmetic spread over some twenty-five libtorch ops, each paying its
-//! dispatch and allocation. Here each step is four small products (matrixmultiply's kernels,
-//! see [`cpu::gemm`]) and row loops over buffers allocated once per sequence, `[T, B, ·]`; the
+//! dispatch and allocation. Here each step is four small products with the weights packed once
+//! per pass ([`crate::nets::packed`]) and row loops over buffers allocated once per sequence, `[T, B, ·]`; the
 //! backward walks the same buffers in reverse. The weights' gradients stay one libtorch product
 //! per layer over all `T·B` rows ([`super::tape`]).
 //!
@@ -205,6 +205,8 @@ impl Rssm {
         let probs = floats_mut(&mut v.probs);
         let onehot = floats_mut(&mut v.onehot);
         let eps = self.gru.eps;
+        let (img_z, gru_w) = (wt.img_z.forward(), wt.gru.forward());
+        let (post_h, post_logits) = (wt.post_h.forward(), wt.post_logits.forward());
         for t in 0..z.t {
             let rows = t * z.b..(t + 1) * z.b;
             // The previous state, reset where an episode starts (zero before the first step),
@@ -240,14 +242,12 @@ impl Rssm {
             }
             let (i0, b) = (rows.start, z.b);
             // x = ELU(img_in's action part + z · W_zᵀ), into the first columns of [x, h].
-            wt.img_z
-                .forward(b, &img_x[i0 * img..], img, 1.0, &mut xh[i0 * xhw..], xhw);
+            img_z.mul(b, &img_x[i0 * img..], img, 1.0, &mut xh[i0 * xhw..], xhw);
             for r in rows.clone() {
                 cpu::elu(&mut xh[r * xhw..r * xhw + hid]);
             }
             // The GRU's pre-activations, then LayerNorm and the gates, row by row.
-            wt.gru
-                .forward(b, &xh[i0 * xhw..], xhw, 1.0, &mut pre[i0 * 3 * d..], 3 * d);
+            gru_w.mul(b, &xh[i0 * xhw..], xhw, 1.0, &mut pre[i0 * 3 * d..], 3 * d);
             for r in rows.clone() {
                 let (rd, rw) = (r * d..(r + 1) * d, r * 3 * d..(r + 1) * 3 * d);
                 let h = &xh[r * xhw + hid..(r + 1) * xhw];
@@ -264,11 +264,9 @@ impl Rssm {
             }
             // The posterior: ELU(posterior.hidden's embedding part + h · W_hᵀ), its logits,
             // their softmax per group and a draw.
-            wt.post_h
-                .forward(b, &deter[i0 * d..], d, 1.0, &mut hp[i0 * hid..], hid);
+            post_h.mul(b, &deter[i0 * d..], d, 1.0, &mut hp[i0 * hid..], hid);
             cpu::elu(&mut hp[i0 * hid..(i0 + b) * hid]);
-            wt.post_logits
-                .forward(b, &hp[i0 * hid..], hid, 1.0, &mut logits[i0 * sc..], sc);
+            post_logits.mul(b, &hp[i0 * hid..], hid, 1.0, &mut logits[i0 * sc..], sc);
             let group = i0 * sc..(i0 + b) * sc;
             cpu::softmax(&logits[group.clone()], &mut probs[group], z.classes);
             for g in i0 * z.stoch..(i0 + b) * z.stoch {
@@ -324,6 +322,8 @@ impl Rssm {
         let mut g_h = vec![0f32; z.b * d];
         let mut g_h_direct = vec![0f32; z.b * d];
         let mut g_xh = vec![0f32; z.b * xhw];
+        let (img_z, gru_w) = (wt.img_z.backward(), wt.gru.backward());
+        let (post_h, post_logits) = (wt.post_h.backward(), wt.post_logits.backward());
         for t in (0..z.t).rev() {
             let (i0, b) = (t * z.b, z.b);
             let rows = i0..i0 + b;
@@ -343,7 +343,7 @@ impl Rssm {
                 }
             }
             // Into posterior.hidden: through the logits layer and the ELU.
-            wt.post_logits.backward(
+            post_logits.mul(
                 b,
                 &g_logits[i0 * sc..],
                 sc,
@@ -359,8 +359,7 @@ impl Rssm {
             for j in 0..b * d {
                 g_h[j] = gd[i0 * d + j] + carry_h[j];
             }
-            wt.post_h
-                .backward(b, &g_hp_pre[i0 * hid..], hid, 1.0, &mut g_h, d);
+            post_h.mul(b, &g_hp_pre[i0 * hid..], hid, 1.0, &mut g_h, d);
             for r in rows.clone() {
                 let c = r - i0;
                 let rw = r * 3 * d..(r + 1) * 3 * d;
@@ -374,8 +373,7 @@ impl Rssm {
                 cpu::gru_row_backward(&row, wt.gain, &g_h[c * d..(c + 1) * d], grads);
             }
             // Into [x, h] through the GRU's linear layer; x's part through img_in's ELU.
-            wt.gru
-                .backward(b, &g_pre[i0 * 3 * d..], 3 * d, 0.0, &mut g_xh, xhw);
+            gru_w.mul(b, &g_pre[i0 * 3 * d..], 3 * d, 0.0, &mut g_xh, xhw);
             for r in rows.clone() {
                 let c = r - i0;
                 let (gx, x) = (&g_xh[c * xhw..c * xhw + hid], &xh[r * xhw..r * xhw + hid]);
@@ -388,8 +386,7 @@ impl Rssm {
                 }
             }
             if t > 0 {
-                wt.img_z
-                    .backward(b, &g_x_pre[i0 * hid..], hid, 0.0, &mut carry_z, sc);
+                img_z.mul(b, &g_x_pre[i0 * hid..], hid, 0.0, &mut carry_z, sc);
                 if resets[t] {
                     for (c, r) in rows.enumerate() {
                         carry_z[c * sc..(c + 1) * sc]
