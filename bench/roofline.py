@@ -22,7 +22,14 @@ How the figures are made:
   * Times: the Rust bench (crates/maps-agent/benches/update.rs --json), the PyTorch worker of
     agent_bench.py (python/dreamer_reference.py) and, in f32 when --port-dir holds it, the
     thesis' own port (bench/port_bench.py), each case in fresh processes, best of --iters.
+  * --rounds R (R > 1): the ceiling and maps' times again, R times in all, alternated (the
+    ceiling's worker, then maps' bench, in adjacent processes), and a table of maps' share
+    round by round. On a shared host whose speed drifts by a third within minutes, a share of
+    one ceiling and one time measured minutes apart measures the drift as much as the code;
+    the median of adjacent pairs does not.
 """
+
+import statistics
 
 import argparse
 import collections
@@ -130,6 +137,8 @@ def main():
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--iters", type=int, default=5)
     ap.add_argument("--warmup", type=int, default=2)
+    ap.add_argument("--rounds", type=int, default=1,
+                    help="time the ceiling and maps this many times, alternated, and print the share of each round")
     ap.add_argument("--port-dir", default="/tmp/dreamerv2-port",
                     help="the thesis' PyTorch port (bench/port_bench.py); its f32 times join the table when it is there")
     ap.add_argument("--worker", nargs=2, metavar=("CASE", "PRECISION"), help=argparse.SUPPRESS)
@@ -150,13 +159,15 @@ def main():
                              + ", ".join(c for c, s in agent_bench.CASES.items() if s["kind"] == "mlp"))
     exe = agent_bench.rust_bench_binary()
     common = ["--threads", str(args.threads), "--iters", str(args.iters), "--warmup", str(args.warmup)]
-    rows = []
+    rows, rounds = [], []
     for case in args.cases.split(","):
         for precision in args.precisions.split(","):
-            roof = agent_bench.run_json([sys.executable, __file__, "--worker", case, precision,
-                                         "--threads", str(args.threads), "--iters", str(args.iters)])
+            roof_cmd = [sys.executable, __file__, "--worker", case, precision,
+                        "--threads", str(args.threads), "--iters", str(args.iters)]
+            rs_cmd = [exe, "--case", case, "--precision", precision, "--json"] + common
+            roof = agent_bench.run_json(roof_cmd)
             py = agent_bench.run_json([sys.executable, agent_bench.__file__, "--worker", case, precision] + common)
-            rs = agent_bench.run_json([exe, "--case", case, "--precision", precision, "--json"] + common)
+            rs = agent_bench.run_json(rs_cmd)
             port = None
             if precision == "f32" and os.path.isdir(args.port_dir):
                 port = agent_bench.run_json([sys.executable, os.path.join(HERE, "port_bench.py"), "--port-dir",
@@ -164,7 +175,32 @@ def main():
             rows.append((case, precision, roof, py, rs, port))
             for r in (roof, py, rs, port):
                 print(f"roofline: {json.dumps(r)}", file=sys.stderr, flush=True)
+            pairs = [(roof, rs)]
+            for _ in range(args.rounds - 1):
+                pairs.append((agent_bench.run_json(roof_cmd), agent_bench.run_json(rs_cmd)))
+                print(f"roofline-round: {json.dumps(pairs[-1])}", file=sys.stderr, flush=True)
+            rounds.append((case, precision, pairs))
     print_tables(rows, args.threads, args.iters, args.warmup)
+    if args.rounds > 1:
+        print_rounds(rounds)
+
+
+def print_rounds(rounds):
+    """maps' share of the ceiling, round by round: each round a ceiling and a time measured
+    in adjacent processes."""
+    print("\nmaps' share of the GEMM ceiling, round by round (the ceiling's worker and maps' bench "
+          "alternated; best against best: the lowest ceiling over the lowest time):\n")
+    print("| case | precision | part | rounds | ceiling ms, min–max | maps ms, min–max | "
+          "share, median | share, min–max | best against best |")
+    print("|---|---|---|---:|---|---|---:|---|---:|")
+    for case, precision, pairs in rounds:
+        for part, key in PARTS:
+            ceil = [roof[key]["ceiling_ms"] for roof, _ in pairs]
+            maps = [rs[key] for _, rs in pairs]
+            share = [c / m for c, m in zip(ceil, maps)]
+            print(f"| {case} | {precision} | {part} | {len(pairs)} | {min(ceil):.1f}–{max(ceil):.1f} | "
+                  f"{min(maps):.1f}–{max(maps):.1f} | {statistics.median(share):.0%} | "
+                  f"{min(share):.0%}–{max(share):.0%} | {min(ceil) / min(maps):.0%} |")
 
 
 def print_tables(rows, threads, iters, warmup):
