@@ -167,6 +167,10 @@ fi
 rpath="$(readelf -d "$out/maps" | sed -n 's/.*(RUNPATH).*\[\(.*\)\]/\1/p')"
 tree_kib="$(cd "$repo" && git ls-files -co --exclude-standard -z | du -cb --files0-from=- 2>/dev/null | tail -1 | cut -f1)"
 tree_kib=$(( tree_kib / 1024 ))
+# The committed results (docs/results/) need not travel: scripts/results_aside.sh sets them
+# aside for the call.
+results_kib="$(cd "$repo" && git ls-files -co --exclude-standard -z -- docs/results | du -cb --files0-from=- 2>/dev/null | tail -1 | cut -f1)"
+results_kib=$(( ${results_kib:-0} / 1024 ))
 out_kib="$(du -sk "$out" | cut -f1)"
 {
   echo "torch $torch_version"
@@ -181,11 +185,15 @@ out_kib="$(du -sk "$out" | cut -f1)"
   for f in maps parity update; do echo "size_kib $f $(( $(stat -c %s "$out/$f") / 1024 ))"; done
   echo "size_kib target/gpu $out_kib"
   echo "size_kib working_tree $tree_kib"
+  echo "size_kib docs/results $results_kib"
 } >"$out/BUILD.txt"
 cat "$out/BUILD.txt" >&2
-if (( out_kib + tree_kib > 60 * 1024 )); then
-  say "error: target/gpu ($out_kib KiB) and the working tree ($tree_kib KiB) exceed 60 MiB of the device tool's 64 MiB"
+if (( out_kib + tree_kib - results_kib > 60 * 1024 )); then
+  say "error: target/gpu ($out_kib KiB) and the working tree without docs/results ($(( tree_kib - results_kib )) KiB) exceed 60 MiB of the device tool's 64 MiB"
   exit 1
+elif (( out_kib + tree_kib > 60 * 1024 )); then
+  say "note: with docs/results ($results_kib KiB) the working tree is over the device tool's limit;" \
+    "set it aside for the call: scripts/results_aside.sh out, then back (docs/gpu.md)"
 fi
 
 # 5. Parity here, on the CPU, against torch 2.11 (the rpath finds the virtualenv's libraries).
