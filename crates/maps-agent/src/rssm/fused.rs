@@ -3,8 +3,8 @@
 //! At `microgrid-cpu`'s sizes (32 sequences, 64 units) a step of the recurrence is a few
 //! microseconds of arithmetic spread over some twenty-five libtorch ops, each paying its
 //! dispatch and allocation. Here each step is four small products with the weights packed once
-//! per pass ([`crate::nets::packed`]) and row loops over buffers allocated once per sequence, `[T, B, ·]`; the
-//! backward walks the same buffers in reverse. The weights' gradients stay one libtorch product
+//! per pass ([`crate::nets::packed`]) and row loops over buffers allocated once per sequence,
+//! `[T, B, ·]`; the backward walks the same buffers in reverse. The weights' gradients stay one libtorch product
 //! per layer over all `T·B` rows ([`super::tape`]).
 //!
 //! The maths is that of [`Rssm::observe`] (the test `fused_and_libtorch_passes_agree` in
