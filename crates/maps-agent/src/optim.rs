@@ -174,12 +174,6 @@ fn update_in_place(
         return false;
     };
     let n = g.len();
-    if [&*p, &*m, &*v]
-        .iter()
-        .any(|t| cpu::floats(t).map(<[f32]>::len) != Some(n))
-    {
-        return false;
-    }
     type Slices<'a> = (&'a mut [f32], &'a mut [f32], &'a mut [f32]);
     fn moments<'a>(p: &'a mut Tensor, m: &'a mut Tensor, v: &'a mut Tensor) -> Option<Slices<'a>> {
         // SAFETY: a parameter and its two moments are three tensors of their own (the
@@ -194,7 +188,9 @@ fn update_in_place(
             ))
         }
     }
-    let Some((pv, mv, vv)) = moments(p, m, v) else {
+    let Some((pv, mv, vv)) =
+        moments(p, m, v).filter(|(p, m, v)| [p.len(), m.len(), v.len()] == [n; 3])
+    else {
         return false;
     };
     let f = |x: f64| x as f32;
