@@ -89,6 +89,19 @@ fn cases() -> Vec<Case> {
             actions: 7,
             on_request: false,
         },
+        // The MacroGrid CPU preset at its own batch of 16×50: tile-sized convolutions (kernel and
+        // stride 8), RSSM 64/64/8×8, heads 1×100. Every posterior state starts an imagination,
+        // as in the PyTorch reference (the preset draws 400: `--set agent.behavior.starts=400`).
+        Case {
+            name: "macrogrid-cpu",
+            preset: "macrogrid-cpu",
+            sets: &["agent.behavior.starts=0"],
+            batch: 16,
+            length: 50,
+            obs: rgb,
+            actions: 7,
+            on_request: false,
+        },
         // The Atari preset at its own batch of 50×50 (thesis Table C.1: conv 48, RSSM
         // 600/600/32×32, heads 4×400) and ALE's full action set of 18: a GPU's case.
         Case {

@@ -37,8 +37,10 @@ pub enum AgentError {
         kind: &'static str,
         shape: [usize; 3],
     },
-    #[error("the conv encoder and decoder need 64×64 images, got {shape:?}")]
+    #[error("the conv encoder and decoder need square images, got {shape:?}")]
     ImageSize { shape: [usize; 3] },
+    #[error("the conv layers do not fit this task's {shape:?} images: {reason}")]
+    ConvGeometry { shape: [usize; 3], reason: String },
     #[error("a discrete action space with at least one action is needed, got n = {n}")]
     NoActions { n: usize },
     /// [`Agent::interpolate`] before [`Agent::snapshot`].
@@ -59,6 +61,12 @@ impl Diagnostic for AgentError {
             AgentError::ImageSize { .. } => {
                 Some("resize observations to 64×64 (the macrogrid and atari presets do)".into())
             }
+            AgentError::ConvGeometry { .. } => Some(
+                "set agent.encoder.conv_kernels / conv_strides and agent.decoder.conv_kernels / \
+                 conv_strides / conv_start_size for this image side (configs/defaults.toml \
+                 documents them; the macrogrid and atari presets fit 64×64)"
+                    .into(),
+            ),
             AgentError::NoActions { .. } => None,
             AgentError::NoSnapshot => Some("snapshot() must come first".into()),
         }
@@ -588,6 +596,11 @@ impl Dreamer {
 }
 
 /// How this task's observations enter the networks.
+/// (kernel, stride) per conv layer, from the config's two lists (validated to be as long).
+pub(crate) fn layers(kernels: &[usize], strides: &[usize]) -> Vec<(usize, usize)> {
+    kernels.iter().copied().zip(strides.iter().copied()).collect()
+}
+
 fn obs_layout(config: &AgentConfig, space: &ObservationSpace) -> Result<ObsLayout, AgentError> {
     let [d0, d1, d2] = space.shape;
     match config.encoder.kind {
@@ -600,9 +613,20 @@ fn obs_layout(config: &AgentConfig, space: &ObservationSpace) -> Result<ObsLayou
                 shape: space.shape,
             }),
             ObsKind::Rgb | ObsKind::Gray => {
-                if d0 != 64 || d1 != 64 {
+                if d0 != d1 {
                     return Err(AgentError::ImageSize { shape: space.shape });
                 }
+                let (enc, dec) = (&config.encoder, &config.decoder);
+                crate::nets::conv::check_geometry(
+                    d0 as i64,
+                    &layers(&enc.conv_kernels, &enc.conv_strides),
+                    dec.conv_start_size as i64,
+                    &layers(&dec.conv_kernels, &dec.conv_strides),
+                )
+                .map_err(|reason| AgentError::ConvGeometry {
+                    shape: space.shape,
+                    reason,
+                })?;
                 Ok(ObsLayout::Image {
                     height: d0 as i64,
                     width: d1 as i64,

@@ -205,7 +205,7 @@ impl WorldModel {
                     channels,
                     height,
                     c.encoder.conv_depth as i64,
-                    &c.encoder.conv_kernels,
+                    &crate::agent::layers(&c.encoder.conv_kernels, &c.encoder.conv_strides),
                     compute,
                 );
                 let size = e.embed_size();
@@ -247,7 +247,14 @@ impl WorldModel {
                     feat,
                     channels,
                     c.decoder.conv_depth as i64,
-                    &c.decoder.conv_kernels,
+                    (
+                        c.decoder.conv_start_size as i64,
+                        match c.decoder.conv_start_channels {
+                            0 => 32 * c.decoder.conv_depth as i64,
+                            n => n as i64,
+                        },
+                    ),
+                    &crate::agent::layers(&c.decoder.conv_kernels, &c.decoder.conv_strides),
                     compute,
                 ))
             }

@@ -98,12 +98,16 @@ fn configs(
             mlp_units: 10,
             conv_depth: 2,
             conv_kernels: vec![4, 4, 4, 4],
+            conv_strides: vec![2, 2, 2, 2],
         },
         decoder: DecoderConfig {
             mlp_layers: 1,
             mlp_units: 12,
             conv_depth: 2,
             conv_kernels: vec![5, 5, 6, 6],
+            conv_strides: vec![2, 2, 2, 2],
+            conv_start_size: 1,
+            conv_start_channels: 0,
         },
         heads: heads.clone(),
     };

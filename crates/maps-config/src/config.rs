@@ -254,8 +254,12 @@ pub struct EncoderConfig {
     pub kind: EncoderKind,
     pub mlp_layers: usize,
     pub mlp_units: usize,
+    /// Channels of the first conv layer, doubling at each layer.
     pub conv_depth: usize,
+    /// Kernel size of each conv layer ("valid" padding).
     pub conv_kernels: Vec<usize>,
+    /// Stride of each conv layer, one per kernel (DreamerV2: 2 everywhere).
+    pub conv_strides: Vec<usize>,
 }
 
 /// `[agent.decoder]`.
@@ -265,8 +269,17 @@ pub struct DecoderConfig {
     /// Hidden layers of the MLP decoder; 0 means a single Linear layer.
     pub mlp_layers: usize,
     pub mlp_units: usize,
+    /// Channels of the transposed convolutions: layer `i` of `L` has `depth · 2^(L−i−2)`, the
+    /// last one the image's.
     pub conv_depth: usize,
+    /// Kernel size of each transposed convolution.
     pub conv_kernels: Vec<usize>,
+    /// Stride of each transposed convolution, one per kernel (DreamerV2: 2 everywhere).
+    pub conv_strides: Vec<usize>,
+    /// Side of the image the first linear layer makes (DreamerV2: 1, a 1×1 image).
+    pub conv_start_size: usize,
+    /// Channels of that image; 0 means `32 · conv_depth`, DreamerV2's.
+    pub conv_start_channels: usize,
 }
 
 /// `[agent.heads]`: the reward, discount, actor and critic MLPs.
@@ -511,6 +524,39 @@ impl Config {
                 "agent.decoder.conv_kernels",
                 !a.decoder.conv_kernels.is_empty(),
                 "must not be empty".into(),
+            ),
+            (
+                "agent.encoder.conv_strides",
+                a.encoder.conv_strides.len() == a.encoder.conv_kernels.len(),
+                format!(
+                    "needs one stride per kernel: agent.encoder.conv_kernels has {}, conv_strides {}",
+                    a.encoder.conv_kernels.len(),
+                    a.encoder.conv_strides.len()
+                ),
+            ),
+            (
+                "agent.decoder.conv_strides",
+                a.decoder.conv_strides.len() == a.decoder.conv_kernels.len(),
+                format!(
+                    "needs one stride per kernel: agent.decoder.conv_kernels has {}, conv_strides {}",
+                    a.decoder.conv_kernels.len(),
+                    a.decoder.conv_strides.len()
+                ),
+            ),
+            (
+                "agent.encoder.conv_strides",
+                a.encoder.conv_strides.iter().chain(&a.encoder.conv_kernels).all(|&v| v >= 1),
+                "strides and kernels must be at least 1".into(),
+            ),
+            (
+                "agent.decoder.conv_strides",
+                a.decoder.conv_strides.iter().chain(&a.decoder.conv_kernels).all(|&v| v >= 1),
+                "strides and kernels must be at least 1".into(),
+            ),
+            (
+                "agent.decoder.conv_start_size",
+                a.decoder.conv_start_size >= 1,
+                "must be at least 1".into(),
             ),
             (
                 "agent.optim.eps",

@@ -21,6 +21,10 @@ const PRESETS: &[(&str, &str)] = &[
         "macrogrid",
         include_str!("../../../configs/presets/macrogrid.toml"),
     ),
+    (
+        "macrogrid-cpu",
+        include_str!("../../../configs/presets/macrogrid-cpu.toml"),
+    ),
     ("atari", include_str!("../../../configs/presets/atari.toml")),
     ("cpu", include_str!("../../../configs/presets/cpu.toml")),
     ("tiny", include_str!("../../../configs/presets/tiny.toml")),

@@ -5,18 +5,65 @@ use tch::Tensor;
 
 use super::{glorot_bound, Compute, Linear};
 
-/// A convolution (or transposed convolution) with stride 2, no padding, Glorot-uniform kernel
-/// and zero bias.
+/// A convolution (or transposed convolution) with no padding, Glorot-uniform kernel and zero
+/// bias.
 #[derive(Debug)]
 struct Conv {
     weight: Tensor,
     bias: Tensor,
+    stride: i64,
     transposed: bool,
     compute: Compute,
 }
 
+/// The side of a "valid" convolution's output, or `None` when the kernel does not fit.
+pub fn conv_out(size: i64, kernel: i64, stride: i64) -> Option<i64> {
+    (size >= kernel).then(|| (size - kernel) / stride + 1)
+}
+
+/// The side of a transposed convolution's output (no padding, no output padding).
+pub fn deconv_out(size: i64, kernel: i64, stride: i64) -> i64 {
+    (size - 1) * stride + kernel
+}
+
+/// Whether the encoder's layers (kernel, stride) fit a square image of side `image` and the
+/// decoder's, from a `start`-sided image, end exactly at that side; the error names the layer
+/// and the sides.
+pub fn check_geometry(
+    image: i64,
+    encoder: &[(usize, usize)],
+    start: i64,
+    decoder: &[(usize, usize)],
+) -> Result<(), String> {
+    let mut side = image;
+    for (i, &(k, s)) in encoder.iter().enumerate() {
+        side = conv_out(side, k as i64, s as i64).ok_or_else(|| {
+            format!("encoder layer {i}'s kernel {k} is larger than its {side}×{side} input")
+        })?;
+    }
+    let mut sides = vec![start];
+    for &(k, s) in decoder {
+        sides.push(deconv_out(*sides.last().expect("start"), k as i64, s as i64));
+    }
+    let end = *sides.last().expect("start");
+    if end != image {
+        let path: Vec<String> = sides.iter().map(|s| s.to_string()).collect();
+        return Err(format!(
+            "the decoder makes {end}×{end} images ({}), not {image}×{image}",
+            path.join(" → ")
+        ));
+    }
+    Ok(())
+}
+
 impl Conv {
-    fn new(p: &Path, cin: i64, cout: i64, k: i64, transposed: bool, compute: Compute) -> Self {
+    fn new(
+        p: &Path,
+        (cin, cout): (i64, i64),
+        (k, stride): (i64, i64),
+        transposed: bool,
+        compute: Compute,
+    ) -> Self {
         let bound = glorot_bound(cin * k * k, cout * k * k);
         // PyTorch's layouts: conv `[out, in, k, k]`, transposed conv `[in, out, k, k]`.
         let dims = if transposed {
@@ -36,26 +83,73 @@ impl Conv {
         Conv {
             weight,
             bias,
+            stride,
             transposed,
             compute,
         }
     }
 
+    /// # Shapes
+    /// `x: [N, C_in, H, W]` → `[N, C_out, H', W']`.
     fn forward(&self, x: &Tensor) -> Tensor {
         let c = self.compute;
         let (x, w, b) = (c.cast(x), c.cast(&self.weight), c.cast(&self.bias));
-        let y = if self.transposed {
-            x.conv_transpose2d(&w, Some(&b), [2, 2], [0, 0], [0, 0], 1, [1, 1])
+        let y = if self.tiles() {
+            self.forward_tiles(&x, &w, &b)
         } else {
-            x.conv2d(&w, Some(&b), [2, 2], [0, 0], [1, 1], 1)
+            let s = [self.stride, self.stride];
+            if self.transposed {
+                x.conv_transpose2d(&w, Some(&b), s, [0, 0], [0, 0], 1, [1, 1])
+            } else {
+                x.conv2d(&w, Some(&b), s, [0, 0], [1, 1], 1)
+            }
         };
         c.back(y)
     }
+
+    /// Whether the kernel equals the stride, so that every input pixel meets the kernel once:
+    /// the layer is then one matrix product over non-overlapping tiles.
+    fn tiles(&self) -> bool {
+        self.weight.size()[2] == self.stride
+    }
+
+    /// The same maths as `conv2d` / `conv_transpose2d` when the kernel equals the stride, as a
+    /// product of `[pixels, C·k·k]` tiles with the kernel (oneDNN's strided kernels spend
+    /// most of their time finding kernel ranges at kernel 8, stride 8). The sums run in
+    /// another order, so values differ from the convolution's in the last bits.
+    fn forward_tiles(&self, x: &Tensor, w: &Tensor, b: &Tensor) -> Tensor {
+        let (k, size) = (self.stride, x.size());
+        let (n, cin, h, wd) = (size[0], size[1], size[2], size[3]);
+        if self.transposed {
+            let cout = w.size()[1];
+            let cells = x.permute([0, 2, 3, 1]).reshape([n * h * wd, cin]);
+            cells
+                .matmul(&w.reshape([cin, cout * k * k]))
+                .reshape([n, h, wd, cout, k, k])
+                .permute([0, 3, 1, 4, 2, 5])
+                .reshape([n, cout, h * k, wd * k])
+                + b.reshape([1, cout, 1, 1])
+        } else {
+            let cout = w.size()[0];
+            let (oh, ow) = (h / k, wd / k);
+            let x = x.narrow(2, 0, oh * k).narrow(3, 0, ow * k);
+            let tiles = x
+                .reshape([n, cin, oh, k, ow, k])
+                .permute([0, 2, 4, 1, 3, 5])
+                .reshape([n * oh * ow, cin * k * k]);
+            tiles
+                .matmul(&w.reshape([cout, cin * k * k]).tr())
+                .g_add(b)
+                .reshape([n, oh, ow, cout])
+                .permute([0, 3, 1, 2])
+        }
+    }
 }
 
-/// "Valid" stride-2 convolutions with `depth · 2^i` channels and ELU (`convs.{i}`), flattened.
-/// With depth 48 and kernels 4,4,4,4 a 64×64 image becomes 31, 14, 6, 2 pixels and the embedding
-/// has 384·2·2 = 1536 values.
+/// "Valid" convolutions with `depth · 2^i` channels and ELU (`convs.{i}`), flattened. With
+/// depth 48, kernels 4,4,4,4 and stride 2 each (DreamerV2's) a 64×64 image becomes 31, 14, 6, 2
+/// pixels and the embedding has 384·2·2 = 1536 values; one layer of kernel and stride 8 (the
+/// `macrogrid-cpu` preset's) reads each 8×8 tile of a MacroGrid frame on its own.
 #[derive(Debug)]
 pub struct ConvEncoder {
     convs: Vec<Conv>,
@@ -63,22 +157,25 @@ pub struct ConvEncoder {
 }
 
 impl ConvEncoder {
+    /// The geometry must fit the image (checked by [`check_geometry`] first): a kernel larger
+    /// than its input panics.
     pub fn new(
         p: &Path,
         channels: i64,
         image: i64,
         depth: i64,
-        kernels: &[usize],
+        layers: &[(usize, usize)],
         compute: Compute,
     ) -> Self {
         let cp = p / "convs";
         let (mut cin, mut size) = (channels, image);
         let mut convs = Vec::new();
-        for (i, &k) in kernels.iter().enumerate() {
+        for (i, &(k, s)) in layers.iter().enumerate() {
+            let (k, s) = (k as i64, s as i64);
             let cout = depth << i;
-            convs.push(Conv::new(&(&cp / i), cin, cout, k as i64, false, compute));
+            convs.push(Conv::new(&(&cp / i), (cin, cout), (k, s), false, compute));
             cin = cout;
-            size = (size - k as i64) / 2 + 1;
+            size = conv_out(size, k, s).expect("the encoder's kernels fit the image");
         }
         ConvEncoder {
             convs,
@@ -102,14 +199,16 @@ impl ConvEncoder {
     }
 }
 
-/// `linear` to `32·depth` values as a 1×1 image, then stride-2 transposed convolutions
-/// (`deconvs.{i}`) with `2^(L−i−2)·depth` channels and ELU, the last one to the image's
-/// channels without activation: kernels 5,5,6,6 give 5, 13, 30, 64 pixels.
+/// `linear` to a `start.1`-channel image of side `start.0` (DreamerV2: `32·depth` channels,
+/// 1×1), then transposed convolutions (`deconvs.{i}`) with `2^(L−i−2)·depth` channels and ELU,
+/// the last one to the image's channels without activation: DreamerV2's kernels 5,5,6,6 with
+/// stride 2 give 5, 13, 30, 64 pixels.
 #[derive(Debug)]
 pub struct ConvDecoder {
     linear: Linear,
     deconvs: Vec<Conv>,
-    first: i64,
+    /// Side and channels of the linear layer's image.
+    start: (i64, i64),
 }
 
 impl ConvDecoder {
@@ -118,28 +217,30 @@ impl ConvDecoder {
         inputs: i64,
         channels: i64,
         depth: i64,
-        kernels: &[usize],
+        start: (i64, i64),
+        layers: &[(usize, usize)],
         compute: Compute,
     ) -> Self {
-        let first = 32 * depth;
-        let linear = Linear::new(&(p / "linear"), inputs, first, compute);
+        let (side, first) = start;
+        let linear = Linear::new(&(p / "linear"), inputs, first * side * side, compute);
         let dp = p / "deconvs";
-        let n = kernels.len();
+        let n = layers.len();
         let mut cin = first;
         let mut deconvs = Vec::new();
-        for (i, &k) in kernels.iter().enumerate() {
+        for (i, &(k, s)) in layers.iter().enumerate() {
             let cout = if i + 1 == n {
                 channels
             } else {
                 depth << (n - i - 2)
             };
-            deconvs.push(Conv::new(&(&dp / i), cin, cout, k as i64, true, compute));
+            let ks = (k as i64, s as i64);
+            deconvs.push(Conv::new(&(&dp / i), (cin, cout), ks, true, compute));
             cin = cout;
         }
         ConvDecoder {
             linear,
             deconvs,
-            first,
+            start,
         }
     }
 
@@ -147,7 +248,8 @@ impl ConvDecoder {
     /// `feat: [N, inputs]` → mean image `[N, C, H, W]`.
     pub fn forward(&self, feat: &Tensor) -> Tensor {
         let n = feat.size()[0];
-        let mut h = self.linear.forward(feat).reshape([n, self.first, 1, 1]);
+        let (side, first) = self.start;
+        let mut h = self.linear.forward(feat).reshape([n, first, side, side]);
         let last = self.deconvs.len() - 1;
         for (i, deconv) in self.deconvs.iter().enumerate() {
             h = deconv.forward(&h);
@@ -156,5 +258,74 @@ impl ConvDecoder {
             }
         }
         h
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tch::{nn, Device, Kind};
+
+    /// A tile layer (kernel = stride) gives the convolution's values and gradients, for both
+    /// kinds, a ragged input side (dropped pixels) and the 1×1 case.
+    #[test]
+    fn tile_layers_equal_the_convolutions_forward_and_backward() {
+        tch::manual_seed(3);
+        for (transposed, cin, cout, k, side) in [
+            (false, 3, 5, 4, 12),
+            (false, 3, 4, 4, 14),
+            (false, 6, 2, 1, 5),
+            (true, 5, 3, 4, 3),
+            (true, 4, 4, 1, 6),
+        ] {
+            let vs = nn::VarStore::new(Device::Cpu);
+            let conv = Conv::new(&vs.root(), (cin, cout), (k, k), transposed, Compute::F32);
+            tch::no_grad(|| {
+                let _ = conv.bias.shallow_clone().uniform_(-0.5, 0.5);
+            });
+            let x = Tensor::randn([2, cin, side, side], (Kind::Float, Device::Cpu))
+                .set_requires_grad(true);
+            let ours = conv.forward(&x);
+            let s = [k, k];
+            let theirs = if transposed {
+                x.conv_transpose2d(&conv.weight, Some(&conv.bias), s, [0, 0], [0, 0], 1, [1, 1])
+            } else {
+                x.conv2d(&conv.weight, Some(&conv.bias), s, [0, 0], [1, 1], 1)
+            };
+            assert_eq!(ours.size(), theirs.size(), "{transposed} k{k}");
+            let close = |a: &Tensor, b: &Tensor| {
+                let d = (a - b).abs().max().double_value(&[]);
+                assert!(d < 1e-5, "{transposed} k{k}: max difference {d}");
+            };
+            close(&ours, &theirs);
+            let g = Tensor::randn(ours.size(), (Kind::Float, Device::Cpu));
+            let grads = |y: &Tensor| {
+                let v = [&x, &conv.weight, &conv.bias];
+                Tensor::run_backward(&[(y * &g).sum(Kind::Float)], &v, false, false)
+            };
+            for (a, b) in grads(&ours).iter().zip(grads(&theirs).iter()) {
+                close(a, b);
+            }
+        }
+    }
+
+    #[test]
+    fn dreamer_and_tile_geometries_fit_64x64_and_mismatches_name_the_layer() {
+        let dreamer_enc = [(4, 2), (4, 2), (4, 2), (4, 2)];
+        let dreamer_dec = [(5, 2), (5, 2), (6, 2), (6, 2)];
+        assert_eq!(check_geometry(64, &dreamer_enc, 1, &dreamer_dec), Ok(()));
+        assert_eq!(check_geometry(64, &[(8, 8)], 8, &[(1, 1), (8, 8)]), Ok(()));
+        assert_eq!(
+            check_geometry(32, &dreamer_enc, 1, &dreamer_dec),
+            Err("encoder layer 3's kernel 4 is larger than its 2×2 input".into())
+        );
+        assert_eq!(
+            check_geometry(64, &[(8, 8)], 1, &dreamer_dec),
+            Ok(())
+        );
+        assert_eq!(
+            check_geometry(48, &[(8, 8)], 1, &dreamer_dec),
+            Err("the decoder makes 64×64 images (1 → 5 → 13 → 30 → 64), not 48×48".into())
+        );
     }
 }
