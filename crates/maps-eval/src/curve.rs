@@ -18,11 +18,14 @@ pub struct Curve {
 }
 
 impl Curve {
-    /// The curve of a run's evaluations (mean greedy return per evaluation).
+    /// The curve of a run's evaluations (mean greedy return per evaluation), in step order
+    /// whatever their order in `evals`; of two at the same step the later in `evals` is kept.
     pub fn from_evals(evals: &[EvalPoint]) -> Self {
+        let mut sorted: Vec<&EvalPoint> = evals.iter().collect();
+        // Stable: evaluations at the same step keep their order.
+        sorted.sort_by_key(|e| e.step);
         let mut c = Curve::default();
-        for e in evals {
-            // Evaluations arrive in step order; a repeated step keeps the later one.
+        for e in sorted {
             if c.steps.last() == Some(&e.step) {
                 *c.values.last_mut().expect("values follow steps") = e.return_mean;
             } else {
@@ -117,6 +120,21 @@ mod tests {
         assert_eq!(c.at(20), Some(0.5));
         assert_eq!(c.at(30), Some(0.0));
         assert_eq!(c.at(31), None);
+    }
+
+    #[test]
+    fn evaluations_in_any_order_give_one_curve() {
+        let e = |step, return_mean| EvalPoint {
+            step,
+            return_mean,
+            return_std: None,
+            episodes: None,
+        };
+        let forward = Curve::from_evals(&[e(0, 0.0), e(10, 0.5), e(10, 0.6), e(20, 1.0)]);
+        assert_eq!(forward.steps, vec![0, 10, 20]);
+        assert_eq!(forward.values, vec![0.0, 0.6, 1.0]);
+        let shuffled = Curve::from_evals(&[e(20, 1.0), e(10, 0.5), e(0, 0.0), e(10, 0.6)]);
+        assert_eq!(shuffled, forward);
     }
 
     #[test]

@@ -6,15 +6,29 @@
 //!   ignored in `episodes.csv` (a number may be cut short) and kept in `metrics.jsonl` only if
 //!   it is a whole JSON object; a malformed line elsewhere is skipped and counted in
 //!   [`Run::warnings`];
-//! - **resumed runs that repeat rows**: (1) a line whose step is lower than the line before it
-//!   starts a replay, so the rows kept so far at or after that step are dropped (the later
-//!   copy wins); (2) in `metrics.jsonl`, of the lines with the same step, the same set of
-//!   keys (`time` and `perf/*` aside) and the same `progress/updates` (pre-training lines share
-//!   one step and differ in updates), only the last is kept;
+//! - **resumed runs that repeat rows**: a resumed run that did not cut its files back writes
+//!   its lines again from its checkpoint's step on, so the step goes back and the same steps
+//!   follow once more. (1) A line whose step is lower than the line before it starts a
+//!   *replay* when the ascending run of lines it begins re-writes a row read before it (the
+//!   same step and kind of line: in `metrics.jsonl` evaluation or not, with the same
+//!   `progress/updates`; in `episodes.csv` the same mode and task): the rows kept so far at or
+//!   after its step are dropped (the later copy wins); (2) in `metrics.jsonl`, of the lines
+//!   with the same step, the same set of keys (`time` and `perf/*` aside) and the same
+//!   `progress/updates` (pre-training lines share one step and differ in updates), only the
+//!   last is kept, and [`Run::warnings`] says how many were dropped;
+//! - **lines out of step order** (a file written backwards, or put together out of order): a
+//!   step lower than the line before it that re-writes nothing is no replay; nothing is
+//!   dropped, and [`Run::warnings`] says so. Every file is read in step order: rows are sorted
+//!   by step (in `metrics.jsonl` then by `progress/updates`, training lines before
+//!   evaluation lines), and rows that tie keep their order in the file, so that of two copies
+//!   the later line wins. A replay that drops rows it does not write again (a resumed run
+//!   killed before it got as far as the first time) says so in [`Run::warnings`];
 //! - **missing optional files**: only `config.toml` and `metrics.jsonl` are required.
 
-use std::collections::{BTreeMap, HashMap};
+use std::cmp::Ordering;
+use std::collections::{BTreeMap, HashMap, HashSet};
 use std::fs;
+use std::hash::Hash;
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
@@ -80,7 +94,7 @@ pub struct EvalPoint {
 }
 
 /// `mode` of an episode row.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
 pub enum EpisodeMode {
     Train,
     Eval,
@@ -223,7 +237,8 @@ impl Run {
         }
     }
 
-    /// The evaluations of the run, in step order (lines with `eval/return_mean`).
+    /// The evaluations of the run, in step order (lines with `eval/return_mean`; the reader
+    /// keeps [`Run::metrics`] in step order, whatever the order of the file's lines).
     pub fn evals(&self) -> Vec<EvalPoint> {
         self.metrics
             .iter()
@@ -263,9 +278,10 @@ fn lines(text: &str) -> impl Iterator<Item = (usize, &str, bool)> {
         .map(move |(i, l)| (i + 1, l, complete || i + 1 < n))
 }
 
-/// Parses `metrics.jsonl` text with the rules of the module docs.
+/// Parses `metrics.jsonl` text with the rules of the module docs: the rows come back in step
+/// order.
 pub fn parse_metrics(text: &str, warn: &mut dyn FnMut(String)) -> Vec<MetricRow> {
-    let mut rows: Vec<MetricRow> = Vec::new();
+    let mut read: Vec<(usize, MetricRow)> = Vec::new();
     for (no, line, complete) in lines(text) {
         if line.trim().is_empty() {
             continue;
@@ -292,11 +308,25 @@ pub fn parse_metrics(text: &str, warn: &mut dyn FnMut(String)) -> Vec<MetricRow>
             .filter(|(k, _)| k.as_str() != "step" && k.as_str() != "time")
             .filter_map(|(k, v)| Some((k.clone(), v.as_f64()?)))
             .collect();
-        if rows.last().is_some_and(|r| step < r.step) {
-            rows.retain(|r| r.step < step);
-        }
-        rows.push(MetricRow { step, time, values });
+        read.push((no, MetricRow { step, time, values }));
     }
+    let updates = |r: &MetricRow| r.values.get("progress/updates").map(|u| u.to_bits());
+    let is_eval = |r: &MetricRow| r.values.keys().any(|k| k.starts_with("eval/"));
+    // The slot a line fills: a replay writes the same step, kind and update count again.
+    let slot = |r: &MetricRow| (r.step, is_eval(r), updates(r));
+    // Step order; lines of one step by update count (pre-training lines share one step),
+    // then the training line before the evaluation, as the loop writes them.
+    let order = |a: &MetricRow, b: &MetricRow| {
+        let u = |r: &MetricRow| r.values.get("progress/updates").copied();
+        a.step
+            .cmp(&b.step)
+            .then_with(|| match (u(a), u(b)) {
+                (Some(x), Some(y)) => x.total_cmp(&y),
+                (x, y) => x.is_some().cmp(&y.is_some()),
+            })
+            .then_with(|| is_eval(a).cmp(&is_eval(b)))
+    };
+    let rows = in_step_order(read, |r| r.step, slot, order).rows(warn);
     // Of the rows with the same step, key set and update count, keep the last.
     let signature = |r: &MetricRow| {
         let keys: Vec<&str> = r
@@ -305,8 +335,7 @@ pub fn parse_metrics(text: &str, warn: &mut dyn FnMut(String)) -> Vec<MetricRow>
             .map(String::as_str)
             .filter(|k| !k.starts_with("perf/"))
             .collect();
-        let updates = r.values.get("progress/updates").map(|u| u.to_bits());
-        (r.step, updates, keys.join("\u{1f}"))
+        (r.step, updates(r), keys.join("\u{1f}"))
     };
     let mut last: HashMap<(u64, Option<u64>, String), usize> = HashMap::new();
     for (i, r) in rows.iter().enumerate() {
@@ -323,6 +352,84 @@ pub fn parse_metrics(text: &str, warn: &mut dyn FnMut(String)) -> Vec<MetricRow>
         .filter(|(i, r)| last[&signature(r)] == *i)
         .map(|(_, r)| r.clone())
         .collect()
+}
+
+/// The rows of a record file in step order, and what [`in_step_order`] noticed on the way.
+struct InStepOrder<T> {
+    rows: Vec<T>,
+    /// Line numbers of the backward steps that replay nothing.
+    disordered: Vec<usize>,
+    /// Replays that dropped rows they do not re-write: (line, its step, how many).
+    dropped: Vec<(usize, u64, usize)>,
+}
+
+/// The rows of a record file (with their line numbers, in file order) in step order, by the
+/// replay rule of the module docs. Each ascending run of lines after the first starts with a
+/// step lower than the line before it; when one of its rows fills the `slot` of a row kept so
+/// far, it is a resumed run's replay and the kept rows at or after its first step are dropped.
+/// The rows are then sorted by `order` (stable: rows that tie keep their order in the file).
+fn in_step_order<T, K: Hash + Eq>(
+    read: Vec<(usize, T)>,
+    step: impl Fn(&T) -> u64,
+    slot: impl Fn(&T) -> K,
+    order: impl Fn(&T, &T) -> Ordering,
+) -> InStepOrder<T> {
+    let mut kept: Vec<T> = Vec::new();
+    let mut slots: HashSet<K> = HashSet::new();
+    let (mut disordered, mut dropped) = (Vec::new(), Vec::new());
+    let mut lines = read.into_iter().peekable();
+    while let Some((no, first)) = lines.next() {
+        let from = step(&first);
+        let mut run = vec![first];
+        while let Some((_, next)) = lines
+            .next_if(|(_, next)| step(next) >= step(run.last().expect("a run has a first row")))
+        {
+            run.push(next);
+        }
+        if !kept.is_empty() {
+            if run.iter().any(|r| slots.contains(&slot(r))) {
+                let rewritten: HashSet<K> = run.iter().map(&slot).collect();
+                let lost = kept
+                    .iter()
+                    .filter(|k| step(k) >= from && !rewritten.contains(&slot(k)))
+                    .count();
+                if lost > 0 {
+                    dropped.push((no, from, lost));
+                }
+                kept.retain(|k| step(k) < from);
+                slots = kept.iter().map(&slot).collect();
+            } else {
+                disordered.push(no);
+            }
+        }
+        slots.extend(run.iter().map(&slot));
+        kept.extend(run);
+    }
+    kept.sort_by(|a, b| order(a, b));
+    InStepOrder {
+        rows: kept,
+        disordered,
+        dropped,
+    }
+}
+
+impl<T> InStepOrder<T> {
+    /// Says which lines went back to a lower step without replaying anything, and which
+    /// replays dropped rows they do not write again; returns the rows.
+    fn rows(self, warn: &mut dyn FnMut(String)) -> Vec<T> {
+        if let Some(first) = self.disordered.first() {
+            warn(format!(
+                "{} line(s) out of step order (the first at line {first}): their step is lower than the line before them and they re-write no line read before (no resumed run's replay); nothing dropped, read in step order",
+                self.disordered.len()
+            ));
+        }
+        for (no, step, n) in &self.dropped {
+            warn(format!(
+                "line {no} goes back to step {step} and re-writes lines read before, as a resumed run does: {n} earlier row(s) at or after step {step} that it does not write again were dropped too"
+            ));
+        }
+        self.rows
+    }
 }
 
 /// Parses `episodes.csv` text (header `step,mode,return,length,task`, the task CSV-quoted when
@@ -345,7 +452,7 @@ pub fn parse_episodes(
             })
         }
     }
-    let mut rows: Vec<EpisodeRow> = Vec::new();
+    let mut read: Vec<(usize, EpisodeRow)> = Vec::new();
     for (no, line, complete) in it {
         if !complete || line.trim().is_empty() {
             continue;
@@ -354,12 +461,15 @@ pub fn parse_episodes(
             warn(format!("line {no} skipped: not `{EPISODES_HEADER}`"));
             continue;
         };
-        if rows.last().is_some_and(|r| row.step < r.step) {
-            rows.retain(|r| r.step < row.step);
-        }
-        rows.push(row);
+        read.push((no, row));
     }
-    Ok(rows)
+    Ok(in_step_order(
+        read,
+        |r| r.step,
+        |r| (r.step, r.mode.clone(), r.task.clone()),
+        |a, b| a.step.cmp(&b.step),
+    )
+    .rows(warn))
 }
 
 fn parse_episode(line: &str) -> Option<EpisodeRow> {
@@ -462,6 +572,123 @@ mod tests {
         );
         assert_eq!(w.len(), 2, "{w:?}");
         assert!(w[0].contains("line 9"), "{w:?}");
+    }
+
+    /// A run's lines as the training loop writes them: at each step after 0 a training line,
+    /// then an evaluation line.
+    fn written(evals: &[(u64, f64)]) -> Vec<String> {
+        let mut lines = Vec::new();
+        for (i, &(step, ret)) in evals.iter().enumerate() {
+            if i > 0 {
+                lines.push(format!(
+                    "{{\"step\":{step},\"progress/updates\":{step},\"train/a\":{ret}}}"
+                ));
+            }
+            lines.push(format!(
+                "{{\"step\":{step},\"progress/updates\":{step},\"eval/return_mean\":{ret}}}"
+            ));
+        }
+        lines
+    }
+
+    fn evals_of(rows: &[MetricRow]) -> Vec<(u64, f64)> {
+        rows.iter()
+            .filter_map(|r| Some((r.step, *r.values.get("eval/return_mean")?)))
+            .collect()
+    }
+
+    #[test]
+    fn a_reversed_file_is_read_in_step_order() {
+        // Issue 29: a metrics.jsonl written backwards lost every evaluation but the one at
+        // step 0 (each line "replayed" the one before it).
+        let evals: Vec<(u64, f64)> = (0..=8u32)
+            .map(|i| (u64::from(i) * 2500, f64::from(i) / 8.0))
+            .collect();
+        let lines = written(&evals);
+        let (forward, w) = metrics(&(lines.join("\n") + "\n"));
+        assert!(w.is_empty(), "{w:?}");
+        let mut reversed = lines.clone();
+        reversed.reverse();
+        let (back, w) = metrics(&(reversed.join("\n") + "\n"));
+        assert_eq!(evals_of(&back), evals);
+        assert_eq!(back, forward);
+        // Eight steps go back (the two lines of one step stay together), none is a replay.
+        assert_eq!(w.len(), 1, "{w:?}");
+        assert!(
+            w[0].starts_with("8 line(s) out of step order (the first at line 3)"),
+            "{w:?}"
+        );
+    }
+
+    #[test]
+    fn a_shuffled_file_keeps_every_line() {
+        let evals = [(0, 0.0), (10, 0.25), (20, 0.5), (30, 1.0)];
+        // 0e 10t 10e 20t 20e 30t 30e, shuffled.
+        let lines = written(&evals);
+        let shuffled = [5, 2, 4, 0, 6, 1, 3].map(|i| format!("{}\n", lines[i]));
+        let (rows, w) = metrics(&shuffled.concat());
+        let (forward, _) = metrics(&(lines.join("\n") + "\n"));
+        assert_eq!(rows, forward);
+        assert_eq!(evals_of(&rows), evals);
+        // Lines 2 (10 after 30), 4 (0 after 20) and 6 (10 after 30) go back.
+        assert_eq!(w.len(), 1, "{w:?}");
+        assert!(
+            w[0].starts_with("3 line(s) out of step order (the first at line 2)"),
+            "{w:?}"
+        );
+    }
+
+    #[test]
+    fn a_repeated_evaluation_keeps_the_later_line_with_a_warning() {
+        let evals = [(0, 0.0), (10, 0.25), (20, 0.5), (30, 1.0)];
+        let mut lines = written(&evals);
+        // The evaluation at 20 written twice, the second time 0.75; then the file reversed.
+        lines.insert(5, lines[4].replace("0.5", "0.75"));
+        let forward = lines.join("\n") + "\n";
+        lines.reverse();
+        let reversed = lines.join("\n") + "\n";
+        let (rows, w) = metrics(&forward);
+        assert_eq!(
+            evals_of(&rows),
+            vec![(0, 0.0), (10, 0.25), (20, 0.75), (30, 1.0)]
+        );
+        assert_eq!(
+            w,
+            vec!["1 repeated line(s) dropped (same step and keys; the last is kept)"]
+        );
+        // Reversed, 0.5 is the later line.
+        let (rows, w) = metrics(&reversed);
+        assert_eq!(
+            evals_of(&rows),
+            vec![(0, 0.0), (10, 0.25), (20, 0.5), (30, 1.0)]
+        );
+        assert_eq!(w.len(), 2, "{w:?}");
+        assert!(w[0].starts_with("3 line(s) out of step order"), "{w:?}");
+        assert!(w[1].starts_with("1 repeated line(s) dropped"), "{w:?}");
+    }
+
+    #[test]
+    fn a_replay_says_what_it_drops_without_writing_it_again() {
+        // Resumed at 10 but killed again at 20: the old row at 30 is dropped (it belongs to
+        // the run before the resume) and said.
+        let text = concat!(
+            "{\"step\":0,\"eval/return_mean\":0.0}\n",
+            "{\"step\":10,\"train/a\":1.0}\n",
+            "{\"step\":20,\"train/a\":2.0}\n",
+            "{\"step\":30,\"train/a\":3.0}\n",
+            "{\"step\":10,\"train/a\":1.5}\n",
+            "{\"step\":20,\"train/a\":2.5}\n",
+        );
+        let (rows, w) = metrics(text);
+        let a: Vec<(u64, f64)> = rows
+            .iter()
+            .filter_map(|r| Some((r.step, *r.values.get("train/a")?)))
+            .collect();
+        assert_eq!(a, vec![(10, 1.5), (20, 2.5)]);
+        assert_eq!(
+            w,
+            vec!["line 5 goes back to step 10 and re-writes lines read before, as a resumed run does: 1 earlier row(s) at or after step 10 that it does not write again were dropped too"]
+        );
     }
 
     #[test]

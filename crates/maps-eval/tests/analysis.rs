@@ -426,3 +426,94 @@ fn pairwise_by_hand() {
     let md = String::from_utf8(files[0].bytes.clone()).unwrap();
     assert!(md.contains("### microgrid\n\n| A | B | runs | AUC | early return | asymptote |\n|---|---|---|---|---|---|\n| scratch | x | 3, 2 | 0.250 ["), "{md}");
 }
+
+fn temp_dir(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("maps-eval-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// Two arms of five runs with the same evaluations, written by the training loop
+/// (`common::FakeRun`); the second arm's metrics.jsonl is `reorder`ed.
+fn same_runs_reordered(name: &str, reorder: fn(&mut Vec<&str>)) -> Analysis {
+    let root = temp_dir(name);
+    for seed in 0..5 {
+        let evals = common::learning_curve(0.0, 0.95, 40_000.0, 80_000, 2_500, seed, 7)
+            .into_iter()
+            .map(|(s, v)| (s, v.clamp(0.0, 1.0)))
+            .collect::<Vec<_>>();
+        for arm in ["a", "b"] {
+            let dir = common::FakeRun {
+                task: "microgrid",
+                seed,
+                label: Some(arm),
+                kind: Some("finetune"),
+                components: None,
+                prefill: 5_000,
+                evals: evals.clone(),
+            }
+            .write(&root.join(format!("{arm}/seed{seed}")));
+            if arm == "b" {
+                let path = dir.join("metrics.jsonl");
+                let text = std::fs::read_to_string(&path).unwrap();
+                let mut lines: Vec<&str> = text.lines().collect();
+                reorder(&mut lines);
+                std::fs::write(&path, lines.join("\n") + "\n").unwrap();
+            }
+        }
+    }
+    let found = maps_eval::discover(std::slice::from_ref(&root)).unwrap();
+    let _ = std::fs::remove_dir_all(&root);
+    let (a, b): (Vec<&Run>, Vec<&Run>) = found.runs.iter().partition(|r| r.label == "a");
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(x.evals(), y.evals(), "{}", y.dir.display());
+        assert!(x.warnings.is_empty(), "{:?}", x.warnings);
+        assert_eq!(y.warnings.len(), 1, "{:?}", y.warnings);
+        assert!(
+            y.warnings[0].contains("out of step order"),
+            "{:?}",
+            y.warnings
+        );
+    }
+    analyse(found.runs)
+}
+
+/// Issue 29: an arm whose metrics.jsonl lists the same evaluations backwards (or shuffled)
+/// is the same arm: the same metrics, P(A > B) = ½ exactly on every score, a difference of
+/// exactly 0, and no "evaluated to step 0".
+#[test]
+fn issue29_the_same_evaluations_in_another_order_tie_exactly() {
+    let reversed = same_runs_reordered("reversed", |l| l.reverse());
+    // A fixed shuffle: every third line moved to the front, backwards.
+    let shuffled = same_runs_reordered("shuffled", |l| {
+        let mut front: Vec<&str> = l.iter().step_by(3).copied().collect();
+        front.reverse();
+        let rest = l
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| i % 3 != 0)
+            .map(|(_, s)| *s);
+        *l = front.into_iter().chain(rest).collect();
+    });
+    for a in [reversed, shuffled] {
+        let (x, y) = (
+            a.cell("microgrid", "a").unwrap(),
+            a.cell("microgrid", "b").unwrap(),
+        );
+        assert_eq!(x.runs, y.runs);
+        assert_eq!(x.runs[0].final_step, 80_000);
+        assert!(
+            a.warnings.iter().all(|w| !w.contains("evaluated to step")),
+            "{:?}",
+            a.warnings
+        );
+        let scores: Vec<&str> = a.pairwise.iter().map(|p| p.score.name()).collect();
+        assert_eq!(scores, ["auc", "early", "asymptote"]);
+        for p in &a.pairwise {
+            assert_eq!((p.a.as_str(), p.b.as_str()), ("a", "b"));
+            assert_eq!(p.value.point, 0.5, "{p:?}");
+            assert_eq!(p.difference.point, 0.0, "{p:?}");
+        }
+    }
+}
