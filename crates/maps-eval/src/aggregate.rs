@@ -67,7 +67,8 @@ pub fn median(scores: &ScoreMatrix) -> f64 {
 /// γ = 1 for normalised scores). Lower is better.
 pub fn optimality_gap(scores: &ScoreMatrix, gamma: f64) -> f64 {
     let n = scores.len() as f64;
-    gamma - scores.pooled().map(|s| s.min(gamma)).sum::<f64>() / n
+    let capped: Vec<f64> = scores.pooled().map(|s| s.min(gamma)).collect();
+    gamma - crate::stats::sum(&capped) / n
 }
 
 /// The four aggregates in the order rliable's papers show them: IQM, median, mean,

@@ -6,21 +6,33 @@
 
 use std::f64::consts::PI;
 
-/// Mean of the values (NaN for none).
+/// The sum of the values, added in one order whatever their order in `xs`: ascending
+/// (`f64::total_cmp`). The same numbers in any order give the same bits, so two runs with the
+/// same evaluations tie exactly in P(A > B) (issue 29: equal asymptotes summed in two orders
+/// differed in the last bit and counted as a win).
+pub fn sum(xs: &[f64]) -> f64 {
+    let mut v = xs.to_vec();
+    v.sort_by(f64::total_cmp);
+    v.iter().fold(0.0, |acc, x| acc + x)
+}
+
+/// Mean of the values (NaN for none), from [`sum`]: independent of their order.
 pub fn mean(xs: &[f64]) -> f64 {
     if xs.is_empty() {
         return f64::NAN;
     }
-    xs.iter().sum::<f64>() / xs.len() as f64
+    sum(xs) / xs.len() as f64
 }
 
-/// Sample standard deviation (n − 1 in the denominator; NaN for fewer than two values).
+/// Sample standard deviation (n − 1 in the denominator; NaN for fewer than two values),
+/// independent of the values' order.
 pub fn std(xs: &[f64]) -> f64 {
     if xs.len() < 2 {
         return f64::NAN;
     }
     let m = mean(xs);
-    (xs.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (xs.len() - 1) as f64).sqrt()
+    let squares: Vec<f64> = xs.iter().map(|x| (x - m) * (x - m)).collect();
+    (sum(&squares) / (xs.len() - 1) as f64).sqrt()
 }
 
 /// Median (the mean of the two middle values for an even count; NaN for none).

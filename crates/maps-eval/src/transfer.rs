@@ -15,6 +15,10 @@
 //! - **time to threshold**: the first evaluation step at which the mean over seeds reaches
 //!   the threshold, counting only steps where every seed has a value; "not reached" is `None`,
 //!   never the budget.
+//!
+//! Each is computed once per run, from its curve in step order, and every mean and sum adds
+//! its terms in one order ([`crate::stats::sum`]): equal numbers give equal bits, so that
+//! equal scores tie exactly in P(A > B).
 
 use crate::curve::{Band, Curve};
 use crate::scores::Normalizer;
@@ -158,13 +162,13 @@ pub fn normalized_auc(curve: &Curve, norm: &Normalizer) -> Option<f64> {
         return None;
     }
     let span = (curve.steps[curve.len() - 1] - curve.steps[0]) as f64;
-    let area: f64 = curve
+    let trapezoids: Vec<f64> = curve
         .steps
         .windows(2)
         .zip(curve.values.windows(2))
         .map(|(s, v)| (s[1] - s[0]) as f64 * (norm.score(v[0]) + norm.score(v[1])) / 2.0)
-        .sum();
-    Some(area / span)
+        .collect();
+    Some(crate::stats::sum(&trapezoids) / span)
 }
 
 /// First step at which the mean over all `seeds` reaches `threshold` (steps where fewer
@@ -222,6 +226,54 @@ mod tests {
         // 11 points: the last ⌈1.1⌉ = 2.
         let v: Vec<f64> = (0..11).map(f64::from).collect();
         assert_eq!(asymptote(&v), 9.5);
+    }
+
+    #[test]
+    fn the_same_numbers_in_another_order_give_the_same_bits() {
+        // Issue 29. Added in their own order, 0.1 + 0.2 + 0.3 and 0.3 + 0.2 + 0.1 differ in
+        // the last bit; the asymptote (the last 3 of 21 points) and the early return do not.
+        assert_ne!(0.1f64 + 0.2 + 0.3, 0.3f64 + 0.2 + 0.1);
+        let head = [0.0, 0.1, 0.2, 0.3, 0.4, 0.7];
+        let tail = [0.1, 0.2, 0.3];
+        let points = |head: &[f64], tail: &[f64]| -> Vec<(u64, f64)> {
+            let middle = [0.5; 12];
+            head.iter()
+                .chain(&middle)
+                .chain(tail)
+                .enumerate()
+                .map(|(i, &v)| (i as u64 * 1000, v))
+                .collect()
+        };
+        let (mut rhead, mut rtail) = (head, tail);
+        rhead.reverse();
+        rtail.reverse();
+        let (a, b) = (curve(&points(&head, &tail)), curve(&points(&rhead, &rtail)));
+        assert_eq!(a.len(), 21);
+        let norm = normalizer("microgrid");
+        // Budget 20k: steps ≤ 5000, the six points of `head`.
+        let (ma, mb) = (
+            run_metrics(0, &a, &norm, Some(20_000)).unwrap(),
+            run_metrics(0, &b, &norm, Some(20_000)).unwrap(),
+        );
+        assert_eq!(ma.asymptote, mb.asymptote);
+        assert_eq!(ma.asymptote, crate::stats::sum(&tail) / 3.0);
+        assert_eq!(ma.early, mb.early);
+        assert_ne!(
+            head.iter().sum::<f64>(),
+            rhead.iter().sum::<f64>(),
+            "the test needs numbers whose order shows"
+        );
+        // A curve and its mirror image have the same trapezoids.
+        let mirror: Vec<(u64, f64)> = a
+            .steps
+            .iter()
+            .zip(a.values.iter().rev())
+            .map(|(&s, &v)| (s, v))
+            .collect();
+        assert_eq!(
+            normalized_auc(&a, &norm),
+            normalized_auc(&curve(&mirror), &norm)
+        );
     }
 
     #[test]

@@ -517,3 +517,48 @@ fn issue29_the_same_evaluations_in_another_order_tie_exactly() {
         }
     }
 }
+
+/// Issue 29: two arms whose runs evaluated the same numbers in another order within the
+/// windows that make their scores (the early window's six points, the asymptote's last three)
+/// have equal early returns and asymptotes, and P(A > B) counts them as ties: ½ exactly.
+#[test]
+fn issue29_equal_scores_from_numbers_in_another_order_tie() {
+    let head = [0.0, 0.1, 0.2, 0.3, 0.4, 0.7];
+    let tail = [0.1, 0.2, 0.3];
+    let evals = |seed: u64, reversed: bool| -> Vec<(u64, f64)> {
+        let (mut h, mut t) = (head, tail);
+        if reversed {
+            h.reverse();
+            t.reverse();
+        }
+        let middle = [0.5 + seed as f64 / 100.0; 12];
+        h.iter()
+            .chain(&middle)
+            .chain(&t)
+            .enumerate()
+            .map(|(i, &v)| (i as u64 * 1000, v))
+            .collect()
+    };
+    // Budget 20k: the early window is steps ≤ 5000.
+    let runs = (0..5)
+        .flat_map(|seed| {
+            [
+                mem_run("microgrid", "a", seed, Some(20_000), &evals(seed, false)),
+                mem_run("microgrid", "b", seed, Some(20_000), &evals(seed, true)),
+            ]
+        })
+        .collect();
+    let a = analyse(runs);
+    for score in [ScoreKind::Early, ScoreKind::Asymptote] {
+        let p = a.pairwise.iter().find(|p| p.score == score).unwrap();
+        assert_eq!((p.a.as_str(), p.b.as_str()), ("a", "b"));
+        assert_eq!(p.value.point, 0.5, "{p:?}");
+        assert_eq!(p.difference.point, 0.0, "{p:?}");
+    }
+    let (x, y) = (
+        a.cell("microgrid", "a").unwrap(),
+        a.cell("microgrid", "b").unwrap(),
+    );
+    assert_eq!(x.asymptote.values, y.asymptote.values);
+    assert_eq!(x.asymptote.values[0], (0.1 + 0.2 + 0.3) / 3.0);
+}
