@@ -93,10 +93,31 @@ pub fn slug(task: &str) -> String {
         .join("-")
 }
 
-/// A number for Markdown with `decimals` decimals; `—` for NaN.
+/// Digits a number may gain beyond its precision before it is written in scientific notation.
+const MAX_EXTRA_DECIMALS: usize = 6;
+
+/// `x` with `decimals` decimals, such that a sign is never lost: a number that is not zero
+/// but rounds to zero at that precision gains decimals until its first digit shows
+/// (`-0.0004` with 3 decimals is `-0.0004`, not `-0.000`, and `0.0004` is not `0.000`), and
+/// past [`MAX_EXTRA_DECIMALS`] more it is written as `4e-12`; zero itself (also `-0.0`) has no
+/// sign. So an interval that excludes 0 never prints a bound of 0 (issue 29). `x` is finite.
+fn fixed(x: f64, decimals: usize) -> String {
+    if x == 0.0 {
+        return format!("{:.decimals$}", 0.0);
+    }
+    for d in decimals..=decimals + MAX_EXTRA_DECIMALS {
+        let text = format!("{x:.d$}");
+        if text.parse::<f64>().is_ok_and(|y| y != 0.0) {
+            return text;
+        }
+    }
+    format!("{x:.0e}")
+}
+
+/// A number for Markdown with `decimals` decimals ([`fixed`]); `—` for NaN.
 fn num_with(x: f64, decimals: usize) -> String {
     if x.is_finite() {
-        format!("{x:.decimals$}")
+        fixed(x, decimals)
     } else {
         "—".into()
     }
@@ -116,10 +137,10 @@ fn num(x: f64) -> String {
     num_with(x, decimals_for(x.abs()))
 }
 
-/// A number for CSV: 6 decimals, empty for NaN.
+/// A number for CSV: 6 decimals ([`fixed`]: more when it would round to zero), empty for NaN.
 fn csv_num(x: f64) -> String {
     if x.is_finite() {
-        format!("{x:.6}")
+        fixed(x, 6)
     } else {
         String::new()
     }
@@ -1085,4 +1106,45 @@ pub fn write(out: &Path, files: &[ReportFile]) -> Result<(), crate::EvalError> {
         std::fs::write(&path, &f.bytes).map_err(crate::error::write_err(&path))?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_sign_is_never_lost() {
+        // Issue 29: claim 6's asymptote interval printed [0.000, 0.004] with its lower bound at
+        // −0.0005, so the interval seemed to exclude 0.
+        assert_eq!(fixed(-0.00047, 3), "-0.0005");
+        assert_eq!(fixed(0.0004, 3), "0.0004");
+        assert_eq!(fixed(-0.0012, 3), "-0.001");
+        assert_eq!(fixed(4e-7, 6), "0.0000004");
+        assert_eq!(fixed(-4.4e-7, 6), "-0.0000004");
+        assert_eq!(fixed(1.5, 3), "1.500");
+        // Zero has no sign, also when computed as −0.0.
+        assert_eq!(fixed(0.0, 3), "0.000");
+        assert_eq!(fixed(-0.0, 6), "0.000000");
+        // Past 6 more decimals, scientific notation.
+        assert_eq!(fixed(-3e-15, 3), "-3e-15");
+        let iv = Interval {
+            point: 0.002,
+            lo: -0.00047,
+            hi: 0.004,
+        };
+        assert_eq!(with_interval(&iv), "0.002 [-0.0005, 0.004]");
+        assert_eq!(
+            with_interval(&Interval {
+                point: -0.002,
+                lo: -0.004,
+                hi: 0.0003
+            }),
+            "-0.002 [-0.004, 0.0003]"
+        );
+        assert_eq!(csv_num(-4.4e-7), "-0.0000004");
+        assert_eq!(csv_num(0.25), "0.250000");
+        assert_eq!(csv_num(f64::NAN), "");
+        assert_eq!(num(-0.0), "0.000");
+        assert_eq!(num(-250.04), "-250.0");
+    }
 }

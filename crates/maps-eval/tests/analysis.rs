@@ -562,3 +562,41 @@ fn issue29_equal_scores_from_numbers_in_another_order_tie() {
     assert_eq!(x.asymptote.values, y.asymptote.values);
     assert_eq!(x.asymptote.values[0], (0.1 + 0.2 + 0.3) / 3.0);
 }
+
+/// Issue 29: an interval whose bound rounds to zero at the printed precision keeps its sign,
+/// in report.md's tables and in the CSV files.
+#[test]
+fn issue29_bounds_near_zero_keep_their_sign() {
+    // Every score of a run is its one value v (evaluations at 0 and at the budget). x − scratch
+    // = 0.005953 with Welch df 1: half width t(0.975, 1)·0.0005 = 0.0063531, so the interval
+    // is [−0.0004001, 0.0123061].
+    let run = |m: &str, seed: u64, v: f64| {
+        mem_run("microgrid", m, seed, Some(40_000), &[(0, v), (40_000, v)])
+    };
+    let a = analyse(vec![
+        run("scratch", 0, 0.4995),
+        run("scratch", 1, 0.5005),
+        run("x", 0, 0.505953),
+        run("x", 1, 0.505953),
+    ]);
+    let x = a.cell("microgrid", "x").unwrap();
+    let j = x.early_jump_start.as_ref().unwrap();
+    assert!(close(j.t.lo, 0.005953 - T1 * 0.0005), "{j:?}");
+    let files = report::render(&a, &Context::default(), false);
+    let text = |name: &str| {
+        String::from_utf8(files.iter().find(|f| f.name == name).unwrap().bytes.clone()).unwrap()
+    };
+    let md = text("report.md");
+    // The jump-starts in the task's table, x − scratch.
+    assert!(
+        md.contains("| x | 2 | 40000 | 0.506 [0.506, 0.506] | 0.006 [-0.0004, 0.012] | 0.506 [0.506, 0.506] | 0.006 [-0.0004, 0.012] |"),
+        "{md}"
+    );
+    // The pairwise table, scratch − x: the upper bound +0.0004 is not "0.000".
+    assert!(md.contains("<br>Δ -0.006 [-0.012, 0.0004] |"), "{md}");
+    let csv = text("pairwise.csv");
+    assert!(
+        csv.contains("\nmicrogrid,asymptote,scratch,x,2,2,0.000000,0.000000,0.000000,-0.005953,-0.012306,0.000400\n"),
+        "{csv}"
+    );
+}
