@@ -3,7 +3,8 @@
 //! intervals; per method the rliable aggregates over tasks, the probability of improvement over
 //! the baseline and the performance profile; per task P(A > B) for every pair of methods; the
 //! Table 5.1 rows of Space Invaders; and the warnings a reader needs (settings that differ
-//! within a task, groups too small to bootstrap, early windows not complete). Pure: no IO.
+//! within a task, runs of one task from several builds, groups too small to bootstrap, early
+//! windows not complete). Pure: no IO.
 
 use std::collections::BTreeMap;
 
@@ -13,7 +14,7 @@ use crate::curve::{align, Band, Curve};
 use crate::discover::Groups;
 use crate::error::EvalError;
 use crate::pairwise::{self, Pairwise};
-use crate::run::Run;
+use crate::run::{Build, Run};
 use crate::scores::{self, Normalizer};
 use crate::settings::{self, Settings};
 use crate::stats::{self, Interval};
@@ -165,6 +166,8 @@ pub struct Cell {
     pub runs: Vec<RunMetrics>,
     /// The same runs' training settings.
     pub settings: Vec<Settings>,
+    /// The same runs' builds: the one that started each, then one per resume ([`Run::builds`]).
+    pub builds: Vec<Vec<Build>>,
     /// The seeds' curves, by seed.
     pub curves: Vec<Curve>,
     pub band: Band,
@@ -377,6 +380,7 @@ fn build_cell(
     let mut curves = Vec::new();
     let mut metrics = Vec::new();
     let mut run_settings = Vec::new();
+    let mut builds = Vec::new();
     let (mut no_budget, mut incomplete) = (Vec::new(), Vec::new());
     for run in runs {
         let curve = Curve::from_evals(&run.evals());
@@ -395,6 +399,7 @@ fn build_cell(
             metrics.push(m);
             curves.push(curve);
             run_settings.push(run.settings());
+            builds.push(run.builds.clone());
         }
     }
     if metrics.is_empty() {
@@ -441,6 +446,7 @@ fn build_cell(
         threshold,
         runs: metrics,
         settings: run_settings,
+        builds,
         curves,
         band,
     })
@@ -619,6 +625,48 @@ fn atari_tables(tasks: &[String], cells: &[Cell]) -> Vec<AtariTable> {
         .collect()
 }
 
+/// The builds of some cells' runs, each with the runs it wrote per method (in the cells'
+/// order); a run resumed by another build counts under each build that wrote it.
+pub fn builds_of<'a>(cells: &[&'a Cell]) -> BTreeMap<&'a Build, Vec<(&'a str, usize)>> {
+    let mut out: BTreeMap<&Build, Vec<(&str, usize)>> = BTreeMap::new();
+    for c in cells {
+        for run in &c.builds {
+            let mut distinct: Vec<&Build> = run.iter().collect();
+            distinct.sort();
+            distinct.dedup();
+            for b in distinct {
+                let methods = out.entry(b).or_default();
+                match methods.iter_mut().find(|(m, _)| *m == c.method) {
+                    Some((_, n)) => *n += 1,
+                    None => methods.push((&c.method, 1)),
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The warning for a task whose runs come from more than one build (run.json's `git_commit`
+/// and `git_dirty`): one figure would compare code that changed between its arms or seeds.
+fn builds_warning(task: &str, cells: &[&Cell]) -> Option<String> {
+    let builds = builds_of(cells);
+    if builds.len() < 2 {
+        return None;
+    }
+    let parts: Vec<String> = builds
+        .iter()
+        .map(|(b, methods)| {
+            let runs: Vec<String> = methods.iter().map(|(m, n)| format!("{m} {n}")).collect();
+            format!("{} ({})", b.short(), runs.join(", "))
+        })
+        .collect();
+    Some(format!(
+        "{task}: its runs come from {} builds (run.json `git_commit`, `git_dirty`; a resumed run counts under each build that wrote it): {}: its figures may compare code that changed between them",
+        builds.len(),
+        parts.join("; ")
+    ))
+}
+
 /// P(A > B) for every pair of methods on every task.
 fn pairwise_comparisons(a: &Analysis) -> Vec<Pairwise> {
     let mut out = Vec::new();
@@ -643,8 +691,8 @@ fn pairwise_comparisons(a: &Analysis) -> Vec<Pairwise> {
     out
 }
 
-/// Per task: the settings in which its methods differ, and the groups with fewer than
-/// [`FEW_RUNS`] runs.
+/// Per task: the settings in which its methods differ, builds when its runs come from more
+/// than one, and the groups with fewer than [`FEW_RUNS`] runs.
 fn task_warnings(a: &Analysis) -> Vec<String> {
     let mut out = Vec::new();
     for task in &a.tasks {
@@ -654,6 +702,7 @@ fn task_warnings(a: &Analysis) -> Vec<String> {
             .map(|c| (c.method.as_str(), c.settings.as_slice()))
             .collect();
         out.extend(settings::differences(task, &methods));
+        out.extend(builds_warning(task, &cells));
         let few: Vec<String> = cells
             .iter()
             .filter(|c| c.runs.len() < FEW_RUNS)

@@ -6,7 +6,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use crate::aggregate::AGGREGATE_NAMES;
-use crate::analysis::{Analysis, AtariTable, Cell, JumpStart, Summary};
+use crate::analysis::{self, Analysis, AtariTable, Cell, JumpStart, Summary};
 use crate::plot::charts::{IntervalChart, IntervalPanel, IntervalRow, LineChart, Series};
 use crate::plot::{method_color, Figure, Rgb};
 use crate::scores::{self, PUBLISHED_SPACE_INVADERS_5M};
@@ -46,6 +46,7 @@ pub fn render(analysis: &Analysis, context: &Context, figures: bool) -> Vec<Repo
         text_file("pairwise.csv", pairwise_csv(analysis)),
         text_file("curves.csv", curves_csv(analysis)),
         text_file("profiles.csv", profiles_csv(analysis)),
+        text_file("provenance.csv", provenance_csv(analysis)),
     ];
     for table in &analysis.atari {
         files.push(text_file(
@@ -217,6 +218,7 @@ fn markdown(a: &Analysis, ctx: &Context, figures: bool) -> String {
     pairwise_section(&mut s, a);
     profile_section(&mut s, a, figures);
     atari_section(&mut s, a, figures);
+    provenance_section(&mut s, a);
     if !ctx.notes.is_empty() {
         let _ = writeln!(s, "## Notes\n");
         for n in &ctx.notes {
@@ -325,6 +327,38 @@ fn profile_section(s: &mut String, a: &Analysis, figures: bool) {
         );
         let _ = writeln!(s, "![performance profile](figures/profile.png)\n");
     }
+}
+
+/// The builds each method's runs come from, per task.
+fn provenance_section(s: &mut String, a: &Analysis) {
+    let _ = writeln!(
+        s,
+        "## Provenance
+"
+    );
+    let _ = writeln!(
+        s,
+        "The builds of `maps` that wrote the runs (run.json `git_commit`, first 7 characters, and `git_dirty`), with the number of runs each wrote; a run resumed by another build counts under each. Every run, and every resume: provenance.csv.
+"
+    );
+    let _ = writeln!(s, "| task | method | runs | builds |");
+    let _ = writeln!(s, "|---|---|---|---|");
+    for task in &a.tasks {
+        for c in a.task_cells(task) {
+            let builds: Vec<String> = analysis::builds_of(&[c])
+                .iter()
+                .map(|(b, runs)| format!("{} ({})", b.short(), runs[0].1))
+                .collect();
+            let _ = writeln!(
+                s,
+                "| {task} | {} | {} | {} |",
+                c.method,
+                c.runs.len(),
+                builds.join(", ")
+            );
+        }
+    }
+    let _ = writeln!(s);
 }
 
 /// Table 5.1 of each Space Invaders task.
@@ -726,6 +760,33 @@ fn profiles_csv(a: &Analysis) -> String {
                 csv_num(v.lo),
                 csv_num(v.hi)
             );
+        }
+    }
+    s
+}
+
+/// One row per run.json entry of every run: the build that started it (`start`), then each
+/// resume (`resume 1`, …).
+fn provenance_csv(a: &Analysis) -> String {
+    let mut s = String::from("task,method,seed,entry,commit,dirty\n");
+    for c in &a.cells {
+        for (run, builds) in c.runs.iter().zip(&c.builds) {
+            for (i, b) in builds.iter().enumerate() {
+                let entry = if i == 0 {
+                    "start".to_string()
+                } else {
+                    format!("resume {i}")
+                };
+                let _ = writeln!(
+                    s,
+                    "{},{},{},{entry},{},{}",
+                    csv_field(&c.task),
+                    csv_field(&c.method),
+                    run.seed,
+                    csv_field(b.commit.as_deref().unwrap_or("")),
+                    b.dirty.map_or(String::new(), |d| d.to_string())
+                );
+            }
         }
     }
     s

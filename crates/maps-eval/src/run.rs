@@ -1,5 +1,6 @@
-//! Reading one run directory back: `config.toml`, `run.json`, `metrics.jsonl`,
-//! `episodes.csv` and, for fine-tuning runs, `transfer.json` (docs/metrics.md).
+//! Reading one run directory back: `config.toml`, `run.json` (the kind of run and the builds
+//! that wrote it), `metrics.jsonl`, `episodes.csv` and, for fine-tuning runs, `transfer.json`
+//! (docs/metrics.md).
 //!
 //! The readers accept what a real run leaves behind:
 //! - **a run killed mid-line** or **still being written**: a last line without its newline is
@@ -74,6 +75,46 @@ pub struct Transfer {
     pub fresh: Vec<String>,
 }
 
+/// The build of `maps` that started or resumed a run: `git_commit` and `git_dirty` of run.json
+/// (the commit the binary was built from, and whether its tracked files differed from it).
+#[derive(Clone, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct Build {
+    /// `None`: not recorded (no run.json, an older one, or a binary built outside git).
+    pub commit: Option<String>,
+    pub dirty: Option<bool>,
+}
+
+impl Build {
+    /// The build's name in tables and warnings: the commit's first 7 characters, with
+    /// `-dirty` when its files differed (as `git describe --dirty` writes it); `unknown`
+    /// without a commit.
+    pub fn short(&self) -> String {
+        match &self.commit {
+            None => "unknown".into(),
+            Some(c) => {
+                let short: String = c.chars().take(7).collect();
+                if self.dirty == Some(true) {
+                    format!("{short}-dirty")
+                } else {
+                    short
+                }
+            }
+        }
+    }
+
+    /// The build an entry of run.json names (the file itself or one of its `resumes`).
+    fn of(entry: &serde_json::Value) -> Self {
+        Build {
+            commit: entry
+                .get("git_commit")
+                .and_then(serde_json::Value::as_str)
+                .filter(|c| !c.is_empty())
+                .map(str::to_string),
+            dirty: entry.get("git_dirty").and_then(serde_json::Value::as_bool),
+        }
+    }
+}
+
 /// One kept line of `metrics.jsonl`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MetricRow {
@@ -129,6 +170,10 @@ pub struct Run {
     pub eval_episodes: Option<u64>,
     /// `kind` of run.json (absent: `None`).
     pub kind: Option<RunKind>,
+    /// The builds that wrote the run: the one that started it, then one per resume (run.json's
+    /// `git_commit` and `git_dirty`, and those of each entry of its `resumes`). Never empty:
+    /// without run.json, one unknown build.
+    pub builds: Vec<Build>,
     pub transfer: Option<Transfer>,
     pub metrics: Vec<MetricRow>,
     pub episodes: Vec<EpisodeRow>,
@@ -173,11 +218,24 @@ impl Run {
                 .and_then(|s| u64::try_from(s).ok())
         };
 
-        let kind = read_json::<serde_json::Value>(&dir.join("run.json"))?.and_then(|v| {
+        let info = read_json::<serde_json::Value>(&dir.join("run.json"))?;
+        let kind = info.as_ref().and_then(|v| {
             v.get("kind")
                 .and_then(serde_json::Value::as_str)
                 .map(RunKind::parse)
         });
+        let builds = match &info {
+            None => vec![Build::default()],
+            Some(v) => std::iter::once(Build::of(v))
+                .chain(
+                    v.get("resumes")
+                        .and_then(serde_json::Value::as_array)
+                        .into_iter()
+                        .flatten()
+                        .map(Build::of),
+                )
+                .collect(),
+        };
         let transfer = read_json::<Transfer>(&dir.join("transfer.json"))?;
 
         let mut warnings = Vec::new();
@@ -204,6 +262,7 @@ impl Run {
             eval_every: train_key("eval_every"),
             eval_episodes: train_key("eval_episodes"),
             kind,
+            builds,
             transfer,
             metrics,
             episodes,

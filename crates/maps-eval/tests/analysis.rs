@@ -600,3 +600,57 @@ fn issue29_bounds_near_zero_keep_their_sign() {
         "{csv}"
     );
 }
+
+/// Issue 29: one task's runs from several builds (run.json's `git_commit`, `git_dirty`) are
+/// warned about, with the runs each build wrote per method; report.md lists each method's
+/// builds and provenance.csv every run.json entry.
+#[test]
+fn issue29_runs_of_one_task_from_several_builds_are_warned() {
+    use maps_eval::run::Build;
+    let curve = [(0, 0.0), (5000, 0.5), (10_000, 0.9)];
+    let mut runs: Vec<Run> = (0..5)
+        .flat_map(|seed| {
+            ["scratch", "maps"].map(|m| mem_run("microgrid", m, seed, Some(10_000), &curve))
+        })
+        .collect();
+    runs.extend((0..5).map(|seed| mem_run("other", "scratch", seed, Some(10_000), &curve)));
+    let build = |commit: Option<&str>, dirty: Option<bool>| Build {
+        commit: commit.map(str::to_string),
+        dirty,
+    };
+    // maps seed 1 started by another, dirty build; maps seed 2 resumed by it; scratch seed 4
+    // has no run.json.
+    let other = build(Some("8377505aaaabbbbccccddddeeeeffff000011112"), Some(true));
+    runs[3].builds = vec![other.clone()];
+    runs[5].builds.push(other.clone());
+    runs[8].builds = vec![Build::default()];
+    assert_eq!(
+        (
+            runs[3].method(),
+            runs[3].seed,
+            runs[8].method(),
+            runs[8].seed
+        ),
+        ("maps".to_string(), 1, "scratch".to_string(), 4)
+    );
+    let a = analyse(runs);
+    assert_eq!(
+        a.warnings,
+        vec!["microgrid: its runs come from 3 builds (run.json `git_commit`, `git_dirty`; a resumed run counts under each build that wrote it): unknown (scratch 1); 8377505-dirty (maps 2); e704190 (scratch 4, maps 4): its figures may compare code that changed between them".to_string()]
+    );
+    let files = report::render(&a, &Context::default(), false);
+    let text = |name: &str| {
+        String::from_utf8(files.iter().find(|f| f.name == name).unwrap().bytes.clone()).unwrap()
+    };
+    let md = text("report.md");
+    assert!(
+        md.contains("| microgrid | maps | 5 | 8377505-dirty (2), e704190 (4) |\n| other | scratch | 5 | e704190 (5) |"),
+        "{md}"
+    );
+    let csv = text("provenance.csv");
+    assert!(
+        csv.contains("\nmicrogrid,maps,1,start,8377505aaaabbbbccccddddeeeeffff000011112,true\nmicrogrid,maps,2,start,e704190c0ffee0ddba11ad0be5eed5ca1ab1e000,false\nmicrogrid,maps,2,resume 1,8377505aaaabbbbccccddddeeeeffff000011112,true\n"),
+        "{csv}"
+    );
+    assert!(csv.contains("\nmicrogrid,scratch,4,start,,\n"), "{csv}");
+}

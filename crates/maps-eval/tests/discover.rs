@@ -49,6 +49,8 @@ fn finds_labels_and_groups_runs() {
         3,
     )
     .write(&root.join("c/s0"));
+    common::resume_with(&root.join("c/s0"), "8377505", true);
+    common::resume_with(&root.join("c/s0"), common::COMMIT, false);
     run("microgrid", 0, None, Some("pretrain"), None, 2).write(&root.join("d/s0"));
     // The same (task, method, seed) twice: the run that got further is kept.
     run("microgrid", 1, None, Some("train"), None, 5).write(&root.join("e/s1-longer"));
@@ -86,6 +88,23 @@ fn finds_labels_and_groups_runs() {
         ["scratch", "maps-P", "pretrain", "transfer:S+P"]
     );
     let scratch = groups.get("microgrid", "scratch").unwrap();
+    // run.json's build, then each resume's.
+    let build = |commit: &str, dirty| maps_eval::run::Build {
+        commit: Some(commit.to_string()),
+        dirty: Some(dirty),
+    };
+    assert_eq!(scratch[0].builds, vec![build(common::COMMIT, false)]);
+    let builds = groups.get("microgrid", "maps-P").unwrap()[0].builds.clone();
+    assert_eq!(
+        builds,
+        vec![
+            build(common::COMMIT, false),
+            build("8377505", true),
+            build(common::COMMIT, false)
+        ]
+    );
+    assert_eq!(builds[0].short(), "e704190");
+    assert_eq!(builds[1].short(), "8377505-dirty");
     assert_eq!(scratch.iter().map(|r| r.seed).collect::<Vec<_>>(), [0, 1]);
     assert!(scratch[1].dir.ends_with("e/s1-longer"));
     assert_eq!(groups.duplicates.len(), 1, "{:?}", groups.duplicates);
@@ -104,6 +123,8 @@ fn runs_still_being_written_and_without_optional_files() {
     let found = discover(std::slice::from_ref(&root)).unwrap();
     let r = &found.runs[0];
     assert_eq!(r.kind, None);
+    // Without run.json, one unknown build.
+    assert_eq!(r.builds, vec![maps_eval::run::Build::default()]);
     assert!(r.episodes.is_empty());
     assert_eq!(
         r.evals().iter().map(|e| e.step).collect::<Vec<_>>(),

@@ -44,7 +44,7 @@ impl FakeRun<'_> {
             .map_or(String::new(), |k| format!(",\n  \"kind\": \"{k}\""));
         fs::write(
             dir.join("run.json"),
-            format!("{{\n  \"command\": [\"maps\", \"train\"],\n  \"version\": \"0.1.0\"{kind},\n  \"resumes\": []\n}}"),
+            format!("{{\n  \"command\": [\"maps\", \"train\"],\n  \"version\": \"0.1.0\"{kind},\n  \"git_commit\": \"{COMMIT}\",\n  \"git_dirty\": false,\n  \"resumes\": []\n}}"),
         )
         .unwrap();
         if let Some(c) = self.components {
@@ -87,6 +87,22 @@ impl FakeRun<'_> {
         fs::write(dir.join("episodes.csv"), episodes).unwrap();
         dir.to_path_buf()
     }
+}
+
+/// The commit every [`FakeRun`] names as its build in run.json.
+pub const COMMIT: &str = "e704190c0ffee0ddba11ad0be5eed5ca1ab1e000";
+
+/// Records in the run.json of `dir` a resume by the build (`commit`, `dirty`), as
+/// `maps train` does when it resumes a run.
+pub fn resume_with(dir: &Path, commit: &str, dirty: bool) {
+    let path = dir.join("run.json");
+    let mut info: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(&path).unwrap()).unwrap();
+    info["resumes"]
+        .as_array_mut()
+        .unwrap()
+        .push(serde_json::json!({ "git_commit": commit, "git_dirty": dirty }));
+    fs::write(&path, serde_json::to_string_pretty(&info).unwrap()).unwrap();
 }
 
 /// A deterministic pseudo-random number in [0, 1) from three integers.
@@ -174,6 +190,12 @@ pub fn experiment(root: &Path) {
             .write(&root.join(format!("maps/{slug}/seed{seed}")));
         }
     }
+    // One run of one task resumed by another build, with uncommitted changes: the report warns.
+    resume_with(
+        &root.join("maps/microgrid-hflip/seed3"),
+        "8377505aaaabbbbccccddddeeeeffff000011112",
+        true,
+    );
     FakeRun {
         task: "microgrid",
         seed: 0,
@@ -231,6 +253,10 @@ pub fn mem_run(
         eval_every: None,
         eval_episodes: Some(10),
         kind: None,
+        builds: vec![maps_eval::run::Build {
+            commit: Some(COMMIT.to_string()),
+            dirty: Some(false),
+        }],
         transfer: None,
         metrics: evals
             .iter()
