@@ -6,7 +6,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use crate::aggregate::AGGREGATE_NAMES;
-use crate::analysis::{Analysis, AtariTable, Cell, JumpStart, Summary};
+use crate::analysis::{self, Analysis, AtariTable, Cell, JumpStart, Summary};
 use crate::plot::charts::{IntervalChart, IntervalPanel, IntervalRow, LineChart, Series};
 use crate::plot::{method_color, Figure, Rgb};
 use crate::scores::{self, PUBLISHED_SPACE_INVADERS_5M};
@@ -46,6 +46,7 @@ pub fn render(analysis: &Analysis, context: &Context, figures: bool) -> Vec<Repo
         text_file("pairwise.csv", pairwise_csv(analysis)),
         text_file("curves.csv", curves_csv(analysis)),
         text_file("profiles.csv", profiles_csv(analysis)),
+        text_file("provenance.csv", provenance_csv(analysis)),
     ];
     for table in &analysis.atari {
         files.push(text_file(
@@ -93,10 +94,31 @@ pub fn slug(task: &str) -> String {
         .join("-")
 }
 
-/// A number for Markdown with `decimals` decimals; `—` for NaN.
+/// Digits a number may gain beyond its precision before it is written in scientific notation.
+const MAX_EXTRA_DECIMALS: usize = 6;
+
+/// `x` with `decimals` decimals, such that a sign is never lost: a number that is not zero
+/// but rounds to zero at that precision gains decimals until its first digit shows
+/// (`-0.0004` with 3 decimals is `-0.0004`, not `-0.000`, and `0.0004` is not `0.000`), and
+/// past [`MAX_EXTRA_DECIMALS`] more it is written as `4e-12`; zero itself (also `-0.0`) has no
+/// sign. So an interval that excludes 0 never prints a bound of 0 (issue 29). `x` is finite.
+fn fixed(x: f64, decimals: usize) -> String {
+    if x == 0.0 {
+        return format!("{:.decimals$}", 0.0);
+    }
+    for d in decimals..=decimals + MAX_EXTRA_DECIMALS {
+        let text = format!("{x:.d$}");
+        if text.parse::<f64>().is_ok_and(|y| y != 0.0) {
+            return text;
+        }
+    }
+    format!("{x:.0e}")
+}
+
+/// A number for Markdown with `decimals` decimals ([`fixed`]); `—` for NaN.
 fn num_with(x: f64, decimals: usize) -> String {
     if x.is_finite() {
-        format!("{x:.decimals$}")
+        fixed(x, decimals)
     } else {
         "—".into()
     }
@@ -116,10 +138,10 @@ fn num(x: f64) -> String {
     num_with(x, decimals_for(x.abs()))
 }
 
-/// A number for CSV: 6 decimals, empty for NaN.
+/// A number for CSV: 6 decimals ([`fixed`]: more when it would round to zero), empty for NaN.
 fn csv_num(x: f64) -> String {
     if x.is_finite() {
-        format!("{x:.6}")
+        fixed(x, 6)
     } else {
         String::new()
     }
@@ -196,6 +218,7 @@ fn markdown(a: &Analysis, ctx: &Context, figures: bool) -> String {
     pairwise_section(&mut s, a);
     profile_section(&mut s, a, figures);
     atari_section(&mut s, a, figures);
+    provenance_section(&mut s, a);
     if !ctx.notes.is_empty() {
         let _ = writeln!(s, "## Notes\n");
         for n in &ctx.notes {
@@ -304,6 +327,38 @@ fn profile_section(s: &mut String, a: &Analysis, figures: bool) {
         );
         let _ = writeln!(s, "![performance profile](figures/profile.png)\n");
     }
+}
+
+/// The builds each method's runs come from, per task.
+fn provenance_section(s: &mut String, a: &Analysis) {
+    let _ = writeln!(
+        s,
+        "## Provenance
+"
+    );
+    let _ = writeln!(
+        s,
+        "The builds of `maps` that wrote the runs (run.json `git_commit`, first 7 characters, and `git_dirty`), with the number of runs each wrote; a run resumed by another build counts under each. Every run, and every resume: provenance.csv.
+"
+    );
+    let _ = writeln!(s, "| task | method | runs | builds |");
+    let _ = writeln!(s, "|---|---|---|---|");
+    for task in &a.tasks {
+        for c in a.task_cells(task) {
+            let builds: Vec<String> = analysis::builds_of(&[c])
+                .iter()
+                .map(|(b, runs)| format!("{} ({})", b.short(), runs[0].1))
+                .collect();
+            let _ = writeln!(
+                s,
+                "| {task} | {} | {} | {} |",
+                c.method,
+                c.runs.len(),
+                builds.join(", ")
+            );
+        }
+    }
+    let _ = writeln!(s);
 }
 
 /// Table 5.1 of each Space Invaders task.
@@ -710,6 +765,33 @@ fn profiles_csv(a: &Analysis) -> String {
     s
 }
 
+/// One row per run.json entry of every run: the build that started it (`start`), then each
+/// resume (`resume 1`, …).
+fn provenance_csv(a: &Analysis) -> String {
+    let mut s = String::from("task,method,seed,entry,commit,dirty\n");
+    for c in &a.cells {
+        for (run, builds) in c.runs.iter().zip(&c.builds) {
+            for (i, b) in builds.iter().enumerate() {
+                let entry = if i == 0 {
+                    "start".to_string()
+                } else {
+                    format!("resume {i}")
+                };
+                let _ = writeln!(
+                    s,
+                    "{},{},{},{entry},{},{}",
+                    csv_field(&c.task),
+                    csv_field(&c.method),
+                    run.seed,
+                    csv_field(b.commit.as_deref().unwrap_or("")),
+                    b.dirty.map_or(String::new(), |d| d.to_string())
+                );
+            }
+        }
+    }
+    s
+}
+
 fn atari_csv(a: &Analysis, task: &str) -> String {
     let mut s = String::from("method,mean,pm,pm_is,seeds,step,t_lo,t_hi,source\n");
     for (name, mean, pm) in PUBLISHED_SPACE_INVADERS_5M {
@@ -1085,4 +1167,45 @@ pub fn write(out: &Path, files: &[ReportFile]) -> Result<(), crate::EvalError> {
         std::fs::write(&path, &f.bytes).map_err(crate::error::write_err(&path))?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_sign_is_never_lost() {
+        // Issue 29: claim 6's asymptote interval printed [0.000, 0.004] with its lower bound at
+        // −0.0005, so the interval seemed to exclude 0.
+        assert_eq!(fixed(-0.00047, 3), "-0.0005");
+        assert_eq!(fixed(0.0004, 3), "0.0004");
+        assert_eq!(fixed(-0.0012, 3), "-0.001");
+        assert_eq!(fixed(4e-7, 6), "0.0000004");
+        assert_eq!(fixed(-4.4e-7, 6), "-0.0000004");
+        assert_eq!(fixed(1.5, 3), "1.500");
+        // Zero has no sign, also when computed as −0.0.
+        assert_eq!(fixed(0.0, 3), "0.000");
+        assert_eq!(fixed(-0.0, 6), "0.000000");
+        // Past 6 more decimals, scientific notation.
+        assert_eq!(fixed(-3e-15, 3), "-3e-15");
+        let iv = Interval {
+            point: 0.002,
+            lo: -0.00047,
+            hi: 0.004,
+        };
+        assert_eq!(with_interval(&iv), "0.002 [-0.0005, 0.004]");
+        assert_eq!(
+            with_interval(&Interval {
+                point: -0.002,
+                lo: -0.004,
+                hi: 0.0003
+            }),
+            "-0.002 [-0.004, 0.0003]"
+        );
+        assert_eq!(csv_num(-4.4e-7), "-0.0000004");
+        assert_eq!(csv_num(0.25), "0.250000");
+        assert_eq!(csv_num(f64::NAN), "");
+        assert_eq!(num(-0.0), "0.000");
+        assert_eq!(num(-250.04), "-250.0");
+    }
 }

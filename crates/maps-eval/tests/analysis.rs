@@ -426,3 +426,231 @@ fn pairwise_by_hand() {
     let md = String::from_utf8(files[0].bytes.clone()).unwrap();
     assert!(md.contains("### microgrid\n\n| A | B | runs | AUC | early return | asymptote |\n|---|---|---|---|---|---|\n| scratch | x | 3, 2 | 0.250 ["), "{md}");
 }
+
+fn temp_dir(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("maps-eval-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// Two arms of five runs with the same evaluations, written by the training loop
+/// (`common::FakeRun`); the second arm's metrics.jsonl is `reorder`ed.
+fn same_runs_reordered(name: &str, reorder: fn(&mut Vec<&str>)) -> Analysis {
+    let root = temp_dir(name);
+    for seed in 0..5 {
+        let evals = common::learning_curve(0.0, 0.95, 40_000.0, 80_000, 2_500, seed, 7)
+            .into_iter()
+            .map(|(s, v)| (s, v.clamp(0.0, 1.0)))
+            .collect::<Vec<_>>();
+        for arm in ["a", "b"] {
+            let dir = common::FakeRun {
+                task: "microgrid",
+                seed,
+                label: Some(arm),
+                kind: Some("finetune"),
+                components: None,
+                prefill: 5_000,
+                evals: evals.clone(),
+            }
+            .write(&root.join(format!("{arm}/seed{seed}")));
+            if arm == "b" {
+                let path = dir.join("metrics.jsonl");
+                let text = std::fs::read_to_string(&path).unwrap();
+                let mut lines: Vec<&str> = text.lines().collect();
+                reorder(&mut lines);
+                std::fs::write(&path, lines.join("\n") + "\n").unwrap();
+            }
+        }
+    }
+    let found = maps_eval::discover(std::slice::from_ref(&root)).unwrap();
+    let _ = std::fs::remove_dir_all(&root);
+    let (a, b): (Vec<&Run>, Vec<&Run>) = found.runs.iter().partition(|r| r.label == "a");
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(x.evals(), y.evals(), "{}", y.dir.display());
+        assert!(x.warnings.is_empty(), "{:?}", x.warnings);
+        assert_eq!(y.warnings.len(), 1, "{:?}", y.warnings);
+        assert!(
+            y.warnings[0].contains("out of step order"),
+            "{:?}",
+            y.warnings
+        );
+    }
+    analyse(found.runs)
+}
+
+/// Issue 29: an arm whose metrics.jsonl lists the same evaluations backwards (or shuffled)
+/// is the same arm: the same metrics, P(A > B) = ½ exactly on every score, a difference of
+/// exactly 0, and no "evaluated to step 0".
+#[test]
+fn issue29_the_same_evaluations_in_another_order_tie_exactly() {
+    let reversed = same_runs_reordered("reversed", |l| l.reverse());
+    // A fixed shuffle: every third line moved to the front, backwards.
+    let shuffled = same_runs_reordered("shuffled", |l| {
+        let mut front: Vec<&str> = l.iter().step_by(3).copied().collect();
+        front.reverse();
+        let rest = l
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| i % 3 != 0)
+            .map(|(_, s)| *s);
+        *l = front.into_iter().chain(rest).collect();
+    });
+    for a in [reversed, shuffled] {
+        let (x, y) = (
+            a.cell("microgrid", "a").unwrap(),
+            a.cell("microgrid", "b").unwrap(),
+        );
+        assert_eq!(x.runs, y.runs);
+        assert_eq!(x.runs[0].final_step, 80_000);
+        assert!(
+            a.warnings.iter().all(|w| !w.contains("evaluated to step")),
+            "{:?}",
+            a.warnings
+        );
+        let scores: Vec<&str> = a.pairwise.iter().map(|p| p.score.name()).collect();
+        assert_eq!(scores, ["auc", "early", "asymptote"]);
+        for p in &a.pairwise {
+            assert_eq!((p.a.as_str(), p.b.as_str()), ("a", "b"));
+            assert_eq!(p.value.point, 0.5, "{p:?}");
+            assert_eq!(p.difference.point, 0.0, "{p:?}");
+        }
+    }
+}
+
+/// Issue 29: two arms whose runs evaluated the same numbers in another order within the
+/// windows that make their scores (the early window's six points, the asymptote's last three)
+/// have equal early returns and asymptotes, and P(A > B) counts them as ties: ½ exactly.
+#[test]
+fn issue29_equal_scores_from_numbers_in_another_order_tie() {
+    let head = [0.0, 0.1, 0.2, 0.3, 0.4, 0.7];
+    let tail = [0.1, 0.2, 0.3];
+    let evals = |seed: u64, reversed: bool| -> Vec<(u64, f64)> {
+        let (mut h, mut t) = (head, tail);
+        if reversed {
+            h.reverse();
+            t.reverse();
+        }
+        let middle = [0.5 + seed as f64 / 100.0; 12];
+        h.iter()
+            .chain(&middle)
+            .chain(&t)
+            .enumerate()
+            .map(|(i, &v)| (i as u64 * 1000, v))
+            .collect()
+    };
+    // Budget 20k: the early window is steps ≤ 5000.
+    let runs = (0..5)
+        .flat_map(|seed| {
+            [
+                mem_run("microgrid", "a", seed, Some(20_000), &evals(seed, false)),
+                mem_run("microgrid", "b", seed, Some(20_000), &evals(seed, true)),
+            ]
+        })
+        .collect();
+    let a = analyse(runs);
+    for score in [ScoreKind::Early, ScoreKind::Asymptote] {
+        let p = a.pairwise.iter().find(|p| p.score == score).unwrap();
+        assert_eq!((p.a.as_str(), p.b.as_str()), ("a", "b"));
+        assert_eq!(p.value.point, 0.5, "{p:?}");
+        assert_eq!(p.difference.point, 0.0, "{p:?}");
+    }
+    let (x, y) = (
+        a.cell("microgrid", "a").unwrap(),
+        a.cell("microgrid", "b").unwrap(),
+    );
+    assert_eq!(x.asymptote.values, y.asymptote.values);
+    assert_eq!(x.asymptote.values[0], (0.1 + 0.2 + 0.3) / 3.0);
+}
+
+/// Issue 29: an interval whose bound rounds to zero at the printed precision keeps its sign,
+/// in report.md's tables and in the CSV files.
+#[test]
+fn issue29_bounds_near_zero_keep_their_sign() {
+    // Every score of a run is its one value v (evaluations at 0 and at the budget). x − scratch
+    // = 0.005953 with Welch df 1: half width t(0.975, 1)·0.0005 = 0.0063531, so the interval
+    // is [−0.0004001, 0.0123061].
+    let run = |m: &str, seed: u64, v: f64| {
+        mem_run("microgrid", m, seed, Some(40_000), &[(0, v), (40_000, v)])
+    };
+    let a = analyse(vec![
+        run("scratch", 0, 0.4995),
+        run("scratch", 1, 0.5005),
+        run("x", 0, 0.505953),
+        run("x", 1, 0.505953),
+    ]);
+    let x = a.cell("microgrid", "x").unwrap();
+    let j = x.early_jump_start.as_ref().unwrap();
+    assert!(close(j.t.lo, 0.005953 - T1 * 0.0005), "{j:?}");
+    let files = report::render(&a, &Context::default(), false);
+    let text = |name: &str| {
+        String::from_utf8(files.iter().find(|f| f.name == name).unwrap().bytes.clone()).unwrap()
+    };
+    let md = text("report.md");
+    // The jump-starts in the task's table, x − scratch.
+    assert!(
+        md.contains("| x | 2 | 40000 | 0.506 [0.506, 0.506] | 0.006 [-0.0004, 0.012] | 0.506 [0.506, 0.506] | 0.006 [-0.0004, 0.012] |"),
+        "{md}"
+    );
+    // The pairwise table, scratch − x: the upper bound +0.0004 is not "0.000".
+    assert!(md.contains("<br>Δ -0.006 [-0.012, 0.0004] |"), "{md}");
+    let csv = text("pairwise.csv");
+    assert!(
+        csv.contains("\nmicrogrid,asymptote,scratch,x,2,2,0.000000,0.000000,0.000000,-0.005953,-0.012306,0.000400\n"),
+        "{csv}"
+    );
+}
+
+/// Issue 29: one task's runs from several builds (run.json's `git_commit`, `git_dirty`) are
+/// warned about, with the runs each build wrote per method; report.md lists each method's
+/// builds and provenance.csv every run.json entry.
+#[test]
+fn issue29_runs_of_one_task_from_several_builds_are_warned() {
+    use maps_eval::run::Build;
+    let curve = [(0, 0.0), (5000, 0.5), (10_000, 0.9)];
+    let mut runs: Vec<Run> = (0..5)
+        .flat_map(|seed| {
+            ["scratch", "maps"].map(|m| mem_run("microgrid", m, seed, Some(10_000), &curve))
+        })
+        .collect();
+    runs.extend((0..5).map(|seed| mem_run("other", "scratch", seed, Some(10_000), &curve)));
+    let build = |commit: Option<&str>, dirty: Option<bool>| Build {
+        commit: commit.map(str::to_string),
+        dirty,
+    };
+    // maps seed 1 started by another, dirty build; maps seed 2 resumed by it; scratch seed 4
+    // has no run.json.
+    let other = build(Some("8377505aaaabbbbccccddddeeeeffff000011112"), Some(true));
+    runs[3].builds = vec![other.clone()];
+    runs[5].builds.push(other.clone());
+    runs[8].builds = vec![Build::default()];
+    assert_eq!(
+        (
+            runs[3].method(),
+            runs[3].seed,
+            runs[8].method(),
+            runs[8].seed
+        ),
+        ("maps".to_string(), 1, "scratch".to_string(), 4)
+    );
+    let a = analyse(runs);
+    assert_eq!(
+        a.warnings,
+        vec!["microgrid: its runs come from 3 builds (run.json `git_commit`, `git_dirty`; a resumed run counts under each build that wrote it): unknown (scratch 1); 8377505-dirty (maps 2); e704190 (scratch 4, maps 4): its figures may compare code that changed between them".to_string()]
+    );
+    let files = report::render(&a, &Context::default(), false);
+    let text = |name: &str| {
+        String::from_utf8(files.iter().find(|f| f.name == name).unwrap().bytes.clone()).unwrap()
+    };
+    let md = text("report.md");
+    assert!(
+        md.contains("| microgrid | maps | 5 | 8377505-dirty (2), e704190 (4) |\n| other | scratch | 5 | e704190 (5) |"),
+        "{md}"
+    );
+    let csv = text("provenance.csv");
+    assert!(
+        csv.contains("\nmicrogrid,maps,1,start,8377505aaaabbbbccccddddeeeeffff000011112,true\nmicrogrid,maps,2,start,e704190c0ffee0ddba11ad0be5eed5ca1ab1e000,false\nmicrogrid,maps,2,resume 1,8377505aaaabbbbccccddddeeeeffff000011112,true\n"),
+        "{csv}"
+    );
+    assert!(csv.contains("\nmicrogrid,scratch,4,start,,\n"), "{csv}");
+}
