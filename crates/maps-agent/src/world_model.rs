@@ -10,6 +10,7 @@ use crate::nets::{Compute, ConvDecoder, ConvEncoder, Mlp};
 use crate::rssm::{Observed, Rssm, RssmSizes, Tape};
 
 mod heads;
+mod image;
 mod kl;
 
 use heads::Likelihood;
@@ -331,7 +332,11 @@ impl WorldModel {
         cfg: &WorldModelLossConfig,
     ) -> WorldModelOutput {
         let l = &cfg.loss;
-        let x = self.preprocess(&batch.obs);
+        let tiles = self.tile_layout(&batch.obs);
+        let x = match tiles {
+            Some(t) => image::tiles_of(&batch.obs, t),
+            None => self.preprocess(&batch.obs),
+        };
         let tm = |t: &Tensor| t.transpose(0, 1);
         let (action, is_first) = (tm(&batch.action), tm(&batch.is_first));
         // The whole loss by hand where every part can run so; else the RSSM by hand (f32) or
@@ -346,7 +351,13 @@ impl WorldModel {
         let (post, tape, encoder) = match by_hand {
             Some((post, tape, encoder)) => (post, Some(tape), Some(encoder)),
             None => {
-                let embed = self.encode(&x);
+                let embed = match (tiles, &self.encoder) {
+                    (Some(t), Encoder::Conv(c)) => {
+                        let (b, steps) = (batch.obs.size()[0], batch.obs.size()[1]);
+                        c.forward_tiles(&x, (t.rows, t.cols)).reshape([steps, b, -1])
+                    }
+                    _ => self.encode(&x),
+                };
                 if self.taped {
                     let (post, tape) = self.rssm.observe_taped(&embed, &action, &is_first, uniform);
                     (post, Some(tape), None)
@@ -367,6 +378,15 @@ impl WorldModel {
             Decoder::Mlp(m) => {
                 self.head_nll(m, &feat, &x, Likelihood::Normal, l.image_scale, &mut hand)
                     .0
+            }
+            Decoder::Conv(c) if tiles.is_some() => {
+                let t = tiles.expect("the guard");
+                let (steps, b) = (feat.size()[0], feat.size()[1]);
+                let scale = l.image_scale / (steps * b) as f64;
+                let pass = image::tile_nll(c, &feat.flatten(0, 1), &x, t, scale)
+                    .expect("tile_layout checked what the tile pass needs");
+                hand.add(None, pass.grads);
+                pass.nll.reshape([steps, b])
             }
             Decoder::Conv(_) => {
                 let mean = self.decode(&feat);
@@ -431,6 +451,32 @@ impl WorldModel {
             tape,
             hand,
         }
+    }
+
+    /// The tiles a tile model's loss cuts `obs` `[B, T, H, W, C]` into ([`image`]): in f32 on
+    /// the CPU, when the encoder's first layer and the decoder's last are tile layers of one
+    /// kernel `k` that divides the frame and the decoder's last input has the frame's grid of
+    /// tiles. `None` otherwise: the loss then runs the layers on `[N, C, H, W]` images.
+    fn tile_layout(&self, obs: &Tensor) -> Option<image::Tiles> {
+        let (Encoder::Conv(e), Decoder::Conv(d)) = (&self.encoder, &self.decoder) else {
+            return None;
+        };
+        let ObsLayout::Image { height, width, .. } = self.config.obs else {
+            return None;
+        };
+        let k = e.first_tile()?;
+        let (last, _, _) = d.last_tile()?;
+        let fits = self.taped
+            && obs.device() == tch::Device::Cpu
+            && last == k
+            && height % k == 0
+            && width == height
+            && d.hidden_side() == height / k;
+        fits.then_some(image::Tiles {
+            k,
+            rows: height / k,
+            cols: width / k,
+        })
     }
 
     /// The encoder by hand ([`Layers`]) where the whole loss can run by hand: f32 on the CPU,
@@ -672,24 +718,41 @@ mod tests {
 
     /// A small world model (MicroGrid's, or a small Atari one on 64×64×3 images), a batch with
     /// an episode reset inside it, and the noise.
-    fn model_and_batch(image: bool) -> Case {
+    /// The model kinds of the tests: an MLP model (MicroGrid's), DreamerV2's convolutions
+    /// (Atari's) and tile layers (`macrogrid-cpu`'s), the last two small, on 64×64×3 images.
+    #[derive(Clone, Copy, PartialEq, Eq)]
+    enum Model {
+        Mlp,
+        Conv,
+        Tiles,
+    }
+
+    fn model_and_batch(model: Model) -> Case {
+        let image = model != Model::Mlp;
         let (preset, sets, obs, shape) = if image {
-            let sets = [
+            let mut sets = vec![
                 "rssm.hidden=24",
                 "rssm.deter=20",
                 "rssm.stoch=4",
                 "rssm.classes=6",
                 "encoder.conv_depth=4",
                 "decoder.conv_depth=4",
-            ]
-            .map(|k| format!("agent.{k}"))
-            .to_vec();
+            ];
+            if model == Model::Tiles {
+                sets.push("decoder.conv_start_channels=5");
+            }
+            let sets: Vec<String> = sets.iter().map(|k| format!("agent.{k}")).collect();
             let obs = ObsLayout::Image {
                 height: 64,
                 width: 64,
                 channels: 3,
             };
-            ("atari", sets, obs, [64, 64, 3])
+            let preset = if model == Model::Tiles {
+                "macrogrid-cpu"
+            } else {
+                "atari"
+            };
+            (preset, sets, obs, [64, 64, 3])
         } else {
             (
                 "microgrid-cpu",
@@ -752,8 +815,11 @@ mod tests {
     /// The loss with its parts by hand (all of them for an MLP model; the KL and the reward
     /// and discount heads beside a convolutional decoder) against autograd throughout, twice:
     /// the first backward allocates the `.grad`s, the second adds into them.
-    fn check_against_autograd(image: bool) {
-        let (vs, mut wm, batch, uniform, cfg) = model_and_batch(image);
+    fn check_against_autograd(model: Model) {
+        let image = model != Model::Mlp;
+        let (vs, mut wm, batch, uniform, cfg) = model_and_batch(model);
+        let tiles = wm.tile_layout(&batch.obs);
+        assert_eq!(tiles.is_some(), model == Model::Tiles, "the tile path runs for tiles only");
         assert_ne!(
             cfg.loss.kl_scale, 1.0,
             "the KL's weight must show in its gradients"
@@ -797,12 +863,19 @@ mod tests {
 
     #[test]
     fn the_loss_by_hand_has_the_value_and_gradients_of_autograd() {
-        check_against_autograd(false);
+        check_against_autograd(Model::Mlp);
     }
 
     #[test]
     fn the_loss_partly_by_hand_beside_a_conv_decoder_has_the_gradients_of_autograd() {
-        check_against_autograd(true);
+        check_against_autograd(Model::Conv);
+    }
+
+    /// The tile path's image likelihood and last product by hand, against autograd's
+    /// convolutions on `[N, C, H, W]` images.
+    #[test]
+    fn the_tile_models_image_likelihood_by_hand_has_the_gradients_of_autograd() {
+        check_against_autograd(Model::Tiles);
     }
 
     #[test]

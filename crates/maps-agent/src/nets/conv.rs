@@ -197,6 +197,37 @@ impl ConvEncoder {
         }
         h.flatten(1, -1)
     }
+
+    /// The first layer's kernel when it is a tile layer (kernel = stride), which
+    /// [`Self::forward_tiles`] can then read pre-cut tiles for.
+    pub fn first_tile(&self) -> Option<i64> {
+        let first = self.convs.first()?;
+        first.tiles().then_some(first.stride)
+    }
+
+    /// [`Self::forward`] of an image already cut into its first layer's tiles (the first layer
+    /// a tile layer, [`Self::first_tile`]): `tiles[(n·rows + i)·cols + j]` holds pixel block
+    /// `(i, j)` of image `n` as `C·k·k` values in the kernel's (channel, row, column) order.
+    ///
+    /// # Shapes
+    /// `tiles: [N·rows·cols, C·k·k]` → `[N, embed]`.
+    pub fn forward_tiles(&self, tiles: &Tensor, (rows, cols): (i64, i64)) -> Tensor {
+        let first = &self.convs[0];
+        let c = first.compute;
+        let (w, b) = (c.cast(&first.weight), c.cast(&first.bias));
+        let cout = w.size()[0];
+        let n = tiles.size()[0] / (rows * cols);
+        let y = c.cast(tiles).matmul(&w.reshape([cout, -1]).tr()).g_add(&b);
+        let mut h = c
+            .back(y)
+            .reshape([n, rows, cols, cout])
+            .permute([0, 3, 1, 2])
+            .elu();
+        for conv in &self.convs[1..] {
+            h = conv.forward(&h).elu();
+        }
+        h.flatten(1, -1)
+    }
 }
 
 /// `linear` to a `start.1`-channel image of side `start.0` (DreamerV2: `32·depth` channels,
@@ -247,17 +278,42 @@ impl ConvDecoder {
     /// # Shapes
     /// `feat: [N, inputs]` → mean image `[N, C, H, W]`.
     pub fn forward(&self, feat: &Tensor) -> Tensor {
+        let h = self.forward_hidden(feat);
+        self.deconvs[self.deconvs.len() - 1].forward(&h)
+    }
+
+    /// The side of the last layer's input image.
+    pub fn hidden_side(&self) -> i64 {
+        let n = self.deconvs.len();
+        self.deconvs[..n - 1].iter().fold(self.start.0, |side, d| {
+            deconv_out(side, d.weight.size()[2], d.stride)
+        })
+    }
+
+    /// Every layer but the last: the input of the last transposed convolution.
+    ///
+    /// # Shapes
+    /// `feat: [N, inputs]` → `[N, C_last_in, h, w]`.
+    pub fn forward_hidden(&self, feat: &Tensor) -> Tensor {
         let n = feat.size()[0];
         let (side, first) = self.start;
         let mut h = self.linear.forward(feat).reshape([n, first, side, side]);
-        let last = self.deconvs.len() - 1;
-        for (i, deconv) in self.deconvs.iter().enumerate() {
-            h = deconv.forward(&h);
-            if i != last {
-                h = h.elu();
-            }
+        for deconv in &self.deconvs[..self.deconvs.len() - 1] {
+            h = deconv.forward(&h).elu();
         }
         h
+    }
+
+    /// The last layer's kernel, weight `[C_in, C_out, k, k]` and bias `[C_out]` when it is a
+    /// tile layer in f32: its product and the image likelihood can then run by hand
+    /// (`world_model/image.rs`).
+    pub fn last_tile(&self) -> Option<(i64, &Tensor, &Tensor)> {
+        let last = self.deconvs.last()?;
+        (last.tiles() && last.compute == Compute::F32).then_some((
+            last.stride,
+            &last.weight,
+            &last.bias,
+        ))
     }
 }
 
