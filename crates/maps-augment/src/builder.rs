@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use maps_env::seed::{derive_seed, purpose};
 use maps_replay::{Replay, Rng, Sequence, SequenceBatch};
 
-use crate::augmentation::TaskInfo;
+use crate::augmentation::{Augmentation, TaskInfo};
 use crate::error::AugmentError;
 use crate::seqform::{apply_to_sequence, SequenceWorkspace};
 use crate::set::AugmentationSet;
@@ -128,6 +128,43 @@ impl MapsBatchBuilder {
         self.tasks.len()
     }
 
+    /// The generator of row `row` of batch `batch`: everything that row draws comes from it,
+    /// in [`Self::build`] its task and window first, then its augmentation and that
+    /// augmentation's seed ([`Self::augment_with`]).
+    pub fn row_rng(&self, batch: u64, row: usize) -> Rng {
+        Rng::derive(
+            derive_seed(self.seed, purpose::MAPS_BATCH, batch),
+            purpose::SEQUENCE,
+            row as u64,
+        )
+    }
+
+    /// The augmentation step of [`Self::build`] on a sequence of replay task `task` that the
+    /// caller holds: draws one augmentation of the task's set (the identity included) from
+    /// `rng`, then its seed, applies it to `seq` in place, and returns its label
+    /// ([`IDENTITY`] for none). `build` calls it on each sequence it samples, with that row's
+    /// [`Self::row_rng`] after the task and window draws; the Python package calls it on
+    /// sequences given as numpy arrays, with a fresh `row_rng` (they were not sampled).
+    pub fn augment_with(
+        &self,
+        task: u16,
+        rng: &mut Rng,
+        seq: &mut Sequence,
+        ws: &mut SequenceWorkspace,
+    ) -> Result<&'static str, AugmentError> {
+        let (info, set) = self.task_and_set(task)?;
+        apply_drawn(set.draw(rng), info, rng, seq, ws)
+    }
+
+    fn task_and_set(&self, task: u16) -> Result<(&TaskInfo, &AugmentationSet), AugmentError> {
+        match (self.tasks.get(task as usize), self.sets.get(task as usize)) {
+            (Some(info), Some(set)) => Ok((info, set)),
+            _ => Err(AugmentError::BadPlan {
+                reason: format!("task {task} is out of range for {} tasks", self.sets.len()),
+            }),
+        }
+    }
+
     /// One batch of `batch` sequences of `length` steps, and how often each augmentation was
     /// used in it.
     ///
@@ -154,9 +191,7 @@ impl MapsBatchBuilder {
         plan: Plan,
     ) -> Result<(SequenceBatch, AugmentCounts), AugmentError> {
         if let Plan::Fixed { task, aug } = plan {
-            let set = self.sets.get(task as usize).ok_or(AugmentError::BadPlan {
-                reason: format!("task {task} is out of range for {} tasks", self.sets.len()),
-            })?;
+            let (_, set) = self.task_and_set(task)?;
             if aug.is_some_and(|a| a >= set.entries.len()) {
                 return Err(AugmentError::BadPlan {
                     reason: format!(
@@ -287,14 +322,7 @@ fn fill(
                 (task, aug.map(|a| &sets[task as usize].entries[a].0))
             }
         };
-        let aug_seed = rng.next_u64();
-        let name = match aug {
-            Some(aug) => {
-                apply_to_sequence(aug, seq, &tasks[task as usize], aug_seed, &mut worker.ws)?;
-                aug.id.name()
-            }
-            None => IDENTITY,
-        };
+        let name = apply_drawn(aug, &tasks[task as usize], &mut rng, seq, &mut worker.ws)?;
         *counts.counts.entry(name).or_default() += 1;
         counts.labels.push(name);
         let r = j * length..(j + 1) * length;
@@ -307,4 +335,24 @@ fn fill(
         *task_slot = task;
     }
     Ok(counts)
+}
+
+/// Draws the seed of `aug` (already drawn, `None` for the identity) from `rng` and applies it
+/// to `seq`: the last step of every row, in [`MapsBatchBuilder::build`] and
+/// [`MapsBatchBuilder::augment_with`] alike.
+fn apply_drawn(
+    aug: Option<&Augmentation>,
+    task: &TaskInfo,
+    rng: &mut Rng,
+    seq: &mut Sequence,
+    ws: &mut SequenceWorkspace,
+) -> Result<&'static str, AugmentError> {
+    let aug_seed = rng.next_u64();
+    match aug {
+        Some(aug) => {
+            apply_to_sequence(aug, seq, task, aug_seed, ws)?;
+            Ok(aug.id.name())
+        }
+        None => Ok(IDENTITY),
+    }
 }

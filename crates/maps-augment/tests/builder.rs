@@ -392,3 +392,51 @@ fn fixed_plans_use_one_task_and_augmentation_and_builders_resume() {
     resumed.set_built(2);
     assert_eq!(resumed.build(&replay, 4, 10).unwrap(), third);
 }
+
+/// A batch of `build` is, row by row, its sampling then [`MapsBatchBuilder::augment_with`] on
+/// the row's generator: the step the Python package's `maps.augment` runs on sequences given as
+/// arrays (without the sampling draws) is the builder's own.
+#[test]
+fn build_is_sampling_then_augment_with_on_the_row_generator() {
+    let p = AugmentParams::default();
+    let info = macro_info();
+    let mut replay = Replay::new(
+        ReplayConfig::default(),
+        common::macrogrid(0).observation_space(),
+        223,
+        vec!["a".into(), "b".into()],
+    )
+    .unwrap();
+    fill(&mut replay, 0, common::macrogrid(1).as_mut(), 300, 1);
+    fill(&mut replay, 1, common::macrogrid(2).as_mut(), 300, 2);
+    let set = AugmentationSet::parse("P+D+S", &info, &p).unwrap();
+    let make = || {
+        MapsBatchBuilder::new(
+            vec![info.clone(), info.clone()],
+            vec![set.clone(), set.clone()],
+            9,
+        )
+    };
+    let mut builder = make();
+    builder.build(&replay, 3, 12).unwrap();
+    let (batch, counts) = builder.build(&replay, 12, 12).unwrap();
+    let again = make();
+    let space = replay.observation_space();
+    let mut seq = maps_replay::Sequence::zeros(0, space.kind, space.shape, 0);
+    let mut ws = maps_augment::SequenceWorkspace::default();
+    let n = space.len() * 12;
+    for b in 0..12 {
+        let mut rng = again.row_rng(1, b);
+        let task = replay.sample_task(12, &mut rng).unwrap();
+        replay.sample_sequence(task, 12, &mut rng, &mut seq).unwrap();
+        let label = again.augment_with(task, &mut rng, &mut seq, &mut ws).unwrap();
+        assert_eq!(label, counts.labels[b], "row {b}");
+        assert_eq!(task, batch.task[b], "row {b}");
+        assert!(seq.obs == batch.obs[b * n..(b + 1) * n], "row {b}'s frames");
+        assert_eq!(seq.action, batch.action[b * 12..(b + 1) * 12], "row {b}");
+        assert_eq!(seq.reward, batch.reward[b * 12..(b + 1) * 12], "row {b}");
+        assert_eq!(seq.is_first, batch.is_first[b * 12..(b + 1) * 12], "row {b}");
+    }
+    assert!(counts.labels.iter().any(|l| *l != IDENTITY), "{counts:?}");
+    assert!(again.augment_with(2, &mut again.row_rng(0, 0), &mut seq, &mut ws).is_err());
+}
