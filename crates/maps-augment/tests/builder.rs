@@ -428,15 +428,25 @@ fn build_is_sampling_then_augment_with_on_the_row_generator() {
     for b in 0..12 {
         let mut rng = again.row_rng(1, b);
         let task = replay.sample_task(12, &mut rng).unwrap();
-        replay.sample_sequence(task, 12, &mut rng, &mut seq).unwrap();
-        let label = again.augment_with(task, &mut rng, &mut seq, &mut ws).unwrap();
+        replay
+            .sample_sequence(task, 12, &mut rng, &mut seq)
+            .unwrap();
+        let label = again
+            .augment_with(task, &mut rng, &mut seq, &mut ws)
+            .unwrap();
         assert_eq!(label, counts.labels[b], "row {b}");
         assert_eq!(task, batch.task[b], "row {b}");
         assert!(seq.obs == batch.obs[b * n..(b + 1) * n], "row {b}'s frames");
         assert_eq!(seq.action, batch.action[b * 12..(b + 1) * 12], "row {b}");
         assert_eq!(seq.reward, batch.reward[b * 12..(b + 1) * 12], "row {b}");
-        assert_eq!(seq.is_first, batch.is_first[b * 12..(b + 1) * 12], "row {b}");
+        assert_eq!(
+            seq.is_first,
+            batch.is_first[b * 12..(b + 1) * 12],
+            "row {b}"
+        );
     }
     assert!(counts.labels.iter().any(|l| *l != IDENTITY), "{counts:?}");
-    assert!(again.augment_with(2, &mut again.row_rng(0, 0), &mut seq, &mut ws).is_err());
+    assert!(again
+        .augment_with(2, &mut again.row_rng(0, 0), &mut seq, &mut ws)
+        .is_err());
 }
