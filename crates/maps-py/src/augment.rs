@@ -151,7 +151,7 @@ pub fn augment(
     let wrap = |error| ApiError::Augment {
         spec: request.augment.to_string(),
         task: task.info.id.clone(),
-        error,
+        error: Box::new(error),
     };
     let mut set = AugmentationSet::parse(request.augment, &task.info, &AugmentParams::default())
         .map_err(wrap)?;

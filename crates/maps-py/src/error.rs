@@ -16,7 +16,7 @@ pub enum ApiError {
     /// A task id the registry or the augmentation catalog does not know, or augmentations that
     /// do not fit its base environment (the CLI's own error, "did you mean" included).
     #[error(transparent)]
-    Task(#[from] TaskError),
+    Task(Box<TaskError>),
     /// A `gym:` task: the package wraps the native worlds only.
     #[error("`{task}` is a Gymnasium task, which the maps package does not wrap")]
     GymTask { task: String },
@@ -61,7 +61,7 @@ pub enum ApiError {
     Augment {
         spec: String,
         task: String,
-        error: AugmentError,
+        error: Box<AugmentError>,
     },
     /// A weight of the identity that is not finite and >= 0.
     #[error("identity_weight must be finite and >= 0, not {0}")]
@@ -72,6 +72,12 @@ pub enum ApiError {
     /// An object that panicked in an earlier call (its lock is poisoned).
     #[error("this {0} broke in an earlier call (an internal error) and cannot be used again")]
     Broken(&'static str),
+}
+
+impl From<TaskError> for ApiError {
+    fn from(e: TaskError) -> Self {
+        ApiError::Task(Box::new(e))
+    }
 }
 
 impl Diagnostic for ApiError {
@@ -171,10 +177,14 @@ impl PyFailure {
             ApiError::Env(EnvError::InvalidAction { .. }) => PyKind::Value,
             ApiError::Env(EnvError::Failed { .. }) => PyKind::Runtime,
             // A grid record that does not decode is the caller's data, like a bad value.
-            ApiError::Augment {
-                error: AugmentError::Aux(_) | AugmentError::MissingAux { .. },
-                ..
-            } => PyKind::Value,
+            ApiError::Augment { error, .. }
+                if matches!(
+                    **error,
+                    AugmentError::Aux(_) | AugmentError::MissingAux { .. }
+                ) =>
+            {
+                PyKind::Value
+            }
             e if e.is_usage() => PyKind::Value,
             _ => PyKind::Runtime,
         };

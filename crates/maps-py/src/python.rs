@@ -24,6 +24,11 @@ use crate::error::{guarded, ApiError, PyFailure, PyKind};
 use crate::task::{self, TaskSpec};
 use crate::vec_env::{StepOut, VecEnv};
 
+/// A numpy array owned by Python.
+type Arr<'py, T> = Bound<'py, PyArrayDyn<T>>;
+/// A vector env's observations and, when recorded, its grid records.
+type ObsAux<'py> = (Arr<'py, u8>, Option<Arr<'py, u8>>);
+
 /// The exception of `failure`, with its message and hint also as attributes
 /// (`err.message`, `err.hint`).
 fn raise(py: Python<'_>, failure: PyFailure) -> PyErr {
@@ -117,6 +122,30 @@ fn native_ids() -> Vec<&'static str> {
 #[pyfunction]
 fn augmented_ids(py: Python<'_>, base: &str) -> PyResult<Vec<String>> {
     run(py, || Ok(maps_augment::augmented_ids(base)?))
+}
+
+/// The augmentation catalog: every augmentation's id, kind (`P`, `D`, `S`), family (what a
+/// holdout removes together) and summary, in catalog order (`maps augment list`).
+#[pyfunction]
+fn catalog<'py>(py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
+    maps_augment::AugId::ALL
+        .iter()
+        .map(|a| {
+            let d = PyDict::new(py);
+            d.set_item("id", a.name())?;
+            d.set_item("kind", a.kind().letter().to_string())?;
+            d.set_item("family", a.family().name())?;
+            d.set_item("summary", a.summary())?;
+            Ok(d)
+        })
+        .collect()
+}
+
+/// Panics inside the boundary's guard, for the test that a panic arrives as a `RuntimeError`
+/// (tests/test_errors.py); nothing else calls it.
+#[pyfunction]
+fn _panic(py: Python<'_>, message: &str) -> PyResult<()> {
+    run(py, || -> Result<(), ApiError> { panic!("{message}") })
 }
 
 /// One environment of a task ([`task::make`]).
@@ -214,14 +243,7 @@ impl PyVecEnv {
         (v.obs().to_vec(), v.aux().map(<[u8]>::to_vec))
     }
 
-    fn arrays<'py>(
-        &self,
-        py: Python<'py>,
-        (obs, aux): Batch,
-    ) -> PyResult<(
-        Bound<'py, PyArrayDyn<u8>>,
-        Option<Bound<'py, PyArrayDyn<u8>>>,
-    )> {
+    fn arrays<'py>(&self, py: Python<'py>, (obs, aux): Batch) -> PyResult<ObsAux<'py>> {
         let mut shape = vec![self.n];
         shape.extend(self.spec.observation_space.shape);
         let aux = aux
@@ -264,10 +286,7 @@ impl PyVecEnv {
         py: Python<'py>,
         seeds: Vec<Option<u64>>,
         mask: Option<Vec<bool>>,
-    ) -> PyResult<(
-        Bound<'py, PyArrayDyn<u8>>,
-        Option<Bound<'py, PyArrayDyn<u8>>>,
-    )> {
+    ) -> PyResult<ObsAux<'py>> {
         let inner = &self.inner;
         let batch = py
             .detach(|| {
@@ -289,11 +308,11 @@ impl PyVecEnv {
         py: Python<'py>,
         actions: Vec<i64>,
     ) -> PyResult<(
-        Bound<'py, PyArrayDyn<u8>>,
-        Bound<'py, PyArrayDyn<f64>>,
-        Bound<'py, PyArrayDyn<bool>>,
-        Bound<'py, PyArrayDyn<bool>>,
-        Option<Bound<'py, PyArrayDyn<u8>>>,
+        Arr<'py, u8>,
+        Arr<'py, f64>,
+        Arr<'py, bool>,
+        Arr<'py, bool>,
+        Option<Arr<'py, u8>>,
     )> {
         let inner = &self.inner;
         let (batch, out) = py
@@ -347,7 +366,7 @@ fn typed<'py, T: Element>(
         });
     }
     x.cast::<PyArrayDyn<T>>()
-        .map(|a| a.clone())
+        .cloned()
         .map_err(|_| ApiError::Dtype {
             what,
             got: got(),
@@ -545,6 +564,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(native_ids, m)?)?;
     m.add_function(wrap_pyfunction!(augmented_ids, m)?)?;
     m.add_function(wrap_pyfunction!(augment_rows, m)?)?;
+    m.add_function(wrap_pyfunction!(catalog, m)?)?;
+    m.add_function(wrap_pyfunction!(_panic, m)?)?;
     m.add("source_hash", crate::SOURCE_HASH)?;
     m.add("obs_modes", task::OBS_MODES.to_vec())?;
     Ok(())

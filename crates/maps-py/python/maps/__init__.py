@@ -33,6 +33,12 @@ NATIVE_IDS = tuple(_native.native_ids())
 OBS_MODES = tuple(_native.obs_modes)
 
 
+def augmentations():
+    """The augmentation catalog: a dict per augmentation (`id`, `kind` P/D/S, `family`,
+    `summary`), in catalog order, as `maps augment list` shows them."""
+    return _native.catalog()
+
+
 def augmented_ids(base):
     """`base+aug` for every augmentation that fits native id `base`, then all of them chained."""
     return _native.augmented_ids(base)
@@ -48,6 +54,7 @@ __all__ = [
     "NATIVE_IDS",
     "OBS_MODES",
     "augment",
+    "augmentations",
     "augmented_ids",
     "make",
     "make_vec",
