@@ -35,6 +35,14 @@ MAPS_MINIGRID_LIVE="$live/minigrid.jsonl" cargo test -q --workspace --test diffe
 # (The test run above built target/debug/maps for the CLI's own tests.)
 python3 python/compare_rollout.py --maps target/debug/maps --cases 60 --seed-base "$seed_base"
 
+# The Python package maps-rl (installed by setup.sh above) through pytest, on the same fresh seeds:
+# observations against minigrid, check_env over every native id and one id per augmentation
+# family, make_vec's autoreset against SyncVectorEnv, maps.augment against the Rust batch builder
+# (its builder_dump example, built by the test run above), typed errors (about 20 s).
+cargo build -q --workspace --example builder_dump
+MAPS_LIVE_SEED="$seed_base" MAPS_BUILDER_DUMP=target/debug/examples/builder_dump \
+  python3 -m pytest -q -p no:cacheprovider crates/maps-py/tests
+
 # The agent's maths against the PyTorch reference, on fixtures made now from a fresh seed.
 python3 python/dreamer_reference.py --out "$live/agent" --seed "$(( seed_base % 100000 ))"
 MAPS_AGENT_FIXTURES="$live/agent" cargo test -q --workspace --test parity
