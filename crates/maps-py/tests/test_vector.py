@@ -146,3 +146,29 @@ def test_threads_step_vector_envs_concurrently_and_safely():
     for t in threads:
         t.join(timeout=120)
     assert counts == [200] * 5
+
+
+def test_the_gil_is_released_while_the_environments_step():
+    """A Python thread counts while the main thread is inside `step` calls of ~10 ms each: it
+    can only count there if the call let go of the GIL (holding it, the count would not move)."""
+    envs = maps.make_vec("macrogrid", 1024, seed=0)
+    envs.reset()
+    count, stop = [0], threading.Event()
+
+    def counter():
+        while not stop.is_set():
+            count[0] += 1
+
+    t = threading.Thread(target=counter)
+    t.start()
+    moved = 0
+    try:
+        actions = np.full(1024, 1)
+        for _ in range(20):
+            before = count[0]
+            envs.step(actions)
+            moved += count[0] - before
+    finally:
+        stop.set()
+        t.join()
+    assert moved > 0
