@@ -38,7 +38,8 @@ python3 python/compare_rollout.py --maps target/debug/maps --cases 60 --seed-bas
 # The Python package maps-rl (installed by setup.sh above) through pytest, on the same fresh seeds:
 # observations against minigrid, check_env over every native id and one id per augmentation
 # family, make_vec's autoreset against SyncVectorEnv, maps.augment against the Rust batch builder
-# (its builder_dump example, built by the test run above), typed errors, the docs' examples (about 30 s).
+# (its builder_dump example, built by the test run above), typed errors, the examples of
+# docs/python.md (about 30 s).
 cargo build -q --workspace --example builder_dump
 MAPS_LIVE_SEED="$seed_base" MAPS_BUILDER_DUMP=target/debug/examples/builder_dump \
   python3 -m pytest -q -p no:cacheprovider crates/maps-py/tests
