@@ -153,6 +153,16 @@ pub struct WorldModelOutput {
     tape: Option<Tape>,
     /// The gradients of the parts that ran by hand.
     hand: HandGrads,
+    /// A tile model's frames and its encoder's first layer, run by hand ([`image`]).
+    tiles: Option<TileInput>,
+}
+
+/// What the backward pass of a tile encoder's first layer reads: the tile bytes and the
+/// layer's output before its activation, a leaf whose `.grad` autograd fills.
+#[derive(Debug)]
+struct TileInput {
+    tiles: Tensor,
+    pre: Tensor,
 }
 
 impl WorldModelOutput {
@@ -333,10 +343,12 @@ impl WorldModel {
     ) -> WorldModelOutput {
         let l = &cfg.loss;
         let tiles = self.tile_layout(&batch.obs);
+        // A tile model reads its frames as tile bytes ([`image`]), every other model as images.
         let x = match tiles {
-            Some(t) => image::tiles_of(&batch.obs, t),
+            Some(t) => image::tile_bytes(&batch.obs, t),
             None => self.preprocess(&batch.obs),
         };
+        let mut first_layer = None;
         let tm = |t: &Tensor| t.transpose(0, 1);
         let (action, is_first) = (tm(&batch.action), tm(&batch.is_first));
         // The whole loss by hand where every part can run so; else the RSSM by hand (f32) or
@@ -354,7 +366,13 @@ impl WorldModel {
                 let embed = match (tiles, &self.encoder) {
                     (Some(t), Encoder::Conv(c)) => {
                         let (b, steps) = (batch.obs.size()[0], batch.obs.size()[1]);
-                        c.forward_tiles(&x, (t.rows, t.cols)).reshape([steps, b, -1])
+                        let (_, w, bias) = c.first_tile().expect("tile_layout checked it");
+                        let pre = image::encode_tiles(&x, w, bias)
+                            .expect("tile bytes and f32 weights on the CPU")
+                            .set_requires_grad(w.requires_grad());
+                        let embed = c.forward_from_first(&pre, (t.rows, t.cols));
+                        first_layer = Some(pre);
+                        embed.reshape([steps, b, -1])
                     }
                     _ => self.encode(&x),
                 };
@@ -450,6 +468,7 @@ impl WorldModel {
             discount_prob: disc_logits.detach().sigmoid(),
             tape,
             hand,
+            tiles: first_layer.map(|pre| TileInput { tiles: x, pre }),
         }
     }
 
@@ -464,7 +483,7 @@ impl WorldModel {
         let ObsLayout::Image { height, width, .. } = self.config.obs else {
             return None;
         };
-        let k = e.first_tile()?;
+        let (k, _, _) = e.first_tile()?;
         let (last, _, _) = d.last_tile()?;
         let fits = self.taped
             && obs.device() == tch::Device::Cpu
@@ -558,6 +577,14 @@ impl WorldModel {
         out.loss.backward();
         if let Some(tape) = &out.tape {
             tape.backward(&self.rssm);
+        }
+        if let (Some(t), Encoder::Conv(c)) = (&out.tiles, &self.encoder) {
+            let g_pre = t.pre.grad();
+            if let (true, Some((_, w, b))) = (g_pre.defined(), c.first_tile()) {
+                let (g_w, g_b) = image::encoder_tile_grads(&t.tiles, &g_pre, w)
+                    .expect("tile bytes and f32 gradients on the CPU");
+                add_to_grads([(w.shallow_clone(), g_w), (b.shallow_clone(), g_b)].iter());
+            }
         }
     }
 

@@ -198,28 +198,27 @@ impl ConvEncoder {
         h.flatten(1, -1)
     }
 
-    /// The first layer's kernel when it is a tile layer (kernel = stride), which
-    /// [`Self::forward_tiles`] can then read pre-cut tiles for.
-    pub fn first_tile(&self) -> Option<i64> {
+    /// The first layer's kernel, weight `[C_out, C, k, k]` and bias `[C_out]` when it is a
+    /// tile layer (kernel = stride) in f32: its product can then run by hand over the frames'
+    /// tiles (`world_model/image.rs`), and [`Self::forward_from_first`] goes on from it.
+    pub fn first_tile(&self) -> Option<(i64, &Tensor, &Tensor)> {
         let first = self.convs.first()?;
-        first.tiles().then_some(first.stride)
+        (first.tiles() && first.compute == Compute::F32).then_some((
+            first.stride,
+            &first.weight,
+            &first.bias,
+        ))
     }
 
-    /// [`Self::forward`] of an image already cut into its first layer's tiles (the first layer
-    /// a tile layer, [`Self::first_tile`]): `tiles[(n·rows + i)·cols + j]` holds pixel block
-    /// `(i, j)` of image `n` as `C·k·k` values in the kernel's (channel, row, column) order.
+    /// [`Self::forward`] from the first layer's output before its activation, computed
+    /// elsewhere tile by tile: row `(n·rows + i)·cols + j` is pixel `(i, j)` of image `n`.
     ///
     /// # Shapes
-    /// `tiles: [N·rows·cols, C·k·k]` → `[N, embed]`.
-    pub fn forward_tiles(&self, tiles: &Tensor, (rows, cols): (i64, i64)) -> Tensor {
-        let first = &self.convs[0];
-        let c = first.compute;
-        let (w, b) = (c.cast(&first.weight), c.cast(&first.bias));
-        let cout = w.size()[0];
-        let n = tiles.size()[0] / (rows * cols);
-        let y = c.cast(tiles).matmul(&w.reshape([cout, -1]).tr()).g_add(&b);
-        let mut h = c
-            .back(y)
+    /// `pre: [N·rows·cols, C_out]` → `[N, embed]`.
+    pub fn forward_from_first(&self, pre: &Tensor, (rows, cols): (i64, i64)) -> Tensor {
+        let cout = pre.size()[1];
+        let n = pre.size()[0] / (rows * cols);
+        let mut h = pre
             .reshape([n, rows, cols, cout])
             .permute([0, 3, 1, 2])
             .elu();
