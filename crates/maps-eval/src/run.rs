@@ -86,17 +86,18 @@ pub struct Build {
 
 impl Build {
     /// The build's name in tables and warnings: the commit's first 7 characters, with
-    /// `-dirty` when its files differed (as `git describe --dirty` writes it); `unknown`
+    /// `-dirty` when its files differed (as `git describe --dirty` writes it) and `-dirty?`
+    /// when run.json did not say (resumes written before 2026-12-24 lack the flag); `unknown`
     /// without a commit.
     pub fn short(&self) -> String {
         match &self.commit {
             None => "unknown".into(),
             Some(c) => {
                 let short: String = c.chars().take(7).collect();
-                if self.dirty == Some(true) {
-                    format!("{short}-dirty")
-                } else {
-                    short
+                match self.dirty {
+                    Some(true) => format!("{short}-dirty"),
+                    Some(false) => short,
+                    None => format!("{short}-dirty?"),
                 }
             }
         }
