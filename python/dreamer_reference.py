@@ -112,28 +112,40 @@ class Mlp(nn.Module):
 
 
 class Conv(nn.Module):
-    def __init__(self, cin, cout, k, transposed, gen):
+    def __init__(self, cin, cout, k, stride, transposed, gen):
         super().__init__()
         shape = (cin, cout, k, k) if transposed else (cout, cin, k, k)
         self.weight = nn.Parameter(torch.empty(shape))
         self.bias = nn.Parameter(torch.zeros(cout))
+        self.stride = stride
         self.transposed = transposed
         glorot_(self.weight, cin * k * k, cout * k * k, gen)
 
     def forward(self, x):
         if self.transposed:
-            return F.conv_transpose2d(x, self.weight, self.bias, stride=2)
-        return F.conv2d(x, self.weight, self.bias, stride=2)
+            return F.conv_transpose2d(x, self.weight, self.bias, stride=self.stride)
+        return F.conv2d(x, self.weight, self.bias, stride=self.stride)
+
+
+def conv_strides(section):
+    """One stride per kernel: the config's `conv_strides`, DreamerV2's 2 each when absent."""
+    kernels = section["conv_kernels"]
+    strides = section.get("conv_strides", [2] * len(kernels))
+    assert len(strides) == len(kernels), f"one stride per kernel: {kernels} against {strides}"
+    return strides
 
 
 class ConvEncoder(nn.Module):
-    def __init__(self, channels, image, depth, kernels, gen):
+    """"Valid" convolutions of `depth * 2**i` channels with the given kernels and strides, each
+    followed by ELU, flattened in PyTorch's [C, H, W] order."""
+
+    def __init__(self, channels, image, depth, kernels, strides, gen):
         super().__init__()
         self.convs = nn.ModuleList()
         cin, size = channels, image
-        for i, k in enumerate(kernels):
-            self.convs.append(Conv(cin, depth * 2 ** i, k, False, gen))
-            cin, size = depth * 2 ** i, (size - k) // 2 + 1
+        for i, (k, s) in enumerate(zip(kernels, strides)):
+            self.convs.append(Conv(cin, depth * 2 ** i, k, s, False, gen))
+            cin, size = depth * 2 ** i, (size - k) // s + 1
         self.embed = cin * size * size
 
     def forward(self, x):
@@ -143,19 +155,24 @@ class ConvEncoder(nn.Module):
 
 
 class ConvDecoder(nn.Module):
-    def __init__(self, inputs, channels, depth, kernels, gen):
+    """A linear layer to a `start_channels`-channel image of side `start_size` (DreamerV2: 1x1
+    of 32 * depth channels), then transposed convolutions of `depth * 2**(L - i - 2)` channels
+    with ELU, the last to the image's channels without activation."""
+
+    def __init__(self, inputs, channels, depth, kernels, strides, start_size, start_channels, gen):
         super().__init__()
-        self.first = 32 * depth
-        self.linear = Linear(inputs, self.first, gen)
+        self.first = start_channels or 32 * depth
+        self.side = start_size
+        self.linear = Linear(inputs, self.first * start_size * start_size, gen)
         self.deconvs = nn.ModuleList()
         cin, n = self.first, len(kernels)
-        for i, k in enumerate(kernels):
+        for i, (k, s) in enumerate(zip(kernels, strides)):
             cout = channels if i == n - 1 else depth * 2 ** (n - i - 2)
-            self.deconvs.append(Conv(cin, cout, k, True, gen))
+            self.deconvs.append(Conv(cin, cout, k, s, True, gen))
             cin = cout
 
     def forward(self, feat):
-        x = self.linear(feat).reshape(-1, self.first, 1, 1)
+        x = self.linear(feat).reshape(-1, self.first, self.side, self.side)
         for i, deconv in enumerate(self.deconvs):
             x = deconv(x)
             if i != len(self.deconvs) - 1:
@@ -250,7 +267,8 @@ class WorldModel(nn.Module):
         self.c = c
         if c["encoder"]["kind"] == "conv":
             h, w, ch = c["obs_shape"]
-            self.encoder = ConvEncoder(ch, h, c["encoder"]["conv_depth"], c["encoder"]["conv_kernels"], gen)
+            e = c["encoder"]
+            self.encoder = ConvEncoder(ch, h, e["conv_depth"], e["conv_kernels"], conv_strides(e), gen)
             embed = self.encoder.embed
         else:
             obs_len = int(np.prod(c["obs_shape"]))
@@ -261,7 +279,8 @@ class WorldModel(nn.Module):
         feat = c["rssm"]["stoch"] * c["rssm"]["classes"] + c["rssm"]["deter"]
         d = c["decoder"]
         if c["encoder"]["kind"] == "conv":
-            self.decoder = ConvDecoder(feat, c["obs_shape"][2], d["conv_depth"], d["conv_kernels"], gen)
+            self.decoder = ConvDecoder(feat, c["obs_shape"][2], d["conv_depth"], d["conv_kernels"], conv_strides(d),
+                                       d.get("conv_start_size", 1), d.get("conv_start_channels", 0), gen)
         else:
             self.decoder = Mlp(feat, d["mlp_layers"], d["mlp_units"], int(np.prod(c["obs_shape"])), gen)
         hd = c["heads"]
@@ -392,8 +411,10 @@ def base_config():
         "actions": 4,
         "discount": 0.99,
         "rssm": {"hidden": 16, "deter": 16, "stoch": 4, "classes": 5, "layer_norm_eps": 1e-3},
-        "encoder": {"kind": "mlp", "mlp_layers": 1, "mlp_units": 10, "conv_depth": 2, "conv_kernels": [4, 4, 4, 4]},
-        "decoder": {"mlp_layers": 1, "mlp_units": 12, "conv_depth": 2, "conv_kernels": [5, 5, 6, 6]},
+        "encoder": {"kind": "mlp", "mlp_layers": 1, "mlp_units": 10, "conv_depth": 2, "conv_kernels": [4, 4, 4, 4],
+                    "conv_strides": [2, 2, 2, 2]},
+        "decoder": {"mlp_layers": 1, "mlp_units": 12, "conv_depth": 2, "conv_kernels": [5, 5, 6, 6],
+                    "conv_strides": [2, 2, 2, 2], "conv_start_size": 1, "conv_start_channels": 0},
         "heads": {"layers": 1, "units": 8},
         "loss": {"kl_scale": 1.0, "kl_balance": 0.8, "kl_free": 0.0, "image_scale": 1.0, "reward_scale": 1.0,
                  "discount_scale": 5.0, "reward_transform": "tanh"},
@@ -413,6 +434,8 @@ def make_case(name, spec, seed):
     c = base_config()
     c["obs_shape"] = spec["obs_shape"]
     c["encoder"]["kind"] = spec["kind"]
+    c["encoder"].update(spec.get("encoder", {}))
+    c["decoder"].update(spec.get("decoder", {}))
     c["behavior"]["actor_alignment"] = spec["alignment"]
     gen = torch.Generator().manual_seed(seed)
     wm = WorldModel(c, gen)
