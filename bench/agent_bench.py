@@ -1,16 +1,16 @@
 #!/usr/bin/env python3
 """Times the same DreamerV2 update in maps (Rust, tch) and in PyTorch, side by side.
 
-For each case (microgrid-cpu, microgrid, release, macrogrid) and precision (f32, bf16) it runs, each in its
-own process so that peak RSS is per case:
+For each case (microgrid-cpu, microgrid, release, macrogrid, macrogrid-cpu) and precision (f32,
+bf16) it runs, each in its own process so that peak RSS is per case:
   * the PyTorch implementation of python/dreamer_reference.py with a Keras-style Adam built
     from torch._foreach ops (bf16: torch.autocast on the CPU);
   * the Rust bench, crates/maps-agent/benches/update.rs (`--json`),
 and prints milliseconds per world-model update, imagination + actor-critic update and full
 training update, the speed-up, and the peak RSS of each process.
 
-  python3 bench/agent_bench.py [--cases microgrid-cpu,microgrid,release,macrogrid] [--precisions f32,bf16]
-                               [--threads 2] [--iters 5] [--warmup 2]
+  python3 bench/agent_bench.py [--cases microgrid-cpu,microgrid,release,macrogrid,macrogrid-cpu]
+                               [--precisions f32,bf16] [--threads 2] [--iters 5] [--warmup 2]
 
 Needs the full torch install (python/install_torch.sh) and builds the Rust bench in the
 bench profile the first time (`cargo bench --no-run`).
@@ -28,7 +28,14 @@ import time
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 
-# Mirrors cases() in crates/maps-agent/benches/update.rs and the presets they name.
+# DreamerV2's convolutions (the macrogrid and atari presets): depth 48, stride 2 each, the
+# decoder from a 1x1 image of 32 * 48 channels.
+DREAMER_ENCODER = dict(conv_depth=48, conv_kernels=[4, 4, 4, 4], conv_strides=[2, 2, 2, 2])
+DREAMER_DECODER = dict(conv_depth=48, conv_kernels=[5, 5, 6, 6], conv_strides=[2, 2, 2, 2], conv_start_size=1,
+                       conv_start_channels=0)
+
+# Mirrors cases() in crates/maps-agent/benches/update.rs and the presets they name. `conv`
+# cases take their layers from `enc_conv` / `dec_conv` (DreamerV2's when absent).
 CASES = {
     "microgrid-cpu": dict(batch=32, length=50, obs_shape=[7, 7, 3], kind="mlp",
                           rssm=dict(hidden=64, deter=64, stoch=8, classes=8), enc=(1, 50), dec=(1, 100),
@@ -42,6 +49,14 @@ CASES = {
     "macrogrid": dict(batch=4, length=50, obs_shape=[64, 64, 3], kind="conv",
                       rssm=dict(hidden=600, deter=600, stoch=32, classes=32), enc=(1, 50), dec=(1, 100),
                       heads=(4, 400), clip=(100, 100, 100)),
+    # configs/presets/macrogrid-cpu.toml: tile layers (kernel = stride = 8), the decoder from an
+    # 8x8 image of 16 channels through a 1x1 transposed conv; RSSM 64/64/8x8, heads 1x100.
+    "macrogrid-cpu": dict(batch=16, length=50, obs_shape=[64, 64, 3], kind="conv",
+                          rssm=dict(hidden=64, deter=64, stoch=8, classes=8), enc=(1, 50), dec=(1, 100),
+                          enc_conv=dict(conv_depth=16, conv_kernels=[8], conv_strides=[8]),
+                          dec_conv=dict(conv_depth=16, conv_kernels=[1, 8], conv_strides=[1, 8], conv_start_size=8,
+                                        conv_start_channels=16),
+                          heads=(1, 100), clip=(100, 100, 100), horizon=15),
 }
 
 
@@ -54,9 +69,9 @@ def reference_config(case):
     c["obs_shape"] = spec["obs_shape"]
     c["rssm"] = dict(spec["rssm"], layer_norm_eps=1e-3)
     c["encoder"] = {"kind": spec["kind"], "mlp_layers": spec["enc"][0], "mlp_units": spec["enc"][1],
-                    "conv_depth": 48, "conv_kernels": [4, 4, 4, 4]}
-    c["decoder"] = {"mlp_layers": spec["dec"][0], "mlp_units": spec["dec"][1], "conv_depth": 48,
-                    "conv_kernels": [5, 5, 6, 6]}
+                    **spec.get("enc_conv", DREAMER_ENCODER)}
+    c["decoder"] = {"mlp_layers": spec["dec"][0], "mlp_units": spec["dec"][1],
+                    **spec.get("dec_conv", DREAMER_DECODER)}
     c["heads"] = {"layers": spec["heads"][0], "units": spec["heads"][1]}
     c["behavior"] = {"horizon": spec.get("horizon", 15), "lambda": 0.95, "actor_entropy": 3e-3, "actor_alignment": "release"}
     return ref, c, spec
@@ -202,7 +217,7 @@ def best_of(a, b):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--cases", default="microgrid-cpu,microgrid,release,macrogrid")
+    ap.add_argument("--cases", default="microgrid-cpu,microgrid,release,macrogrid,macrogrid-cpu")
     ap.add_argument("--precisions", default="f32,bf16")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--iters", type=int, default=5)

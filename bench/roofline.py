@@ -1,27 +1,36 @@
 #!/usr/bin/env python3
 """The roofline of one DreamerV2 update: for each part (world model, imagination +
 actor-critic, full update) and size, the FLOPs counted from the shapes of every matrix
-product, the GFLOP/s maps and PyTorch achieve, and the share of the GEMM ceiling measured at
-those same shapes in the same sitting, f32 and bf16.
+product (convolutions as the products they are), the GFLOP/s maps and PyTorch achieve, and the
+share of the GEMM ceiling measured at those same shapes in the same sitting, f32 and bf16.
 
-    python3 bench/roofline.py [--cases microgrid-cpu,release,microgrid] [--precisions f32,bf16]
-                              [--threads 1] [--iters 5] [--warmup 2]
+    python3 bench/roofline.py [--cases microgrid-cpu,release,microgrid,macrogrid-cpu]
+                              [--precisions f32,bf16] [--threads 1] [--iters 5] [--warmup 2]
+
+--cases takes any case of bench/agent_bench.py (macrogrid's DreamerV2 convolutions too, slowly).
 
 How the figures are made:
   * FLOPs: the PyTorch update of bench/agent_bench.py (python/dreamer_reference.py, the dense
     maths as the thesis port writes it) runs once under a dispatch mode that records every
     `mm`/`addmm`/`bmm` of the forward and backward passes with its shape (2·m·k·n each).
+    A convolution (`convolution`, `convolution_backward`) counts as the matrix products it is
+    im2col-style (`conv_products`): with P output positions, K = C_in·k·k and C = C_out, the
+    forward P×K×C, the input's gradient P×C×K and the weight's K×P×C; a transposed one is the
+    same with P its input positions, K = C_out·k·k and C = C_in, forward P×C×K. Where the
+    kernel equals the stride (the macrogrid-cpu tile layers) these are exactly the products
+    over tiles maps runs; for overlapping kernels the im2col / col2im copies are not counted.
     Elementwise work is not counted. maps computes the same products except those it skips
     (the one-hot columns read by an embedding bag in imagination), so its GFLOP/s is "useful
     GFLOP/s" of the same maths.
-  * GEMM ceiling: every distinct (m, k, n) recorded is timed alone as `torch.mm` at the part's
-    precision and thread count (libtorch of the same wheel, same process); the ceiling time of
-    a part is the sum over its products of count × that time. "share" is ceiling time / the
+  * GEMM ceiling: every distinct (m, k, n) recorded, the convolutions' included, is timed alone
+    as `torch.mm` at the part's precision and thread count (libtorch of the same wheel, same
+    process); the ceiling time of a part is the sum over its products of count × that time. "share" is ceiling time / the
     part's measured time: 100 % would be an update that does nothing but its products, each as
     fast as alone.
   * Times: the Rust bench (crates/maps-agent/benches/update.rs --json), the PyTorch worker of
     agent_bench.py (python/dreamer_reference.py) and, in f32 when --port-dir holds it, the
-    thesis' own port (bench/port_bench.py), each case in fresh processes, best of --iters.
+    thesis' own port (bench/port_bench.py, for the cases it has), each case in fresh processes,
+    best of --iters.
   * --rounds R (R > 1): the ceiling and maps' times again, R times in all, alternated (the
     ceiling's worker, then maps' bench, in adjacent processes), and a table of maps' share
     round by round. On a shared host whose speed drifts by a third within minutes, a share of
@@ -42,8 +51,22 @@ import time
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 import agent_bench  # noqa: E402
+import port_bench  # noqa: E402
 
 PARTS = (("world model", "wm_ms"), ("imagination + actor-critic", "behavior_ms"), ("full update", "train_ms"))
+
+
+def conv_products(x_shape, w_shape, out_shape, transposed, which):
+    """The matrix products (m, k, n) of a convolution, im2col-style: `which` is "forward" or,
+    for `convolution_backward`, the gradients it makes ("input", "weight")."""
+    n_img = x_shape[0]
+    if transposed:
+        # x [N, C_in, H, W], w [C_in, C_out, kh, kw]: input cells [P, C_in] times w [C_in, K].
+        p, k, c = n_img * x_shape[2] * x_shape[3], w_shape[1] * w_shape[2] * w_shape[3], w_shape[0]
+        return {"forward": (p, c, k), "input": (p, k, c), "weight": (c, p, k)}[which]
+    # x [N, C_in, H, W], w [C_out, C_in, kh, kw]: patches [P, K] times wᵀ [K, C_out].
+    p, k, c = n_img * out_shape[2] * out_shape[3], w_shape[1] * w_shape[2] * w_shape[3], w_shape[0]
+    return {"forward": (p, k, c), "input": (p, c, k), "weight": (k, p, c)}[which]
 
 
 def record_products(case, precision):
@@ -68,6 +91,20 @@ def record_products(case, precision):
                 a, b = args[0], args[1]
                 for _ in range(a.shape[0]):
                     self.shapes[(a.shape[1], a.shape[2], b.shape[2])] += 1
+            elif packet is aten.convolution:
+                # (input, weight, bias, stride, padding, dilation, transposed, output_padding, groups)
+                out = func(*args, **kwargs)
+                assert args[8] == 1, "grouped convolutions are not counted"
+                self.shapes[conv_products(args[0].shape, args[1].shape, out.shape, args[6], "forward")] += 1
+                return out
+            elif packet is aten.convolution_backward:
+                # (grad_output, input, weight, bias_sizes, stride, padding, dilation, transposed,
+                #  output_padding, groups, output_mask)
+                g, x, w, transposed, mask = args[0], args[1], args[2], args[7], args[10]
+                assert args[9] == 1, "grouped convolutions are not counted"
+                for which, wanted in (("input", mask[0]), ("weight", mask[1])):
+                    if wanted:
+                        self.shapes[conv_products(x.shape, w.shape, g.shape, transposed, which)] += 1
             return func(*args, **kwargs)
 
     wm_update, behavior_update = agent_bench.reference_update(case, precision)
@@ -132,7 +169,7 @@ def worker(case, precision, threads, reps):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--cases", default="microgrid-cpu,release,microgrid")
+    ap.add_argument("--cases", default="microgrid-cpu,release,microgrid,macrogrid-cpu")
     ap.add_argument("--precisions", default="f32,bf16")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--iters", type=int, default=5)
@@ -154,9 +191,8 @@ def main():
         print_tables([(r[0]["case"], r[0]["precision"], *r) for r in rows], args.threads, args.iters, args.warmup)
         return
     for case in args.cases.split(","):
-        if case not in agent_bench.CASES or agent_bench.CASES[case]["kind"] != "mlp":
-            raise SystemExit(f"roofline: unknown or convolutional case {case!r}; cases: "
-                             + ", ".join(c for c, s in agent_bench.CASES.items() if s["kind"] == "mlp"))
+        if case not in agent_bench.CASES:
+            raise SystemExit(f"roofline: unknown case {case!r}; cases: " + ", ".join(agent_bench.CASES))
     exe = agent_bench.rust_bench_binary()
     common = ["--threads", str(args.threads), "--iters", str(args.iters), "--warmup", str(args.warmup)]
     rows, rounds = [], []
@@ -169,7 +205,7 @@ def main():
             py = agent_bench.run_json([sys.executable, agent_bench.__file__, "--worker", case, precision] + common)
             rs = agent_bench.run_json(rs_cmd)
             port = None
-            if precision == "f32" and os.path.isdir(args.port_dir):
+            if precision == "f32" and os.path.isdir(args.port_dir) and case in port_bench.CASES:
                 port = agent_bench.run_json([sys.executable, os.path.join(HERE, "port_bench.py"), "--port-dir",
                                              args.port_dir, "--case", case, "--json"] + common)
             rows.append((case, precision, roof, py, rs, port))
