@@ -427,6 +427,13 @@ CASES = {
     "mlp_release": dict(batch=3, length=6, obs_shape=[7, 7, 3], alignment="release", kind="mlp"),
     "mlp_tf": dict(batch=3, length=6, obs_shape=[7, 7, 3], alignment="tf", kind="mlp"),
     "conv_release": dict(batch=2, length=3, obs_shape=[64, 64, 3], alignment="release", kind="conv"),
+    # A tile model (the macrogrid-cpu preset's geometry, small): one conv of kernel and stride 8,
+    # a linear layer to an 8x8 image of 5 channels, a 1x1 transposed conv, one of kernel and
+    # stride 8. maps runs these layers as products over tiles and the image likelihood by hand.
+    "conv_tiles": dict(batch=3, length=4, obs_shape=[64, 64, 3], alignment="release", kind="conv",
+                       encoder=dict(conv_depth=4, conv_kernels=[8], conv_strides=[8]),
+                       decoder=dict(conv_depth=8, conv_kernels=[1, 8], conv_strides=[1, 8], conv_start_size=8,
+                                    conv_start_channels=5)),
 }
 
 

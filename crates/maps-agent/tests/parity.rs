@@ -32,6 +32,10 @@ struct Case {
     obs: ObsLayout,
     kind: EncoderKind,
     alignment: ActorAlignment,
+    /// A tile model (the `macrogrid-cpu` preset's geometry, small) instead of DreamerV2's
+    /// convolutions: encoder depth 4, kernel 8 stride 8; decoder depth 8, a linear layer to an
+    /// 8×8 image of 5 channels, kernels 1 and 8 with strides 1 and 8.
+    tiles: bool,
 }
 
 // Keep in sync with CASES and base_config() in python/dreamer_reference.py.
@@ -50,6 +54,7 @@ fn cases() -> Vec<Case> {
             obs: flat,
             kind: EncoderKind::Mlp,
             alignment: ActorAlignment::Release,
+            tiles: false,
         },
         Case {
             name: "mlp_tf",
@@ -58,6 +63,7 @@ fn cases() -> Vec<Case> {
             obs: flat,
             kind: EncoderKind::Mlp,
             alignment: ActorAlignment::Tf,
+            tiles: false,
         },
         Case {
             name: "conv_release",
@@ -66,6 +72,16 @@ fn cases() -> Vec<Case> {
             obs: image,
             kind: EncoderKind::Conv,
             alignment: ActorAlignment::Release,
+            tiles: false,
+        },
+        Case {
+            name: "conv_tiles",
+            batch: 3,
+            length: 4,
+            obs: image,
+            kind: EncoderKind::Conv,
+            alignment: ActorAlignment::Release,
+            tiles: true,
         },
     ]
 }
@@ -110,6 +126,27 @@ fn configs(
             conv_start_channels: 0,
         },
         heads: heads.clone(),
+    };
+    let wm = if case.tiles {
+        WorldModelConfig {
+            encoder: EncoderConfig {
+                conv_depth: 4,
+                conv_kernels: vec![8],
+                conv_strides: vec![8],
+                ..wm.encoder
+            },
+            decoder: DecoderConfig {
+                conv_depth: 8,
+                conv_kernels: vec![1, 8],
+                conv_strides: vec![1, 8],
+                conv_start_size: 8,
+                conv_start_channels: 5,
+                ..wm.decoder
+            },
+            ..wm
+        }
+    } else {
+        wm
     };
     let loss = WorldModelLossConfig {
         loss: LossConfig {
@@ -404,6 +441,13 @@ fn mlp_world_model_and_tf_behavior_match_pytorch() {
 #[test]
 fn conv_world_model_and_release_behavior_match_pytorch() {
     run_case(&cases()[2]);
+}
+
+/// The tile path (kernel = stride layers as products over tiles, the image likelihood and the
+/// decoder's last layer by hand in f32 on the CPU) against PyTorch's strided convolutions.
+#[test]
+fn tile_world_model_and_release_behavior_match_pytorch() {
+    run_case(&cases()[3]);
 }
 
 /// bf16 products (f32 weights and reductions) stay within bf16 rounding of the f32 reference:
