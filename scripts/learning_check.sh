@@ -1,14 +1,18 @@
 #!/usr/bin/env bash
 # Learning check (docs/learning-check.md): trains a CPU preset (default `microgrid-cpu`) on
-# MicroGrid (DoorKey-5x5) for one or more seeds, evaluates each final agent greedily on 20
-# episodes, prints one row per seed (steps and minutes to the first in-training evaluation at
-# the threshold, the final return) and fails unless every final mean return is at least 0.9.
+# its task (the preset's env.task: MicroGrid, DoorKey-5x5, for microgrid-cpu; MacroGrid for
+# macrogrid-cpu) for one or more seeds, evaluates each final agent greedily on 20 episodes,
+# prints one row per seed (steps and minutes to the first in-training evaluation at the
+# threshold, the final return) and fails unless every final mean return is at least 0.9.
 # Not part of the fast test suite: each run takes minutes.
 #
-#   scripts/learning_check.sh [--seeds N | --seed S[,S…]] [--jobs J] [--preset P]
+#   scripts/learning_check.sh [--seeds N | --seed S[,S…]] [--jobs J] [--preset P] [--task T]
 #                             [--root DIR] [--episodes N] [--threshold X]
-#                             [--max-median-minutes M] [--max-minutes M]
+#                             [--max-median-minutes M] [--max-minutes M] [--dry-run]
 #                             [-- extra `maps train` arguments, e.g. --set train.steps=60000]
+#
+# --task T trains on T instead of the preset's env.task. --dry-run prints the task and the
+# commands each seed would run, and exits without training.
 #
 # --seeds N draws N fresh seeds at random from 100–999,999 (never the ones presets were tuned
 # on, which are below 100); --seed lists them. J runs go at once (default 2: one per core; the
@@ -26,6 +30,8 @@ seeds=""
 count=1
 jobs=2
 preset=microgrid-cpu
+task=""
+dry_run=""
 root=""
 episodes=20
 threshold=0.9
@@ -44,7 +50,9 @@ while [[ $# -gt 0 ]]; do
     --max-median-minutes) max_median="$2"; shift 2 ;;
     --max-minutes) max_minutes="$2"; shift 2 ;;
     --) shift; extra=("$@"); break ;;
-    -h|--help) sed -n '2,18p' "$0"; exit 0 ;;
+    --task) task="$2"; shift 2 ;;
+    --dry-run) dry_run=1; shift ;;
+    -h|--help) sed -n '2,25p' "$0"; exit 0 ;;
     *) echo "error: unknown argument $1 (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -60,6 +68,22 @@ else
   maps=target/release/maps
 fi
 
+# The preset's task (env.task of its resolved configuration) unless --task names one.
+if [[ -z "$task" ]]; then
+  config=$("$maps" config show --preset "$preset")  # an unknown preset stops here, with maps' error
+  task=$(python3 -c 'import sys, tomllib; print(tomllib.loads(sys.argv[1])["env"]["task"])' "$config")
+fi
+
+if [[ -n "$dry_run" ]]; then
+  echo "learning check (dry run): preset $preset on $task, seeds $seeds, $jobs at a time"
+  for seed in $seeds; do
+    dir="${root:-TMPDIR}/seed-$seed"
+    echo "$maps train --preset $preset --task $task --seed $seed --run-dir $dir${extra[*]+ ${extra[*]}}"
+    echo "$maps eval --run-dir $dir --episodes $episodes --json"
+  done
+  exit 0
+fi
+
 if [[ -z "$root" ]]; then
   root=$(mktemp -d /tmp/maps-learning-check.XXXXXX)
   trap 'rm -rf "$root"' EXIT
@@ -69,7 +93,7 @@ mkdir -p "$root"
 # One seed: train (or resume), evaluate, and write its row as JSON to $root/seed-S.json.
 one() {
   local seed=$1 dir="$root/seed-$1"
-  if ! "$maps" train --preset "$preset" --task microgrid --seed "$seed" --run-dir "$dir" \
+  if ! "$maps" train --preset "$preset" --task "$task" --seed "$seed" --run-dir "$dir" \
     ${extra[@]+"${extra[@]}"} >"$root/seed-$seed.log" 2>&1; then
     echo "error: seed $seed: maps train failed; its output is in $root/seed-$seed.log" >&2
     tail -n 5 "$root/seed-$seed.log" >&2
@@ -101,7 +125,7 @@ EOF
   echo "learning check: seed $seed done" >&2
 }
 
-echo "learning check: preset $preset on microgrid, seeds $seeds, $jobs at a time, runs in $root" >&2
+echo "learning check: preset $preset on $task, seeds $seeds, $jobs at a time, runs in $root" >&2
 running=0
 for seed in $seeds; do
   one "$seed" &
@@ -113,13 +137,14 @@ for seed in $seeds; do
 done
 wait
 
-python3 - "$root" "$threshold" "$preset" "${max_median:-inf}" "${max_minutes:-inf}" $seeds <<'EOF'
+python3 - "$root" "$threshold" "$preset" "${max_median:-inf}" "${max_minutes:-inf}" "$task" $seeds <<'EOF'
 import json, statistics, sys
 root, threshold, preset, max_median, max_minutes = sys.argv[1], float(sys.argv[2]), sys.argv[3], float(sys.argv[4]), float(sys.argv[5])
+task, seeds = sys.argv[6], sys.argv[7:]
 import os
-missing = [s for s in sys.argv[6:] if not os.path.exists(f"{root}/seed-{s}.json")]
-rows = [json.load(open(f"{root}/seed-{s}.json")) for s in sys.argv[6:] if s not in missing]
-print(f"preset {preset}, threshold {threshold}: first in-training evaluation at or above it, "
+missing = [s for s in seeds if not os.path.exists(f"{root}/seed-{s}.json")]
+rows = [json.load(open(f"{root}/seed-{s}.json")) for s in seeds if s not in missing]
+print(f"preset {preset} on {task}, threshold {threshold}: first in-training evaluation at or above it, "
       "and the final greedy evaluation\n")
 print("| seed | steps to threshold | minutes to threshold | final return (± std, min) | last 3 evaluations | trained | minutes |")
 print("|---:|---:|---:|---|---|---:|---:|")
