@@ -540,6 +540,7 @@ mod tests {
                 "agent.optim.model_lr=3e-4",
                 "agent.loss.kl_scale=2",
                 "agent.encoder.conv_kernels=[3, 3, 3]",
+                "agent.encoder.conv_strides=[2, 2, 1]",
                 "train.prioritize_ends=true",
                 "seed=7",
             ]),
@@ -551,6 +552,7 @@ mod tests {
         assert_eq!(c.agent.optim.model_lr, 3e-4);
         assert_eq!(c.agent.loss.kl_scale, 2.0);
         assert_eq!(c.agent.encoder.conv_kernels, vec![3, 3, 3]);
+        assert_eq!(c.agent.encoder.conv_strides, vec![2, 2, 1]);
         assert!(c.train.prioritize_ends);
         assert_eq!(c.seed, 7);
         assert_eq!(v["train"]["steps"].as_integer(), Some(1_000_000));
