@@ -164,8 +164,8 @@ fn bad_input_is_one_line_with_the_hint_of_its_layer_and_exit_2() {
         (
             &["train", "--preset", "microgird"],
             "error: unknown preset `microgird`; did you mean `microgrid`? (hint: the built-in \
-             presets are microgrid, microgrid-release, microgrid-cpu, macrogrid, atari, cpu, \
-             tiny; a path to a .toml file works too)"
+             presets are microgrid, microgrid-release, microgrid-cpu, macrogrid, macrogrid-cpu, \
+             atari, cpu, tiny; a path to a .toml file works too)"
                 .into(),
         ),
         (

@@ -482,6 +482,52 @@ mod tests {
             ),
             (10, 1.0, 0.99)
         );
+
+        // MacroGrid on one CPU core: tile layers (kernel = stride = 8) and microgrid-cpu's
+        // small RSSM and heads.
+        let (mc, _) = resolve(&["macrogrid-cpu"], &[]).unwrap();
+        assert_eq!(mc.env.task, "macrogrid");
+        assert_eq!((mc.agent.device, mc.agent.threads), (crate::Device::Cpu, 1));
+        assert_eq!(
+            (
+                mc.train.steps,
+                mc.train.prefill,
+                mc.train.train_every,
+                mc.train.batch,
+                mc.train.length
+            ),
+            (150_000, 5_000, 5, 16, 50)
+        );
+        let (enc, dec) = (&mc.agent.encoder, &mc.agent.decoder);
+        assert_eq!(enc.kind, crate::EncoderKind::Conv);
+        assert_eq!(
+            (enc.conv_depth, &enc.conv_kernels[..], &enc.conv_strides[..]),
+            (16, &[8][..], &[8][..])
+        );
+        assert_eq!(
+            (dec.conv_depth, &dec.conv_kernels[..], &dec.conv_strides[..]),
+            (16, &[1, 8][..], &[1, 8][..])
+        );
+        assert_eq!((dec.conv_start_size, dec.conv_start_channels), (8, 16));
+        assert_eq!(
+            (
+                mc.agent.rssm.hidden,
+                mc.agent.rssm.deter,
+                mc.agent.rssm.stoch,
+                mc.agent.rssm.classes
+            ),
+            (64, 64, 8, 8)
+        );
+        assert_eq!((mc.agent.heads.layers, mc.agent.heads.units), (1, 100));
+        assert_eq!(
+            (
+                mc.agent.loss.kl_scale,
+                mc.agent.behavior.horizon,
+                mc.agent.behavior.starts,
+                mc.agent.behavior.discount
+            ),
+            (0.1, 15, 400, 0.95)
+        );
     }
 
     #[test]
