@@ -598,7 +598,11 @@ impl Dreamer {
 /// How this task's observations enter the networks.
 /// (kernel, stride) per conv layer, from the config's two lists (validated to be as long).
 pub(crate) fn layers(kernels: &[usize], strides: &[usize]) -> Vec<(usize, usize)> {
-    kernels.iter().copied().zip(strides.iter().copied()).collect()
+    kernels
+        .iter()
+        .copied()
+        .zip(strides.iter().copied())
+        .collect()
 }
 
 fn obs_layout(config: &AgentConfig, space: &ObservationSpace) -> Result<ObsLayout, AgentError> {

@@ -846,7 +846,11 @@ mod tests {
         let image = model != Model::Mlp;
         let (vs, mut wm, batch, uniform, cfg) = model_and_batch(model);
         let tiles = wm.tile_layout(&batch.obs);
-        assert_eq!(tiles.is_some(), model == Model::Tiles, "the tile path runs for tiles only");
+        assert_eq!(
+            tiles.is_some(),
+            model == Model::Tiles,
+            "the tile path runs for tiles only"
+        );
         assert_ne!(
             cfg.loss.kl_scale, 1.0,
             "the KL's weight must show in its gradients"

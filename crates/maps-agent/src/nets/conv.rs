@@ -43,7 +43,11 @@ pub fn check_geometry(
     }
     let mut sides = vec![start];
     for &(k, s) in decoder {
-        sides.push(deconv_out(*sides.last().expect("start"), k as i64, s as i64));
+        sides.push(deconv_out(
+            *sides.last().expect("start"),
+            k as i64,
+            s as i64,
+        ));
     }
     let end = *sides.last().expect("start");
     if end != image {
@@ -374,10 +378,7 @@ mod tests {
             check_geometry(32, &dreamer_enc, 1, &dreamer_dec),
             Err("encoder layer 3's kernel 4 is larger than its 2×2 input".into())
         );
-        assert_eq!(
-            check_geometry(64, &[(8, 8)], 1, &dreamer_dec),
-            Ok(())
-        );
+        assert_eq!(check_geometry(64, &[(8, 8)], 1, &dreamer_dec), Ok(()));
         assert_eq!(
             check_geometry(48, &[(8, 8)], 1, &dreamer_dec),
             Err("the decoder makes 64×64 images (1 → 5 → 13 → 30 → 64), not 48×48".into())

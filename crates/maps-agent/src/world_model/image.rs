@@ -127,7 +127,10 @@ pub(super) fn encode_tiles(tiles: &Tensor, weight: &Tensor, bias: &Tensor) -> Op
     let x = bytes(tiles)?;
     let cout = weight.size()[0] as usize;
     let w = weight.detach().reshape([cout as i64, -1]).tr().contiguous();
-    let (w, b) = (cpu::floats(&w)?.to_vec(), cpu::floats(&bias.detach().contiguous())?.to_vec());
+    let (w, b) = (
+        cpu::floats(&w)?.to_vec(),
+        cpu::floats(&bias.detach().contiguous())?.to_vec(),
+    );
     let d = w.len() / cout;
     if d == 0 || x.len() % d != 0 {
         return None;
@@ -222,7 +225,8 @@ pub(super) fn encoder_tile_grads(
     let mut g_w = vec![0f64; cout * d];
     let mut g_b = vec![0f64; cout];
     weight_grad_rows(x, g, &mut g_w, &mut g_b);
-    let as_tensor = |v: &[f64]| Tensor::from_slice(&v.iter().map(|&x| x as f32).collect::<Vec<_>>());
+    let as_tensor =
+        |v: &[f64]| Tensor::from_slice(&v.iter().map(|&x| x as f32).collect::<Vec<_>>());
     Some((as_tensor(&g_w).reshape(weight.size()), as_tensor(&g_b)))
 }
 
@@ -308,7 +312,12 @@ pub(super) fn tile_nll(
     // The cells of the last layer's input, one row each: what autograd goes on from.
     let cells = hidden.permute([0, 2, 3, 1]).contiguous().reshape([-1, cin]);
     let w = weight.detach().reshape([cin, cols]).contiguous();
-    let b = bias.detach().unsqueeze(1).expand([cout, k * k], false).reshape([cols]).contiguous();
+    let b = bias
+        .detach()
+        .unsqueeze(1)
+        .expand([cout, k * k], false)
+        .reshape([cols])
+        .contiguous();
     let cells_now = cells.detach();
     let per_frame = (t.rows * t.cols) as usize;
     let pass = Pass {
@@ -499,7 +508,13 @@ mod tests {
         let ours = tile_bytes(&obs, t);
         assert_eq!(ours.size(), [3 * 2 * 12, 48]);
         let scaled = ours.to_kind(Kind::Float) / 255.0 - 0.5;
-        assert_eq!((&scaled - tiles_by_ops(&obs, t)).abs().max().double_value(&[]), 0.0);
+        assert_eq!(
+            (&scaled - tiles_by_ops(&obs, t))
+                .abs()
+                .max()
+                .double_value(&[]),
+            0.0
+        );
         // Row 1 of frame 0 (t = 0, b = 0) is tile (0, 1): pixel (0, 4) of channel 0 first.
         let first = obs.get(0).get(0).get(0).get(4).get(0).int64_value(&[]);
         assert_eq!(ours.int64_value(&[1, 0]), first);
