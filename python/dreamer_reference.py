@@ -111,6 +111,11 @@ class Mlp(nn.Module):
         return self.out(x) if self.out is not None else x
 
 
+# Tile layers (kernel = stride) as matrix products instead of F.conv2d / F.conv_transpose2d:
+# the same maths, another summation order (bench/agent_bench.py's second PyTorch baseline).
+TILES_AS_PRODUCTS = os.environ.get("MAPS_REF_TILES_AS_PRODUCTS") == "1"
+
+
 class Conv(nn.Module):
     def __init__(self, cin, cout, k, stride, transposed, gen):
         super().__init__()
@@ -122,9 +127,28 @@ class Conv(nn.Module):
         glorot_(self.weight, cin * k * k, cout * k * k, gen)
 
     def forward(self, x):
+        k = self.weight.shape[2]
+        if TILES_AS_PRODUCTS and k == self.stride:
+            return self.tiles(x, k)
         if self.transposed:
             return F.conv_transpose2d(x, self.weight, self.bias, stride=self.stride)
         return F.conv2d(x, self.weight, self.bias, stride=self.stride)
+
+    def tiles(self, x, k):
+        """The same layer as one matrix product over non-overlapping k x k tiles (kernel =
+        stride), as a PyTorch user would write it to avoid the strided convolution kernels:
+        bench/agent_bench.py's fairer baseline for tile models (MAPS_REF_TILES_AS_PRODUCTS=1)."""
+        n, c, h, w = x.shape
+        if self.transposed:
+            cout = self.weight.shape[1]
+            y = x.permute(0, 2, 3, 1).reshape(-1, c) @ self.weight.reshape(c, -1)
+            y = y.reshape(n, h, w, cout, k, k).permute(0, 3, 1, 4, 2, 5).reshape(n, cout, h * k, w * k)
+            return y + self.bias.reshape(1, -1, 1, 1)
+        cout = self.weight.shape[0]
+        oh, ow = h // k, w // k
+        t = x[:, :, : oh * k, : ow * k].reshape(n, c, oh, k, ow, k).permute(0, 2, 4, 1, 3, 5)
+        y = t.reshape(-1, c * k * k) @ self.weight.reshape(cout, -1).t() + self.bias
+        return y.reshape(n, oh, ow, cout).permute(0, 3, 1, 2)
 
 
 def conv_strides(section):

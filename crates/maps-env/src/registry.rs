@@ -43,6 +43,18 @@ pub const SPECS: &[EnvSpec] = &[
         obs: GridObs::Rgb,
     },
     EnvSpec {
+        id: "macrogrid-6x6",
+        description: "MacroGrid on DoorKey 6x6: full grid rendered RGB 48x48, highlight on",
+        size: 6,
+        obs: GridObs::Rgb,
+    },
+    EnvSpec {
+        id: "macrogrid-5x5",
+        description: "MacroGrid on DoorKey 5x5: full grid rendered RGB 40x40, highlight on",
+        size: 5,
+        obs: GridObs::Rgb,
+    },
+    EnvSpec {
         id: "MiniGrid-DoorKey-5x5-v0",
         description: "MiniGrid DoorKey 5x5, symbolic 7x7x3 agent view",
         size: 5,
