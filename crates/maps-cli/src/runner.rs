@@ -117,10 +117,12 @@ pub enum Job {
     Pretrain,
 }
 
-/// Opens (or resumes) the run directory and runs `phase` in it with a progress bar, stopping
-/// cleanly on Ctrl-C or SIGTERM (a checkpoint, then the error [`Stopped`](crate::usage::Stopped): exit 130); prints
-/// the summary line on stdout. `before` runs once the directory is open (a fresh fine-tuning
-/// run loads its components then).
+/// Opens (or resumes) the run directory and runs `job`'s loop in it with a progress bar,
+/// stopping cleanly on Ctrl-C or SIGTERM (a checkpoint, then the error
+/// [`Stopped`](crate::usage::Stopped): exit 130); prints the summary line on stdout. `before`
+/// runs once the directory is open and before the loop: the command announces the run there,
+/// and a fine-tuning run whose agent took its components writes `transfer.json` (the
+/// components were loaded before, when the agent was prepared).
 pub fn run_phase(
     config: &Config,
     run_dir: &Path,

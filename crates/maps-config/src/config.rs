@@ -173,8 +173,9 @@ pub struct PretrainConfig {
 pub struct ReptileConfig {
     /// Inner Adam updates on one (task, augmentation) before each outer step.
     pub inner_steps: u64,
-    /// Outer step size ε at the first outer step, annealed linearly to `epsilon_end` at the
-    /// last.
+    /// Outer step size ε at the first outer step (k = 0 of n), annealed linearly towards
+    /// `epsilon_end`: step k takes `epsilon_start + (epsilon_end − epsilon_start)·k/n`, so
+    /// `epsilon_end` itself is reached only after the last step.
     pub epsilon_start: f64,
     pub epsilon_end: f64,
 }
