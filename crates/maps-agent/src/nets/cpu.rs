@@ -9,8 +9,6 @@
 
 use tch::{Device, Kind, Tensor};
 
-use super::packed::Packed;
-
 /// The elements of `t` when it is a contiguous f32 tensor on the CPU.
 pub(crate) fn floats(t: &Tensor) -> Option<&[f32]> {
     if t.device() != Device::Cpu || t.kind() != Kind::Float || !t.is_contiguous() {
@@ -362,7 +360,8 @@ pub(crate) fn softmax(logits: &[f32], probs: &mut [f32], classes: usize) {
 /// `c = β·c + a · b` for row-major `a` `[m, k]` and `c` `[m, n]` with row strides `lda` and
 /// `ldc`, and `b` `[k, n]` given by its element strides `(rsb, csb)` (a transposed weight
 /// `[n, k]` is `(1, k)`); `β = 0` overwrites `c`. matrixmultiply's kernels: no dispatch, no
-/// allocation, for small products ([`Packed`] uses it where it has no kernel of its own).
+/// allocation, for small products ([`super::packed::Packed`] uses it where it has no kernel of
+/// its own).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn gemm(
     (m, k, n): (usize, usize, usize),
@@ -405,31 +404,6 @@ pub(crate) fn gemm(
             ldc as isize,
             1,
         );
-    }
-}
-
-/// A linear layer's weight `[out, ld]`, or its first `inputs` columns, read in place as the
-/// right operand of the recurrence's products.
-#[derive(Clone, Copy)]
-pub(crate) struct Weight<'a> {
-    pub data: &'a [f32],
-    pub out: usize,
-    pub inputs: usize,
-    /// The weight's row stride: its full number of inputs.
-    pub ld: usize,
-}
-
-impl<'a> Weight<'a> {
-    /// `Wᵀ` packed for `y = β·y + x · Wᵀ` ([`Packed::mul`] with `x` `inputs` wide into `y`
-    /// `out` wide): the layer's forward.
-    pub(crate) fn forward(&self) -> Packed<'a> {
-        Packed::new(self.inputs, self.out, self.data, (1, self.ld))
-    }
-
-    /// `W` packed for `gx = β·gx + g · W` (`g` `out` wide into `gx` `inputs` wide): the
-    /// gradient at the layer's input.
-    pub(crate) fn backward(&self) -> Packed<'a> {
-        Packed::new(self.out, self.inputs, self.data, (self.ld, 1))
     }
 }
 
@@ -649,34 +623,6 @@ mod tests {
             exp(-1e4) > 0.0 && exp(1e4).is_finite(),
             "clamped, never 0 or infinite"
         );
-    }
-
-    #[test]
-    fn a_weight_s_products_match_libtorch() {
-        tch::manual_seed(6);
-        let (m, k, n) = (5, 7, 3);
-        let (a, w) = (randn(&[m, k]), randn(&[n, k + 2]));
-        let cols = w.narrow(1, 0, k);
-        let weight = Weight {
-            data: floats(&w).unwrap(),
-            out: 3,
-            inputs: 7,
-            ld: 9,
-        };
-        // a · Wᵀ over the first 7 of 9 columns, onto an accumulator (β = 1).
-        let acc = randn(&[m, n]);
-        let mut y = acc.copy();
-        weight
-            .forward()
-            .mul(5, floats(&a).unwrap(), 7, 1.0, floats_mut(&mut y), 3);
-        assert_close("a · Wᵀ + acc", &y, &(acc + a.mm(&cols.tr())));
-        // g · W (β = 0 overwrites, even NaN).
-        let g = randn(&[m, n]);
-        let mut gx = Tensor::full([m, k], f64::NAN, (Kind::Float, Device::Cpu));
-        weight
-            .backward()
-            .mul(5, floats(&g).unwrap(), 3, 0.0, floats_mut(&mut gx), 7);
-        assert_close("g · W", &gx, &g.mm(&cols));
     }
 
     #[test]

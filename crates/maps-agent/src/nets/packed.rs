@@ -6,7 +6,9 @@
 //! and at these sizes the weight's packing costs a third of its kernel's time. The weight does
 //! not change during a pass, so [`Packed`] lays it out once as panels of 16 columns, and each
 //! product then reads the rows of `a` in place: a tile of 4 rows × 16 columns keeps its eight
-//! accumulators in AVX registers over the whole inner dimension.
+//! accumulators in AVX registers over the whole inner dimension. A linear layer's weight is
+//! handed to the products in place as a [`Weight`], which packs it for the layer's forward or
+//! for the gradient at its input.
 //!
 //! Each output element is one sequential sum over the inner dimension in fused multiply-adds,
 //! then `β·c` added once: the order of matrixmultiply's FMA kernel for an inner dimension of
@@ -93,6 +95,31 @@ impl<'a> Packed<'a> {
                 ldc,
             );
         }
+    }
+}
+
+/// A linear layer's weight `[out, ld]`, or its first `inputs` columns, read in place as the
+/// right operand of the recurrence's products.
+#[derive(Clone, Copy)]
+pub(crate) struct Weight<'a> {
+    pub data: &'a [f32],
+    pub out: usize,
+    pub inputs: usize,
+    /// The weight's row stride: its full number of inputs.
+    pub ld: usize,
+}
+
+impl<'a> Weight<'a> {
+    /// `Wᵀ` packed for `y = β·y + x · Wᵀ` ([`Packed::mul`] with `x` `inputs` wide into `y`
+    /// `out` wide): the layer's forward.
+    pub(crate) fn forward(&self) -> Packed<'a> {
+        Packed::new(self.inputs, self.out, self.data, (1, self.ld))
+    }
+
+    /// `W` packed for `gx = β·gx + g · W` (`g` `out` wide into `gx` `inputs` wide): the
+    /// gradient at the layer's input.
+    pub(crate) fn backward(&self) -> Packed<'a> {
+        Packed::new(self.out, self.inputs, self.data, (self.ld, 1))
     }
 }
 
@@ -207,7 +234,14 @@ mod avx2 {
 
 #[cfg(test)]
 mod tests {
+    use tch::{Device, Kind, Tensor};
+
     use super::*;
+    use crate::nets::cpu::{assert_close, floats, floats_mut};
+
+    fn randn(shape: &[i64]) -> Tensor {
+        Tensor::randn(shape, (Kind::Float, Device::Cpu))
+    }
 
     /// Values with many significant bits, so that a different order of sums shows.
     fn values(n: usize, seed: u32) -> Vec<f32> {
@@ -271,6 +305,34 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn a_weight_s_products_match_libtorch() {
+        tch::manual_seed(6);
+        let (m, k, n) = (5, 7, 3);
+        let (a, w) = (randn(&[m, k]), randn(&[n, k + 2]));
+        let cols = w.narrow(1, 0, k);
+        let weight = Weight {
+            data: floats(&w).unwrap(),
+            out: 3,
+            inputs: 7,
+            ld: 9,
+        };
+        // a · Wᵀ over the first 7 of 9 columns, onto an accumulator (β = 1).
+        let acc = randn(&[m, n]);
+        let mut y = acc.copy();
+        weight
+            .forward()
+            .mul(5, floats(&a).unwrap(), 7, 1.0, floats_mut(&mut y), 3);
+        assert_close("a · Wᵀ + acc", &y, &(acc + a.mm(&cols.tr())));
+        // g · W (β = 0 overwrites, even NaN).
+        let g = randn(&[m, n]);
+        let mut gx = Tensor::full([m, k], f64::NAN, (Kind::Float, Device::Cpu));
+        weight
+            .backward()
+            .mul(5, floats(&g).unwrap(), 3, 0.0, floats_mut(&mut gx), 7);
+        assert_close("g · W", &gx, &g.mm(&cols));
     }
 
     #[test]

@@ -15,7 +15,8 @@
 use tch::{Device, Kind, Tensor};
 
 use super::{Rssm, SeqWeights};
-use crate::nets::cpu::{self, floats, floats_mut, Weight};
+use crate::nets::cpu::{self, floats, floats_mut};
+use crate::nets::packed::Weight;
 
 /// The largest GRU weight (`3D × (hidden + D)` elements) that the fused loop takes when libtorch
 /// runs on several threads: `microgrid-cpu`'s is 24,576 (1.2× faster fused with two threads),
