@@ -116,9 +116,11 @@ pub fn describe(err: &anyhow::Error) -> Described {
     let mut messages: Vec<String> = Vec::new();
     for e in chain {
         let message = e.to_string();
-        // A cause whose text a message before it already shows (an error that prints its
-        // source) is not shown again.
-        if !messages.iter().any(|m| m.contains(&message)) {
+        // A library error's message never holds its cause's text (ARCHITECTURE.md, errors), so
+        // a message is dropped only when it is one shown already, whole: the message of an
+        // error that passes its cause's on as its own. One that merely contains another's text
+        // says something of its own and is kept.
+        if !messages.contains(&message) {
             messages.push(message);
         }
     }
@@ -271,13 +273,40 @@ mod tests {
         assert_eq!(lines.len(), 3, "{text}");
     }
 
+    /// A wrapper that shows its cause's message as its own (its `Display` is the cause's).
+    #[derive(Debug)]
+    struct SameText(std::io::Error);
+
+    impl fmt::Display for SameText {
+        fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+            self.0.fmt(f)
+        }
+    }
+
+    impl Error for SameText {
+        fn source(&self) -> Option<&(dyn Error + 'static)> {
+            Some(&self.0)
+        }
+    }
+
     #[test]
-    fn a_cause_already_in_a_message_is_not_repeated() {
-        let e = anyhow::Error::new(std::io::Error::other("boom")).context("cannot go on: boom");
+    fn a_message_shown_already_is_not_repeated() {
+        let e = anyhow::Error::new(SameText(std::io::Error::other("boom"))).context("cannot go on");
+        assert_eq!(describe(&e).messages, ["cannot go on", "boom"]);
+    }
+
+    /// Issue 31: a cause whose message is part of another's text is a message of its own (the
+    /// substring test dropped it).
+    #[test]
+    fn a_cause_whose_text_another_contains_is_kept() {
+        let e = anyhow::Error::new(std::io::Error::other("truncated"))
+            .context("cannot read /run/replay/truncated-chunk.bin");
         assert_eq!(
             describe(&e).messages,
-            vec!["cannot go on: boom".to_string()]
+            ["cannot read /run/replay/truncated-chunk.bin", "truncated"]
         );
+        let e = anyhow::Error::new(std::io::Error::other("cannot write x")).context("cannot write");
+        assert_eq!(describe(&e).messages, ["cannot write", "cannot write x"]);
     }
 
     #[test]

@@ -129,21 +129,19 @@ pub fn io_cause<'a>(error: &'a (dyn Error + 'static)) -> Option<&'a std::io::Err
 
 /// `error`'s message and those of its causes, joined by `: ` on one line of text (a message of
 /// several lines keeps them), each message once: the form of an error inside another text, e.g.
-/// a warning that a run was skipped.
+/// a warning that a run was skipped. A message is left out only when it equals one before it
+/// (an error that passes its cause's message on as its own), never because another contains it.
 pub fn chain_message(error: &(dyn Error + 'static)) -> String {
-    let mut text = String::new();
+    let mut messages: Vec<String> = Vec::new();
     let mut next = Some(error);
     while let Some(e) = next {
         let message = e.to_string();
-        if !text.contains(&message) {
-            if !text.is_empty() {
-                text.push_str(": ");
-            }
-            text.push_str(&message);
+        if !messages.contains(&message) {
+            messages.push(message);
         }
         next = e.source();
     }
-    text
+    messages.join(": ")
 }
 
 #[cfg(test)]
@@ -189,5 +187,15 @@ mod tests {
         assert_eq!(io_cause(&e).map(|io| io.kind()), kind);
         assert_eq!(ExitClass::Usage.code(), 2);
         assert_eq!(chain_message(&e), "cannot write x: no storage space");
+    }
+
+    /// A cause whose text is part of the outer message is still shown; one whose message is the
+    /// outer one's, whole, is not.
+    #[test]
+    fn chain_message_drops_only_equal_messages() {
+        let short = std::io::Error::other("x");
+        assert_eq!(chain_message(&Outer(short)), "cannot write x: x");
+        let same = std::io::Error::other("cannot write x");
+        assert_eq!(chain_message(&Outer(same)), "cannot write x");
     }
 }
