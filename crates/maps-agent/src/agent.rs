@@ -530,7 +530,7 @@ impl Dreamer {
         Ok(())
     }
 
-    /// Loads the parameters under `prefixes` (see [`checkpoint::Component::prefixes`]) from a
+    /// Loads the parameters under `prefixes` (see [`checkpoint::ComponentPrefixes`]) from a
     /// checkpoint written by [`Self::save_to`] into this (fresh) agent; optimizer moments and
     /// counters stay fresh.
     pub fn load_components(

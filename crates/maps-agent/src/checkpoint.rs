@@ -4,6 +4,7 @@
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
+use maps_config::Component;
 use maps_error::{Diagnostic, ExitClass};
 use tch::Tensor;
 
@@ -236,12 +237,9 @@ pub fn load_components(
     Ok(report)
 }
 
-/// The components of spec §6 (named, parsed and checked against a task's spaces in
-/// maps-experiment), re-exported beside their parameter prefixes here.
-pub use maps_experiment::component::Component;
-
-/// The component table: which parameters make up each component of spec §6, by the prefixes
-/// of their names (the module tree of [`crate::agent::Dreamer`]).
+/// The component table: which parameters make up each component of spec §6
+/// ([`maps_config::Component`]: named, parsed and held by the config), by the prefixes of their
+/// names (the module tree of [`crate::agent::Dreamer`]).
 pub trait ComponentPrefixes {
     /// Parameter-name prefixes of this component.
     fn prefixes(self) -> &'static [&'static str];
@@ -261,7 +259,6 @@ impl ComponentPrefixes for Component {
             Component::Discount => &["world_model.discount."],
             Component::Actor => &["actor."],
             Component::Critic => &["critic.", "slow_critic."],
-            Component::WorldModel => &["world_model."],
         }
     }
 }

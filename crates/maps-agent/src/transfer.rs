@@ -3,8 +3,9 @@
 
 use std::path::Path;
 
+use maps_config::Component;
 use maps_error::DynError;
-use maps_experiment::component::{Component, LoadReport, Transferable};
+use maps_experiment::{LoadReport, Transferable};
 
 use crate::agent::Dreamer;
 use crate::checkpoint::prefixes_of;

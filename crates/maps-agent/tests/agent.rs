@@ -2,7 +2,8 @@
 //! resume from a checkpoint, checkpoint errors and component transfer.
 
 use maps_agent::agent::Dreamer;
-use maps_agent::checkpoint::{CheckpointError, Component, ComponentPrefixes};
+use maps_agent::checkpoint::{CheckpointError, ComponentPrefixes};
+use maps_config::Component;
 use maps_env::{ActionSpace, ObsKind, Observation, ObservationSpace};
 use maps_experiment::{ActMode, Agent};
 use maps_replay::SequenceBatch;

@@ -10,7 +10,7 @@ use maps_experiment::eval::EvalEpisode;
 use maps_experiment::{evaluate, ActMode, Agent, ReturnStats, RunDir};
 use serde_json::json;
 
-use crate::runner::{build_agent, frozen_in, readable_checkpoint};
+use crate::runner::{build_agent, readable_checkpoint};
 use crate::tasks::make_pool;
 use crate::train::spaces;
 
@@ -48,7 +48,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     // A reader: the run may still be training, so nothing in its directory is touched.
     let checkpoint = readable_checkpoint(&args.run_dir)?;
     let (obs_space, action_space) = spaces(&config)?;
-    let (mut agent, device) = build_agent(&config, obs_space, action_space, &frozen_in(&config)?)?;
+    let (mut agent, device) = build_agent(&config, obs_space, action_space)?;
     let dir = agent_dir(&checkpoint);
     agent
         .load(&dir)

@@ -8,7 +8,8 @@
 use std::path::PathBuf;
 
 use clap::Args;
-use maps_experiment::transfer::{Request, Spaces, Transfer};
+use maps_experiment::transfer::{Request, Spaces};
+use maps_experiment::{Fresh, Transfer};
 
 use crate::runner::{announce, build_agent, default_run_dir, open_source, run_phase, Job, RunArgs};
 use crate::train::spaces;
@@ -48,35 +49,42 @@ pub fn run(args: FinetuneArgs) -> anyhow::Result<()> {
         presets: args.run.preset.clone(),
         sets: args.run.sets(),
     };
-    let transfer = Transfer::new(open_source(&args.from)?, &request)?;
-    let config = transfer.config();
-    let (obs_space, action_space) = spaces(config)?;
-    transfer.check_spaces(&Spaces::of_task(&obs_space, &action_space))?;
-
-    let run_dir = args.run.run_dir.clone().unwrap_or_else(|| {
-        default_run_dir(
-            "finetune",
-            &args.run.preset,
-            &transfer.run_name(),
-            config.seed,
-        )
-    });
-    let (mut agent, device) = build_agent(config, obs_space, action_space, transfer.frozen())?;
-    // A run without a checkpoint of its own (new, or killed before its first) starts from the
-    // source's components; later its own checkpoint has everything.
-    let report = transfer.load(&run_dir, agent.as_mut())?;
-    let what = transfer.description();
+    // The transfer's one step: the run's configuration, a fresh agent for it (the spaces of
+    // its task checked against the source's), frozen, and the source's components loaded
+    // unless the run resumes from a checkpoint of its own.
+    let mut device = String::new();
+    let mut ready = Transfer::prepare(open_source(&args.from)?, &request, |transfer| {
+        let config = transfer.config();
+        let (obs_space, action_space) = spaces(config)?;
+        let spaces = Spaces::of_task(&obs_space, &action_space);
+        let agent;
+        (agent, device) = build_agent(config, obs_space, action_space)?;
+        let run_dir = args.run.run_dir.clone().unwrap_or_else(|| {
+            default_run_dir(
+                "finetune",
+                &args.run.preset,
+                &transfer.run_name(),
+                config.seed,
+            )
+        });
+        anyhow::Ok(Fresh {
+            agent,
+            spaces,
+            run_dir,
+        })
+    })?;
+    let (agent, start) = (ready.agent.as_mut(), &ready.start);
+    let what = start.transfer.description();
     run_phase(
-        config,
-        &run_dir,
-        agent.as_mut(),
+        start.config(),
+        &start.run_dir,
+        agent,
         &device,
         Job::Train,
         &mut |run| {
             announce(run, &what, &device);
-            if let Some(report) = &report {
-                transfer.record(run.root(), report)?;
-                eprintln!("{}", transfer.summary(report));
+            if let Some(line) = start.record(run)? {
+                eprintln!("{line}");
             }
             Ok(())
         },

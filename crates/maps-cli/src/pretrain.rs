@@ -5,7 +5,7 @@ use clap::Args;
 use maps_config::{Config, PretrainMethod};
 
 use crate::config::resolve_or_usage;
-use crate::runner::{announce, build_agent, default_run_dir, frozen_in, run_phase, Job, RunArgs};
+use crate::runner::{announce, build_agent, default_run_dir, run_phase, Job, RunArgs};
 use crate::tasks::expand_tasks;
 use crate::train::spaces_of;
 use crate::usage::UsageError;
@@ -68,7 +68,7 @@ pub fn run(args: PretrainArgs) -> anyhow::Result<()> {
     });
 
     let (obs_space, action_space) = spaces_of(&config, &p.tasks[0])?;
-    let (mut agent, device) = build_agent(&config, obs_space, action_space, &frozen_in(&config)?)?;
+    let (mut agent, device) = build_agent(&config, obs_space, action_space)?;
     let what = format!(
         "{} pre-training on {}, {} updates",
         method_name(p.method),

@@ -263,7 +263,7 @@ fn dir_name(dir: &Path) -> String {
 /// from its checkpoint.
 fn load_agent(source: &Source, env: &dyn Env) -> anyhow::Result<Box<Dreamer>> {
     let (obs, actions) = (env.observation_space(), env.action_space());
-    let (mut agent, _) = build_agent(&source.config, obs, actions, &source.frozen()?)?;
+    let (mut agent, _) = build_agent(&source.config, obs, actions)?;
     let dir = source.agent_dir();
     agent
         .load(&dir)

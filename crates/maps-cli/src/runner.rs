@@ -11,10 +11,8 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use maps_config::Config;
 use maps_env::{ActionSpace, ObservationSpace};
-use maps_experiment::component::UnknownComponent;
 use maps_experiment::{
-    Agent, Build, Component, Hooks, Phase, Progress, Provenance, RunDir, RunStart, Source,
-    Transferable,
+    Agent, Build, Hooks, Phase, Progress, Provenance, RunDir, RunStart, Source, Transferable,
 };
 use serde_json::json;
 
@@ -80,9 +78,9 @@ pub fn default_run_dir(prefix: &str, presets: &[String], what: &str, seed: u64) 
     Path::new("runs").join(safe)
 }
 
-/// The DreamerV2 agent for `config` and the task's spaces, with a description of its device.
-/// The `frozen` components are frozen (before any checkpoint is loaded, whose optimizer then
-/// has no moments for them): a fine-tuning run's, or [`frozen_in`] its configuration.
+/// The DreamerV2 agent for `config` and the task's spaces, with a description of its device:
+/// built as the run's configuration says, its `finetune.freeze` components frozen (before any
+/// checkpoint is loaded, whose optimizers then have no moments for them).
 ///
 /// A configuration the agent cannot build (CUDA requested where there is none, a conv encoder
 /// for symbolic observations) is a usage error.
@@ -90,22 +88,16 @@ pub fn build_agent(
     config: &Config,
     obs_space: ObservationSpace,
     action_space: ActionSpace,
-    frozen: &[Component],
 ) -> anyhow::Result<(Box<maps_agent::agent::Dreamer>, String)> {
     let mut dreamer =
         maps_agent::agent::Dreamer::new(&config.agent, &obs_space, &action_space, config.seed)?;
-    dreamer.freeze_components(frozen);
+    dreamer.freeze_components(&config.finetune.freeze);
     let device = format!(
         "{:?}, {} parameters",
         dreamer.device,
         dreamer.parameter_count()
     );
     Ok((Box::new(dreamer), device))
-}
-
-/// The components a run's configuration freezes (`finetune.freeze`).
-pub fn frozen_in(config: &Config) -> Result<Vec<Component>, UnknownComponent> {
-    Component::parse_list(&config.finetune.freeze)
 }
 
 /// Which loop a command runs.

@@ -6,7 +6,7 @@ use maps_config::Config;
 use maps_env::{ActionSpace, Env, ObservationSpace};
 
 use crate::config::resolve_or_usage;
-use crate::runner::{announce, build_agent, default_run_dir, frozen_in, run_phase, Job, RunArgs};
+use crate::runner::{announce, build_agent, default_run_dir, run_phase, Job, RunArgs};
 use crate::tasks::make_env;
 
 #[derive(Args)]
@@ -40,7 +40,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         });
 
     let (obs_space, action_space) = spaces(&config)?;
-    let (mut agent, device) = build_agent(&config, obs_space, action_space, &frozen_in(&config)?)?;
+    let (mut agent, device) = build_agent(&config, obs_space, action_space)?;
     let what = format!("{}, {} steps", config.env.task, config.train.steps);
     run_phase(
         &config,

@@ -4,6 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::component::Component;
 use crate::error::ConfigError;
 
 /// A whole run's configuration.
@@ -186,10 +187,14 @@ pub struct ReptileConfig {
 pub struct FinetuneConfig {
     /// The source run directory; empty for a run that starts from scratch.
     pub from: String,
-    /// Components loaded from the source (`S`, `P`, `R`, `decoder`, …).
-    pub components: Vec<String>,
-    /// Components that are not trained.
-    pub freeze: Vec<String>,
+    /// Components loaded from the source, in the order of [`Component::ALL`] (written as
+    /// their labels, `S`, `P`, `R`, `decoder`, …; read as any list
+    /// [`Component::parse_list`] takes).
+    #[serde(deserialize_with = "crate::component::deserialize_list")]
+    pub components: Vec<Component>,
+    /// Components that are not trained, in the same form.
+    #[serde(deserialize_with = "crate::component::deserialize_list")]
+    pub freeze: Vec<Component>,
 }
 
 /// `[agent]`: DreamerV2's networks, losses and optimisers.

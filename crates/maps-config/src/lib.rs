@@ -7,8 +7,10 @@
 //! the library, so the `maps` binary works from any directory.
 //!
 //! This crate knows nothing about environments or networks; it only reads text (and preset
-//! files that a user names by path).
+//! files that a user names by path). The agent's components ([`Component`]) are config values
+//! like the other enums here: `[finetune]` holds them typed.
 
+mod component;
 pub mod config;
 pub mod diff;
 pub mod error;
@@ -16,6 +18,7 @@ pub mod presets;
 pub mod resolve;
 mod suggest;
 
+pub use component::{Component, UnknownComponent};
 pub use config::{
     ActorAlignment, ActorGrad, AgentConfig, AtariConfig, BehaviorConfig, Config, DecoderConfig,
     Device, EncoderConfig, EncoderKind, EnvConfig, FinetuneConfig, HeadsConfig, LossConfig,

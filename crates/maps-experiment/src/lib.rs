@@ -31,7 +31,7 @@ pub mod train;
 pub mod transfer;
 
 pub use agent::{ActMode, Agent, UpdateKind, UpdateReport};
-pub use component::{Component, LoadReport, Transferable};
+pub use component::{LoadReport, Transferable};
 pub use error::ExperimentError;
 pub use eval::{evaluate, ReturnStats};
 pub use pool::{EnvFactory, EnvPool, PoolError, SerialPool};
@@ -40,4 +40,4 @@ pub use run_dir::{Build, Provenance, RunDir, RunStart};
 pub use session::{Hooks, Phase, Progress, Session, Summary, Unit};
 pub use state::LoopState;
 pub use train::train;
-pub use transfer::{Source, Transfer, TransferError};
+pub use transfer::{Fresh, Ready, Source, Start, Transfer, TransferError};

@@ -3,22 +3,27 @@
 //! ([`crate::train()`]) on the downstream task, from an empty replay.
 //!
 //! [`Source::open`] reads the source run (any `maps train`, `pretrain` or `finetune` run
-//! directory); [`Transfer::new`] parses the components once and makes the fine-tuning run's
-//! configuration (the source's, with the presets and `--set`s on top, its architecture kept);
-//! [`Transfer::check_spaces`] refuses a component that cannot read the downstream task;
-//! [`Transfer::load`] loads the components into a fresh agent unless the run resumes, and
-//! [`Transfer::record`] writes `transfer.json`. [`Source::check_spaces`] is the one check of a
-//! source's spaces against a task, for fine-tuning and for `maps reconstruct` alike.
+//! directory). [`Transfer::prepare`] is the one step that makes a fine-tuning run ready, in
+//! the one order that is right: the run's configuration (the source's, with the presets and
+//! `--set`s on top, its architecture kept, `[finetune]` holding the components typed), the
+//! caller's fresh agent for it, the space check that refuses a component that cannot read the
+//! downstream task, the frozen components frozen, and the components loaded unless the run
+//! resumes. The [`Ready`] value it returns writes `transfer.json` once the run directory is
+//! open ([`Start::record`]). [`Source::check_spaces`] is the one check of a source's spaces against a task, for
+//! fine-tuning and for `maps reconstruct` alike.
 
 use std::path::{Path, PathBuf};
 
-use maps_config::{resolve, resolve_over, to_toml_string, Config, ConfigError};
+use maps_config::{
+    resolve, resolve_over, to_toml_string, Component, Config, ConfigError, FinetuneConfig,
+    UnknownComponent,
+};
 use maps_env::{ActionSpace, ObservationSpace};
 use maps_error::{Diagnostic, DynError, ExitClass};
 use serde_json::json;
 
 use crate::checkpoint::{self, agent_dir};
-use crate::component::{describe, labels, Component, LoadReport, Transferable, UnknownComponent};
+use crate::component::{LoadReport, Transferable};
 use crate::error::ExperimentError;
 use crate::run_dir::RunDir;
 use crate::state::LoopState;
@@ -105,12 +110,6 @@ impl Source {
         Spaces::of_state(&self.state)
     }
 
-    /// The components the source run froze (its `finetune.freeze`): an agent that loads its
-    /// checkpoint must freeze them too, as its optimizers hold no moments for them.
-    pub fn frozen(&self) -> Result<Vec<Component>, UnknownComponent> {
-        Component::parse_list(&self.config.finetune.freeze)
-    }
-
     /// Whether the source's parameters can read `task`, whose spaces are `to`, for `reader`:
     /// a component that reads observations (or actions) needs the source's observation kind
     /// and shape (or action count). The error names the component (or the run) and both
@@ -186,30 +185,110 @@ pub struct Request {
     pub sets: Vec<String>,
 }
 
-/// A fine-tuning run's transfer: its source, the components it takes and those it freezes,
-/// and its configuration.
+/// A fine-tuning run's transfer: its source and its configuration, whose `[finetune]` holds
+/// the components it takes and those it freezes.
 #[derive(Clone, Debug)]
 pub struct Transfer {
     source: Source,
-    components: Vec<Component>,
-    frozen: Vec<Component>,
     config: Config,
 }
 
+/// What the caller of [`Transfer::prepare`] makes for the fine-tuning run's configuration: a
+/// fresh agent built for it, the spaces of the task it was built for (they are checked against
+/// the source's before anything is loaded), and the run directory.
+#[derive(Debug)]
+pub struct Fresh<A> {
+    pub agent: A,
+    pub spaces: Spaces,
+    pub run_dir: PathBuf,
+}
+
+/// A fine-tuning run ready to train (see [`Transfer::prepare`]): its agent, with the frozen
+/// components frozen and, unless the run resumes, the source's components loaded; and how the
+/// run starts.
+#[derive(Debug)]
+pub struct Ready<A> {
+    pub agent: A,
+    pub start: Start,
+}
+
+/// How a prepared fine-tuning run starts: its transfer, its run directory, and what this start
+/// loaded into the agent (nothing when the run resumes).
+#[derive(Debug)]
+pub struct Start {
+    pub transfer: Transfer,
+    pub run_dir: PathBuf,
+    loaded: Option<LoadReport>,
+}
+
+impl Start {
+    /// The fine-tuning run's configuration.
+    pub fn config(&self) -> &Config {
+        self.transfer.config()
+    }
+
+    /// What this start loaded; `None` when the run resumes (its own checkpoint has
+    /// everything).
+    pub fn loaded(&self) -> Option<&LoadReport> {
+        self.loaded.as_ref()
+    }
+
+    /// Once the run directory `run` is open: writes `transfer.json` when this start loaded the
+    /// components, and returns the line that says what was loaded (`None` when the run
+    /// resumes and nothing was).
+    pub fn record(&self, run: &RunDir) -> Result<Option<String>, TransferError> {
+        let Some(report) = &self.loaded else {
+            return Ok(None);
+        };
+        self.transfer.record(run.root(), report)?;
+        Ok(Some(self.transfer.summary(report)))
+    }
+}
+
 impl Transfer {
-    /// Parses the request's components and makes the run's configuration: the source run's,
-    /// with the presets and `--set`s on top, a fresh `[pretrain]` and label, and `[finetune]`
-    /// from the request. A configuration that changes the source's architecture is refused.
-    pub fn new(source: Source, request: &Request) -> Result<Transfer, TransferError> {
-        let components = Component::parse_list(&request.components)?;
-        let frozen = Component::parse_list(&request.freeze)?;
-        let config = fine_tuning_config(&source, request, &components, &frozen)?;
-        Ok(Transfer {
-            source,
-            components,
-            frozen,
-            config,
+    /// Makes a fine-tuning run ready, in the one right order: parses the request's components
+    /// and makes the run's configuration (the source run's, with the presets and `--set`s on
+    /// top, a fresh `[pretrain]` and label, `[finetune]` from the request; a configuration that
+    /// changes the source's architecture is refused); asks `make` for a fresh agent for it, the
+    /// task's spaces and the run directory; refuses a component that cannot read the task's
+    /// spaces; freezes the frozen components; and loads the components into the agent unless
+    /// the run directory has a checkpoint of its own (a run that resumes has everything in it,
+    /// and one killed before its first checkpoint starts from the source again). Nothing is
+    /// written: [`Start::record`] writes `transfer.json` once the run directory is open.
+    pub fn prepare<A, E>(
+        source: Source,
+        request: &Request,
+        make: impl FnOnce(&Transfer) -> Result<Fresh<A>, E>,
+    ) -> Result<Ready<A>, E>
+    where
+        A: Transferable,
+        E: From<TransferError>,
+    {
+        let transfer = Transfer::new(source, request)?;
+        let Fresh {
+            mut agent,
+            spaces,
+            run_dir,
+        } = make(&transfer)?;
+        transfer.check_spaces(&spaces)?;
+        agent.freeze_components(transfer.frozen());
+        let loaded = transfer.load(&run_dir, &mut agent)?;
+        Ok(Ready {
+            agent,
+            start: Start {
+                transfer,
+                run_dir,
+                loaded,
+            },
         })
+    }
+
+    /// The transfer of `request` from `source`: its configuration (see [`Transfer::prepare`]).
+    fn new(source: Source, request: &Request) -> Result<Transfer, TransferError> {
+        let components = Component::parse_list(&request.components)?;
+        let freeze = Component::parse_list(&request.freeze)?;
+        let config = fine_tuning_config(&source, request, components, freeze)?;
+        Ok(Transfer { source, config })
     }
 
     pub fn source(&self) -> &Source {
@@ -221,14 +300,15 @@ impl Transfer {
         &self.config
     }
 
-    /// The components loaded from the source, in the order of [`Component::ALL`].
+    /// The components loaded from the source (`finetune.components`), in the order of
+    /// [`Component::ALL`].
     pub fn components(&self) -> &[Component] {
-        &self.components
+        &self.config.finetune.components
     }
 
-    /// The components that are not trained.
+    /// The components that are not trained (`finetune.freeze`).
     pub fn frozen(&self) -> &[Component] {
-        &self.frozen
+        &self.config.finetune.freeze
     }
 
     /// The run's name in a default run directory: `<task>-<components joined by +>`.
@@ -236,7 +316,7 @@ impl Transfer {
         format!(
             "{}-{}",
             self.config.env.task,
-            labels(&self.components).join("+")
+            Component::labels(self.components()).join("+")
         )
     }
 
@@ -246,30 +326,29 @@ impl Transfer {
             "fine-tuning on {} from {} ({}), {} steps",
             self.config.env.task,
             self.source.dir.display(),
-            describe(&self.components),
+            Component::describe(self.components()),
             self.config.train.steps
         )
     }
 
     /// [`Source::check_spaces`] of the components against the downstream task's spaces.
-    pub fn check_spaces(&self, to: &Spaces) -> Result<(), TransferError> {
-        let reader = Reader::Transfer(&self.components);
+    fn check_spaces(&self, to: &Spaces) -> Result<(), TransferError> {
+        let reader = Reader::Transfer(self.components());
         self.source.check_spaces(&self.config.env.task, to, reader)
     }
 
     /// Loads the components into the fresh `agent`, unless the run directory `run_dir` has a
-    /// checkpoint of its own: a run that resumes has everything in it, and a run killed before
-    /// its first checkpoint starts from the source again. `None` when nothing was loaded.
-    pub fn load(
+    /// checkpoint of its own. `None` when nothing was loaded.
+    fn load(
         &self,
         run_dir: &Path,
-        agent: &mut dyn Transferable,
+        agent: &mut impl Transferable,
     ) -> Result<Option<LoadReport>, TransferError> {
         if checkpoint::locate(run_dir).is_some() {
             return Ok(None);
         }
         let dir = self.source.agent_dir();
-        match agent.take_components(&dir, &self.components) {
+        match agent.take_components(&dir, self.components()) {
             Ok(report) => Ok(Some(report)),
             Err(source) => Err(TransferError::Load { dir, source }),
         }
@@ -278,7 +357,7 @@ impl Transfer {
     /// Writes `transfer.json` into the run directory `run`: the source (its canonical path,
     /// phase, tasks, step and updates), the components taken and frozen, and the parameters
     /// loaded and left fresh.
-    pub fn record(&self, run: &Path, report: &LoadReport) -> Result<(), TransferError> {
+    fn record(&self, run: &Path, report: &LoadReport) -> Result<(), TransferError> {
         let state = &self.source.state;
         let summary = json!({
             "source_run": canonical(&self.source.dir).display().to_string(),
@@ -286,8 +365,8 @@ impl Transfer {
             "source_tasks": state.tasks,
             "source_step": state.step,
             "source_updates": state.updates,
-            "components": labels(&self.components),
-            "frozen": labels(&self.frozen),
+            "components": Component::labels(self.components()),
+            "frozen": Component::labels(self.frozen()),
             "loaded": report.loaded,
             "fresh": report.fresh,
         });
@@ -297,41 +376,35 @@ impl Transfer {
     }
 
     /// One line on what [`Transfer::load`] did, for the log of the command.
-    pub fn summary(&self, report: &LoadReport) -> String {
+    fn summary(&self, report: &LoadReport) -> String {
         let state = &self.source.state;
         format!(
             "transfer: {} from {} (its step {}, {} updates): {} tensors loaded, {} left fresh; frozen: {}",
-            describe(&self.components),
+            Component::describe(self.components()),
             self.source.dir.display(),
             state.step,
             state.updates,
             report.loaded.len(),
             report.fresh.len(),
-            describe(&self.frozen),
+            Component::describe(self.frozen()),
         )
     }
 }
 
-/// The fine-tuning configuration (see [`Transfer::new`]).
+/// The fine-tuning configuration (see [`Transfer::prepare`]): the request's keys after its
+/// `--set`s, and `[finetune]` set typed from the request (after everything else, so that no
+/// `--set` changes what the request asks for).
 fn fine_tuning_config(
     source: &Source,
     request: &Request,
-    components: &[Component],
-    frozen: &[Component],
+    components: Vec<Component>,
+    freeze: Vec<Component>,
 ) -> Result<Config, TransferError> {
     let defaults = resolve(&[], &[]).expect("the defaults resolve").0;
     let mut base = source.config.clone();
     base.label = String::new();
     base.pretrain = defaults.pretrain;
     base.finetune = defaults.finetune;
-    let strings = |items: Vec<&str>| {
-        toml::Value::Array(
-            items
-                .into_iter()
-                .map(|s| toml::Value::String(s.into()))
-                .collect(),
-        )
-    };
     let mut sets = request.sets.clone();
     sets.push(format!(
         "env.task={}",
@@ -340,20 +413,18 @@ fn fine_tuning_config(
     if let Some(steps) = request.steps {
         sets.push(format!("train.steps={steps}"));
     }
-    let from = canonical(&source.dir).display().to_string();
-    sets.push(format!("finetune.from={}", toml::Value::String(from)));
-    sets.push(format!(
-        "finetune.components={}",
-        strings(labels(components))
-    ));
-    sets.push(format!("finetune.freeze={}", strings(labels(frozen))));
     let presets: Vec<&str> = request.presets.iter().map(String::as_str).collect();
-    let (config, _) = resolve_over(
+    let (mut config, _) = resolve_over(
         &to_toml_string(&base),
         "the source run's config.toml",
         &presets,
         &sets,
     )?;
+    config.finetune = FinetuneConfig {
+        from: canonical(&source.dir).display().to_string(),
+        components,
+        freeze,
+    };
     let (a, s) = (&config.agent, &source.config.agent);
     let changed: Vec<&'static str> = [
         ("agent.rssm", a.rssm != s.rssm),

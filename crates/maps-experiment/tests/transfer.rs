@@ -8,13 +8,13 @@ mod common;
 use std::path::{Path, PathBuf};
 
 use common::*;
-use maps_config::Config;
+use maps_config::{Component, Config};
 use maps_env::{Action, Observation};
 use maps_error::{Diagnostic, DynError, ExitClass};
 use maps_experiment::transfer::{Reader, Request, Spaces, TRANSFER_JSON};
 use maps_experiment::{
-    train, ActMode, Agent, Component, ExperimentError, Hooks, LoadReport, RunDir, Source, Summary,
-    Transfer, TransferError, Transferable, UpdateKind, UpdateReport,
+    train, ActMode, Agent, ExperimentError, Fresh, Hooks, LoadReport, Ready, RunDir, Source,
+    Summary, Transfer, TransferError, Transferable, UpdateKind, UpdateReport,
 };
 use maps_replay::SequenceBatch;
 
@@ -138,23 +138,36 @@ fn corridor_spaces() -> Spaces {
     Spaces::of_task(&env.observation_space(), &env.action_space())
 }
 
-/// What `maps finetune` does, with the fake agent: the transfer, the spaces checked, the
-/// agent frozen, the components loaded unless the run resumes, `transfer.json`, training.
+/// [`Transfer::prepare`] of `request` from `source` into the run directory `dir`, with the
+/// lent fake `agent` built for the corridor.
+fn prepare<'a>(
+    source: &Path,
+    request: &Request,
+    dir: &Path,
+    agent: &'a mut Fine,
+) -> Result<Ready<&'a mut Fine>, TransferError> {
+    Transfer::prepare(Source::open(source)?, request, |_| {
+        Ok::<_, TransferError>(Fresh {
+            agent,
+            spaces: corridor_spaces(),
+            run_dir: dir.to_path_buf(),
+        })
+    })
+}
+
+/// What `maps finetune` does, with the fake agent: the transfer prepared (the spaces checked,
+/// the agent frozen, the components loaded unless the run resumes), `transfer.json`, training.
 fn finetune(
     source: &Path,
     request: &Request,
     dir: &Path,
     agent: &mut Fine,
 ) -> Result<Summary, TransferError> {
-    let transfer = Transfer::new(Source::open(source)?, request)?;
-    transfer.check_spaces(&corridor_spaces())?;
-    let config = transfer.config();
-    agent.freeze_components(transfer.frozen());
-    let report = transfer.load(dir, agent)?;
-    let run = RunDir::open(dir, config, &provenance())?;
-    if let Some(report) = &report {
-        transfer.record(run.root(), report)?;
-    }
+    let Ready { agent, start } = prepare(source, request, dir, agent)?;
+    let config = start.config();
+    let run = RunDir::open(&start.run_dir, config, &provenance())?;
+    let line = start.record(&run)?;
+    assert_eq!(line.is_some(), start.loaded().is_some());
     Ok(train(config, &run, agent, &make_env, Hooks::default())?)
 }
 
@@ -165,7 +178,10 @@ fn read_json(path: &Path) -> serde_json::Value {
 #[test]
 fn the_fine_tuning_config_is_the_sources_with_the_request_on_top() {
     let src = source_run("transfer-config");
-    let transfer = Transfer::new(Source::open(&src).unwrap(), &request(&[])).unwrap();
+    let dir = temp_dir("transfer-config-run");
+    let mut agent = Fine::new();
+    let ready = prepare(&src, &request(&[]), &dir, &mut agent).unwrap();
+    let transfer = &ready.start.transfer;
     let c: &Config = transfer.config();
     let source_config = &transfer.source().config;
     assert_eq!(source_config.label, "src");
@@ -180,9 +196,16 @@ fn the_fine_tuning_config_is_the_sources_with_the_request_on_top() {
     assert_eq!(c.agent, source_config.agent);
     let canonical = std::fs::canonicalize(&src).unwrap();
     assert_eq!(c.finetune.from, canonical.display().to_string());
-    assert_eq!(c.finetune.components, ["S", "P", "R"]);
-    assert_eq!(c.finetune.freeze, ["S"]);
-    // Parsed once: the transfer hands out the parsed lists.
+    // Parsed once, typed in the configuration; the transfer hands out its lists.
+    assert_eq!(
+        c.finetune.components,
+        [
+            Component::Representation,
+            Component::Transition,
+            Component::Reward
+        ]
+    );
+    assert_eq!(c.finetune.freeze, [Component::Representation]);
     assert_eq!(
         transfer.components(),
         [
@@ -200,18 +223,27 @@ fn the_fine_tuning_config_is_the_sources_with_the_request_on_top() {
             src.display()
         )
     );
+    // Prepared in the one order: frozen, then loaded; nothing written yet.
+    let loaded = &ready.start.loaded().unwrap().loaded;
+    assert_eq!(loaded, &["param.S", "param.P", "param.R"]);
+    drop(ready);
+    assert_eq!(agent.frozen, ["S"]);
+    assert_eq!(agent.taken, [["S", "P", "R"]]);
+    assert!(!dir.exists());
     std::fs::remove_dir_all(&src).unwrap();
 }
 
 #[test]
 fn a_changed_architecture_or_an_unknown_component_is_a_usage_error() {
     let src = source_run("transfer-refusals");
-    let source = || Source::open(&src).unwrap();
-    let e = Transfer::new(
-        source(),
-        &request(&["agent.rssm.deter=8", "agent.heads.units=50"]),
-    )
-    .unwrap_err();
+    let dir = temp_dir("transfer-refusals-run");
+    let mut agent = Fine::new();
+    let mut refused = |request: &Request| {
+        prepare(&src, request, &dir, &mut agent)
+            .map(|_| ())
+            .unwrap_err()
+    };
+    let e = refused(&request(&["agent.rssm.deter=8", "agent.heads.units=50"]));
     assert!(matches!(e, TransferError::Architecture { .. }), "{e:?}");
     assert_eq!(
         e.to_string(),
@@ -229,13 +261,15 @@ fn a_changed_architecture_or_an_unknown_component_is_a_usage_error() {
 
     let mut bad = request(&[]);
     bad.freeze = vec!["S+Q".into()];
-    let e = Transfer::new(source(), &bad).unwrap_err();
+    let e = refused(&bad);
     assert_eq!(e.to_string(), "unknown component `Q`");
     assert!(e
         .hint()
         .unwrap()
         .starts_with("components are S (representation)"));
     assert_eq!(e.exit_class(), ExitClass::Usage);
+    // Refused before the agent was asked for.
+    assert!(agent.frozen.is_empty() && agent.taken.is_empty());
 
     // A source that is no run, or a run without a checkpoint.
     let missing = src.join("nothing");
@@ -299,6 +333,20 @@ fn components_that_cannot_read_the_task_are_refused_by_name() {
             .unwrap()
             .starts_with("transfer only components that do not read"));
     }
+
+    // Preparing a fine-tuning run checks the agent's spaces before it freezes or loads.
+    let mut agent = Fine::new();
+    let e = Transfer::prepare(source.clone(), &request(&[]), |_| {
+        Ok::<_, TransferError>(Fresh {
+            agent: &mut agent,
+            spaces: wider.clone(),
+            run_dir: src.join("never"),
+        })
+    })
+    .map(|_| ())
+    .unwrap_err();
+    assert!(matches!(e, TransferError::ComponentSpaces { .. }), "{e:?}");
+    assert!(agent.frozen.is_empty() && agent.taken.is_empty());
 
     let reconstruct =
         |to: &Spaces| source.check_spaces("t", to, Reader::Reconstruct { label: "a" });
