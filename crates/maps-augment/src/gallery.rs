@@ -1,15 +1,16 @@
 //! Pictures of every augmentation on a real episode, like thesis Figs. B.1–B.3: the data of
-//! `maps augment gallery`. Pure: the CLI writes the PNGs.
+//! `maps augment gallery`, and rows of frames laid out as one picture ([`mosaic`], which the
+//! reconstruction figure uses too). Pure: the CLI writes the
+//! PNGs.
 
-use maps_env::grid::code;
-use maps_env::grid_aux::decode_object;
-use maps_env::{Color, Env, EnvError, Object, ObsKind, Observation};
+use maps_env::{Env, EnvError, ObsKind, Observation};
 use maps_replay::Rng;
 
 use crate::augmentation::{Augmentation, TaskInfo};
 use crate::error::AugmentError;
 use crate::params::AugmentParams;
-use crate::sprites::{FrameSpec, Layer, Painter, TileSpec};
+use crate::picture::display;
+use crate::sprites::Painter;
 use crate::wrapper::AugmentedEnv;
 
 /// One row of the gallery: a name and the RGB frames of a short episode.
@@ -24,7 +25,8 @@ pub struct GalleryRow {
 /// `steps` observations of the same episode (same seed, same actions), so per-step
 /// augmentations visibly change from frame to frame and dynamical ones visibly act
 /// differently. Augmentations run in their wrapper form (the sequence form gives the same
-/// frames; see tests/forms.rs). Symbolic views are drawn as pictures (see [`display`]).
+/// frames; see tests/forms.rs). Symbolic views are drawn as pictures
+/// ([`crate::picture::display`]).
 /// A row ends early where its environment refuses a step past the episode's end; an
 /// environment that fails is an [`AugmentError::Env`].
 pub fn gallery(
@@ -72,59 +74,6 @@ pub fn gallery(
         });
     }
     Ok(rows)
-}
-
-/// An observation as an RGB picture: RGB unchanged, grayscale repeated into three channels,
-/// symbolic views drawn with MiniGrid's sprites at 8 pixels a cell (the observing agent at
-/// the view's bottom centre facing up, seen cells highlighted, unseen ones dark; an empty cell
-/// given a colour code by `floor-noise` is drawn as floor of that colour).
-pub fn display(obs: &Observation, painter: &mut Painter) -> Observation {
-    match obs.kind {
-        ObsKind::Rgb => obs.clone(),
-        ObsKind::Gray => Observation::new(
-            ObsKind::Rgb,
-            [obs.shape[0], obs.shape[1], 3],
-            obs.data.iter().flat_map(|&v| [v, v, v]).collect(),
-        ),
-        ObsKind::Symbolic => {
-            let [w, h, _] = obs.shape;
-            let mut tiles = Vec::with_capacity(w * h);
-            for y in 0..h {
-                for x in 0..w {
-                    let i = (x * h + y) * 3;
-                    let e = [obs.data[i], obs.data[i + 1], obs.data[i + 2]];
-                    let base = match e[0] {
-                        code::EMPTY if e[1] != 0 => {
-                            Color::from_index(e[1]).map(|c| Layer::of_object(Object::Floor(c)))
-                        }
-                        code::AGENT => None,
-                        _ => decode_object(e).ok().flatten().map(Layer::of_object),
-                    };
-                    let observer = w == h && x == w / 2 && y == h - 1;
-                    let top = if e[0] == code::AGENT {
-                        Some(Layer::agent(e[2] & 3))
-                    } else {
-                        observer.then(|| Layer::agent(3))
-                    };
-                    tiles.push(TileSpec {
-                        base,
-                        top,
-                        highlight: e[0] != code::UNSEEN,
-                    });
-                }
-            }
-            let spec = FrameSpec {
-                width: w,
-                height: h,
-                tile_size: 8,
-                tiles,
-                world: vec![None; w * h],
-            };
-            let mut data = vec![0u8; spec.frame_len()];
-            painter.paint(&spec, &mut data);
-            Observation::new(ObsKind::Rgb, [h * 8, w * 8, 3], data)
-        }
-    }
 }
 
 /// Rows of frames laid out as one picture: one row per [`GalleryRow`], frames left to right,

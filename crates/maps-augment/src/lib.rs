@@ -21,6 +21,7 @@ pub mod gallery;
 pub mod gridframe;
 pub mod image;
 pub mod params;
+pub mod picture;
 pub mod seqform;
 pub mod set;
 pub mod sprites;

@@ -125,7 +125,7 @@ fn run_gallery(args: GalleryArgs) -> anyhow::Result<()> {
     }
     for row in &mut rows {
         for f in &mut row.frames {
-            *f = crate::png_out::upscale(f, args.scale.max(1));
+            *f = maps_augment::picture::upscale(f, args.scale.max(1));
         }
     }
     std::fs::create_dir_all(&args.out)

@@ -1,4 +1,4 @@
-//! Writing observations as PNG files.
+//! Writing observations as PNG files, and the label column of the galleries and figures.
 
 use std::fs::File;
 use std::io::BufWriter;
@@ -67,20 +67,4 @@ pub fn labelled(
         draw_text_rgb(&mut data, width, h, x, baseline, name, size, [34, 34, 34]);
     }
     Observation::new(ObsKind::Rgb, [h, width, 3], data)
-}
-
-/// Nearest-neighbour upscaling by an integer factor.
-pub fn upscale(f: &Observation, k: usize) -> Observation {
-    if k == 1 {
-        return f.clone();
-    }
-    let [h, w, c] = f.shape;
-    let mut data = Vec::with_capacity(h * w * c * k * k);
-    for y in 0..h * k {
-        for x in 0..w * k {
-            let i = ((y / k) * w + x / k) * c;
-            data.extend_from_slice(&f.data[i..i + c]);
-        }
-    }
-    Observation::new(ObsKind::Rgb, [h * k, w * k, c], data)
 }

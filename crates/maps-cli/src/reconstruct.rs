@@ -16,16 +16,18 @@ use anyhow::Context;
 use clap::Args;
 use maps_agent::agent::Dreamer;
 use maps_agent::reconstruct::Reconstruction;
-use maps_augment::gallery::{display, mosaic, GalleryRow};
+use maps_augment::gallery::{mosaic, GalleryRow};
+use maps_augment::picture::{difference_of, display, upscale};
 use maps_augment::sprites::Painter;
 use maps_env::seed::{derive_seed, purpose, Rng};
 use maps_env::{Env, ObsKind, Observation};
+use maps_eval::stats::MeanSd;
 use maps_experiment::transfer::{Reader, Spaces};
 use maps_experiment::{Agent, Source};
 use maps_replay::SequenceBatch;
 use serde_json::json;
 
-use crate::png_out::{labelled, upscale, write_png};
+use crate::png_out::{labelled, write_png};
 use crate::runner::{build_agent, open_source};
 use crate::tasks::make_env;
 use crate::usage::UsageError;
@@ -223,8 +225,8 @@ fn summary_json(
                 "label": run.label,
                 "from": run.source.dir.display().to_string(),
                 "step": run.source.state.step,
-                "posterior_mse": r.posterior.json(),
-                "open_loop_mse": r.open_loop.json(),
+                "posterior_mse": mse_json(&r.posterior),
+                "open_loop_mse": mse_json(&r.open_loop),
             })
         })
         .collect();
@@ -331,11 +333,12 @@ impl Reconstructs for Dreamer {
     }
 }
 
-/// One run's reconstructions: the first episode's (for the figure) and its MSEs over all.
+/// One run's reconstructions: the first episode's (for the figure) and its MSEs over all
+/// (mean and sample standard deviation over the episodes, with each episode's).
 struct Scored {
     first: Reconstruction,
-    posterior: Summary,
-    open_loop: Summary,
+    posterior: MeanSd,
+    open_loop: MeanSd,
 }
 
 /// Reconstructs every clip and summarises the MSEs
@@ -355,49 +358,19 @@ fn score(model: &dyn Reconstructs, clips: &[Clip], context: usize) -> Scored {
     }
     Scored {
         first: first.expect("at least one episode"),
-        posterior: Summary::of(posterior),
-        open_loop: Summary::of(open_loop),
+        posterior: MeanSd::of(posterior),
+        open_loop: MeanSd::of(open_loop),
     }
 }
 
-/// An MSE over episodes: mean and sample standard deviation (n − 1 in the denominator; none
-/// for one episode), with the value of each episode.
-#[derive(Clone, Debug, PartialEq)]
-struct Summary {
-    mean: f64,
-    sd: Option<f64>,
-    per_episode: Vec<f64>,
+/// An MSE over episodes as the JSON shows it.
+fn mse_json(mse: &MeanSd) -> serde_json::Value {
+    json!({"mean": mse.mean, "sd": mse.sd, "per_episode": mse.values})
 }
 
-impl Summary {
-    fn of(values: Vec<f64>) -> Summary {
-        let n = values.len() as f64;
-        let mean = values.iter().sum::<f64>() / n;
-        let sd = (values.len() > 1)
-            .then(|| (values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt());
-        Summary {
-            mean,
-            sd,
-            per_episode: values,
-        }
-    }
-
-    fn json(&self) -> serde_json::Value {
-        json!({"mean": self.mean, "sd": self.sd, "per_episode": self.per_episode})
-    }
-
-    /// `MSE 0.225 ± 0.031 (10 episodes)`, as a row label shows it.
-    fn text(&self) -> String {
-        let n = self.per_episode.len();
-        let digits = if self.mean >= 10.0 { 1 } else { 3 };
-        match self.sd {
-            Some(sd) => format!(
-                "MSE {:.*} ± {:.*} ({n} episodes)",
-                digits, self.mean, digits, sd
-            ),
-            None => format!("MSE {:.*} ({n} episode)", digits, self.mean),
-        }
-    }
+/// `MSE 0.225 ± 0.031 (10 episodes)`, as a row label shows it.
+fn mse_text(mse: &MeanSd) -> String {
+    format!("MSE {}", mse.text("episode"))
 }
 
 /// The figure's rows for the first episode: the observation, then per run its reconstruction
@@ -417,15 +390,14 @@ fn figure_rows(
     let mut picture = |o: &Observation| upscale(&display(o, &mut painter), scale);
     let truth: Vec<Observation> = clip.frames.iter().map(&mut picture).collect();
     let diff = |pred: &[Observation], pics: &[Observation]| -> Vec<Observation> {
-        match batch.obs_kind {
-            ObsKind::Symbolic => clip
-                .frames
-                .iter()
-                .zip(pred)
-                .map(|(a, b)| upscale(&cell_difference(a, b), scale))
-                .collect(),
-            ObsKind::Rgb | ObsKind::Gray => difference(&truth, pics),
-        }
+        (clip.frames.iter().zip(pred))
+            .zip(truth.iter().zip(pics))
+            .map(|((a, b), (pa, pb))| match batch.obs_kind {
+                // A cell picture is drawn at the frame's scale; pictures are scaled already.
+                ObsKind::Symbolic => upscale(&difference_of(a, b, pa, pb), scale),
+                ObsKind::Rgb | ObsKind::Gray => difference_of(a, b, pa, pb),
+            })
+            .collect()
     };
     let diff_name = match batch.obs_kind {
         ObsKind::Symbolic => "cells that differ",
@@ -438,7 +410,7 @@ fn figure_rows(
         let posterior: Vec<Observation> = rec.posterior.chunks(n).map(as_obs).collect();
         let pics: Vec<Observation> = posterior.iter().map(&mut picture).collect();
         rows.push(row(
-            format!("{label}: reconstruction, {}", scored.posterior.text()),
+            format!("{label}: reconstruction, {}", mse_text(&scored.posterior)),
             pics.clone(),
         ));
         rows.push(row(
@@ -452,7 +424,7 @@ fn figure_rows(
                 format!(
                     "{label}: open loop ({} observed), {}",
                     rec.context,
-                    scored.open_loop.text()
+                    mse_text(&scored.open_loop)
                 ),
                 pics.clone(),
             ));
@@ -464,44 +436,6 @@ fn figure_rows(
 
 fn row(name: String, frames: Vec<Observation>) -> GalleryRow {
     GalleryRow { name, frames }
-}
-
-/// Where two symbolic views differ, as a picture of their cells (8 pixels each, like
-/// [`display`]): black where all three codes agree, red in proportion to how many differ.
-fn cell_difference(a: &Observation, b: &Observation) -> Observation {
-    const TILE: usize = 8;
-    let [w, h, _] = a.shape;
-    let mut data = vec![0u8; h * TILE * w * TILE * 3];
-    for y in 0..h {
-        for x in 0..w {
-            let i = (x * h + y) * 3;
-            let differ = (0..3).filter(|c| a.data[i + c] != b.data[i + c]).count() as u32;
-            let color = [255 * differ / 3, 60 * differ / 3, 60 * differ / 3].map(|v| v as u8);
-            for py in y * TILE..(y + 1) * TILE {
-                for px in x * TILE..(x + 1) * TILE {
-                    let at = (py * w * TILE + px) * 3;
-                    data[at..at + 3].copy_from_slice(&color);
-                }
-            }
-        }
-    }
-    Observation::new(ObsKind::Rgb, [h * TILE, w * TILE, 3], data)
-}
-
-/// Per-pixel absolute differences of two rows of pictures.
-fn difference(a: &[Observation], b: &[Observation]) -> Vec<Observation> {
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| {
-            let data = x
-                .data
-                .iter()
-                .zip(&y.data)
-                .map(|(&p, &q)| p.abs_diff(q))
-                .collect();
-            Observation::new(ObsKind::Rgb, x.shape, data)
-        })
-        .collect()
 }
 
 #[cfg(test)]
@@ -559,18 +493,22 @@ mod tests {
             &clips,
             2,
         );
-        assert_eq!(scored.posterior.per_episode, vec![1.0, 4.0]);
+        assert_eq!(scored.posterior.values, vec![1.0, 4.0]);
         assert_eq!(scored.posterior.mean, 2.5);
         assert!((scored.posterior.sd.unwrap() - 4.5f64.sqrt()).abs() < 1e-12);
-        assert_eq!(scored.open_loop.per_episode, vec![4.0, 16.0]);
+        assert_eq!(scored.open_loop.values, vec![4.0, 16.0]);
         assert_eq!(scored.open_loop.mean, 10.0);
         assert!((scored.open_loop.sd.unwrap() - 72f64.sqrt()).abs() < 1e-12);
         assert_eq!(scored.first.posterior[0], clips[0].batch.obs[0] + 1);
-        assert_eq!(scored.posterior.text(), "MSE 2.500 ± 2.121 (2 episodes)");
-        assert_eq!(scored.open_loop.text(), "MSE 10.0 ± 8.5 (2 episodes)");
-        let one = Summary::of(vec![0.25]);
-        assert_eq!((one.mean, one.sd), (0.25, None));
-        assert_eq!(one.text(), "MSE 0.250 (1 episode)");
+        assert_eq!(
+            mse_text(&scored.posterior),
+            "MSE 2.500 ± 2.121 (2 episodes)"
+        );
+        assert_eq!(mse_text(&scored.open_loop), "MSE 10.0 ± 8.5 (2 episodes)");
+        assert_eq!(
+            mse_json(&MeanSd::of(vec![0.25])),
+            json!({"mean": 0.25, "sd": null, "per_episode": [0.25]})
+        );
     }
 
     fn png_height(path: &Path) -> usize {
@@ -631,7 +569,7 @@ mod tests {
         assert_eq!(runs[1]["label"], "b");
         assert_eq!(done.json["episodes"], 2);
         assert_eq!(done.json["task"], "microgrid");
-        let summary = |run: &serde_json::Value, key: &str| -> Summary {
+        let summary = |run: &serde_json::Value, key: &str| -> MeanSd {
             let values: Vec<f64> = run[key]["per_episode"]
                 .as_array()
                 .unwrap()
@@ -639,7 +577,7 @@ mod tests {
                 .map(|v| v.as_f64().unwrap())
                 .collect();
             assert_eq!(values.len(), 2);
-            let s = Summary::of(values);
+            let s = MeanSd::of(values);
             assert!((run[key]["mean"].as_f64().unwrap() - s.mean).abs() < 1e-12);
             assert!((run[key]["sd"].as_f64().unwrap() - s.sd.unwrap()).abs() < 1e-12);
             assert!(
@@ -652,9 +590,9 @@ mod tests {
         for (run, label) in runs.iter().zip(["alpha", "b"]) {
             let (post, open) = (summary(run, "posterior_mse"), summary(run, "open_loop_mse"));
             expected.extend([
-                format!("{label}: reconstruction, {}", post.text()),
+                format!("{label}: reconstruction, {}", mse_text(&post)),
                 format!("{label}: cells that differ"),
-                format!("{label}: open loop (2 observed), {}", open.text()),
+                format!("{label}: open loop (2 observed), {}", mse_text(&open)),
                 format!("{label}: cells that differ"),
             ]);
         }

@@ -50,6 +50,38 @@ pub fn median(xs: &[f64]) -> f64 {
     }
 }
 
+/// Some values with their mean and sample standard deviation (none for a single value), as
+/// [`mean`] and [`std`] compute them: `maps reconstruct`'s mean squared errors over episodes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MeanSd {
+    pub mean: f64,
+    /// `None` for fewer than two values.
+    pub sd: Option<f64>,
+    pub values: Vec<f64>,
+}
+
+impl MeanSd {
+    /// The mean and sample standard deviation of `values` (the mean is NaN for none).
+    pub fn of(values: Vec<f64>) -> MeanSd {
+        MeanSd {
+            mean: mean(&values),
+            sd: (values.len() > 1).then(|| std(&values)),
+            values,
+        }
+    }
+
+    /// `0.225 ± 0.031 (10 episodes)` with `unit` the values' noun (`episode`): three decimals,
+    /// one from 10 on; no `±` for one value.
+    pub fn text(&self, unit: &str) -> String {
+        let n = self.values.len();
+        let digits = if self.mean >= 10.0 { 1 } else { 3 };
+        match self.sd {
+            Some(sd) => format!("{:.*} ± {:.*} ({n} {unit}s)", digits, self.mean, digits, sd),
+            None => format!("{:.*} ({n} {unit})", digits, self.mean),
+        }
+    }
+}
+
 /// A point estimate with a two-sided interval.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Interval {
@@ -265,6 +297,19 @@ pub fn t_quantile(p: f64, df: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn mean_and_sd_of_values_and_their_text() {
+        let two = MeanSd::of(vec![1.0, 4.0]);
+        assert_eq!((two.mean, two.values.len()), (2.5, 2));
+        assert!((two.sd.unwrap() - 4.5f64.sqrt()).abs() < 1e-12);
+        assert_eq!(two.text("episode"), "2.500 ± 2.121 (2 episodes)");
+        let large = MeanSd::of(vec![16.0, 4.0]);
+        assert_eq!(large.text("episode"), "10.0 ± 8.5 (2 episodes)");
+        let one = MeanSd::of(vec![0.25]);
+        assert_eq!((one.mean, one.sd), (0.25, None));
+        assert_eq!(one.text("episode"), "0.250 (1 episode)");
+    }
 
     #[test]
     fn clip_to_a_bounded_range() {
