@@ -1,16 +1,7 @@
-//! `maps sweep FILE --backend slurm`: the sweep's unfinished runs as Slurm job arrays. Runs
-//! that depend on nothing (or on runs finished already) form one array; the runs that
-//! fine-tune from a run R form an array that starts `afterok` R's own array task. Every array
-//! task runs `maps sweep FILE --index $SLURM_ARRAY_TASK_ID --requeue` (the task id is the run's
-//! index in the expanded list), so a requeued task resumes its run like any re-run command.
-//!
-//! Preemption and time limits (measured on Slurm 22.05, docs/experiments.md): a task stopped
-//! by SIGTERM checkpoints, and, while its job is still running, requeues itself with
-//! `scontrol requeue`. Its dependents then stay pending (`Dependency`) and start once it
-//! finishes. Had it only exited (130), Slurm would mark it FAILED and its dependents
-//! `DependencyNeverSatisfied`, and no later requeue of the source revives them; so dependent
-//! arrays are submitted with `--kill-on-invalid-dep=yes`, which cancels them instead of
-//! leaving them pending forever after a real failure.
+//! `maps sweep FILE --backend slurm`: the sweep's unfinished runs as Slurm job arrays, their
+//! scripts written into `<sweep dir>/slurm/` and submitted with `sbatch` (the scripts
+//! themselves, and what Slurm's commands print back, are
+//! [`maps_experiment::sweep::slurm`]'s), and what a stopped array task does to requeue itself.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -18,9 +9,11 @@ use std::process::Command;
 
 use anyhow::Context;
 use clap::Args;
+use maps_experiment::sweep::slurm::{
+    arrays, dependency, job_state, parsable_job, queued_jobs, sbatch_options, script, script_name,
+    submit_script, Paths,
+};
 use maps_experiment::sweep::{RunStatus, Sweep};
-
-use maps_experiment::sweep::shell_words;
 
 /// Resources of the job arrays; each overrides the experiment file's `[slurm]` value.
 #[derive(Args, Clone, Debug, Default)]
@@ -129,232 +122,25 @@ fn submitted_note(jobs: &[String]) -> String {
     }
 }
 
-/// One job array: its name, the run indices it runs, and the run whose array task it waits
-/// for (`None`: no dependency).
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct Array {
-    pub name: String,
-    pub indices: Vec<usize>,
-    pub after: Option<usize>,
-}
-
-/// The arrays of the sweep's unfinished runs, in submission order (a run's array comes after
-/// the array of the run it depends on).
-pub fn arrays(sweep: &Sweep, finished: &dyn Fn(usize) -> bool) -> Vec<Array> {
-    let mut roots = Vec::new();
-    let mut by_source: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
-    for run in &sweep.runs {
-        if finished(run.index) {
-            continue;
-        }
-        match run.depends_on {
-            Some(d) if !finished(d) => by_source.entry(d).or_default().push(run.index),
-            _ => roots.push(run.index),
-        }
-    }
-    let mut out = Vec::new();
-    if !roots.is_empty() {
-        out.push(Array {
-            name: "runs".into(),
-            indices: roots,
-            after: None,
-        });
-    }
-    // Sources have lower indices than their dependents, so index order is submission order.
-    for (source, indices) in by_source {
-        out.push(Array {
-            name: format!("after-{}", sweep.runs[source].id),
-            indices,
-            after: Some(source),
-        });
-    }
-    out
-}
-
-/// Where the scripts go and what they run.
-pub struct Paths<'a> {
-    /// The experiment file, absolute.
-    pub file: &'a Path,
-    /// The `maps` binary, absolute.
-    pub exe: &'a Path,
-    /// The working directory of every task (where `maps sweep` was called).
-    pub cwd: &'a Path,
-}
-
-/// The `#SBATCH` options of every array, in order: the file's `[slurm]` resources with the
-/// command line's overrides, then the `--slurm-option` lines.
-pub fn resources(sweep: &Sweep, args: &SlurmArgs) -> Vec<String> {
-    let mut values = sweep.slurm.clone();
-    for (key, value) in [
-        ("partition", &args.slurm_partition),
-        ("time", &args.slurm_time),
-        ("cpus_per_task", &args.slurm_cpus),
-        ("mem", &args.slurm_mem),
-        ("gres", &args.slurm_gres),
-        ("account", &args.slurm_account),
-        ("qos", &args.slurm_qos),
-        ("constraint", &args.slurm_constraint),
-    ] {
-        if let Some(v) = value {
-            values.insert(key.to_string(), v.clone());
-        }
-    }
-    let mut out: Vec<String> = maps_experiment::sweep::SLURM_KEYS
-        .iter()
-        .filter_map(|key| {
-            values
-                .get(*key)
-                .map(|v| format!("--{}={v}", key.replace('_', "-")))
-        })
+impl SlurmArgs {
+    /// The `#SBATCH` options of every array: the file's `[slurm]` resources with these flags'
+    /// overrides, then the `--slurm-option` lines.
+    fn options(&self, sweep: &Sweep) -> Vec<String> {
+        let overrides: BTreeMap<&str, String> = [
+            ("partition", &self.slurm_partition),
+            ("time", &self.slurm_time),
+            ("cpus_per_task", &self.slurm_cpus),
+            ("mem", &self.slurm_mem),
+            ("gres", &self.slurm_gres),
+            ("account", &self.slurm_account),
+            ("qos", &self.slurm_qos),
+            ("constraint", &self.slurm_constraint),
+        ]
+        .into_iter()
+        .filter_map(|(key, value)| value.clone().map(|v| (key, v)))
         .collect();
-    out.extend(args.slurm_option.iter().cloned());
-    out
-}
-
-/// The `#SBATCH` script of one array. Slurm's own messages go to
-/// `<sweep dir>/logs/slurm-<job>_<task>.out`; the run's output is appended to
-/// `<sweep dir>/logs/<run id>.log`, the file `--jobs N` writes too.
-pub fn script(sweep: &Sweep, array: &Array, paths: &Paths, resources: &[String]) -> String {
-    let logs = sweep.dir.join("logs");
-    let indices: Vec<String> = array.indices.iter().map(usize::to_string).collect();
-    let q = |p: &Path| shell_words(&[p.display().to_string()]);
-    // `#SBATCH` lines are read by sbatch, not a shell: a value is written as it is, in double
-    // quotes only when it has a space.
-    let raw = |p: &Path| {
-        let p = p.display().to_string();
-        if p.contains(char::is_whitespace) {
-            format!("\"{p}\"")
-        } else {
-            p
-        }
-    };
-    let mut s = String::from("#!/bin/bash\n");
-    s.push_str(&format!(
-        "# maps sweep {} at scale {}: array `{}`, {} run(s){}.\n",
-        sweep.name,
-        sweep.scale,
-        array.name,
-        array.indices.len(),
-        array
-            .after
-            .map(|a| format!(", each after run {} ({})", a, sweep.runs[a].id))
-            .unwrap_or_default()
-    ));
-    s.push_str("# Written by `maps sweep --backend slurm`; submitted by submit.sh beside it.\n");
-    let mut opt = |o: String| s.push_str(&format!("#SBATCH {o}\n"));
-    opt(format!(
-        "--job-name={}",
-        shell_safe(&format!("maps-{}-{}", sweep.name, array.name))
-    ));
-    opt(format!("--array={}", indices.join(",")));
-    opt(format!("--chdir={}", raw(paths.cwd)));
-    opt(format!("--output={}", raw(&logs.join("slurm-%A_%a.out"))));
-    // The sweep's own jobs, found by `maps sweep --backend slurm` before it submits again.
-    opt(format!("--comment={}", comment(sweep)));
-    // A requeued task appends to its logs and resumes its run.
-    opt("--open-mode=append".into());
-    opt("--requeue".into());
-    // SIGTERM to the task (`B:`, the batch shell, which `exec` makes the run itself) two
-    // minutes before its time limit: it checkpoints and requeues itself.
-    opt("--signal=B:TERM@120".into());
-    if array.after.is_some() {
-        // A source that failed cancels its dependents rather than leaving them pending.
-        opt("--kill-on-invalid-dep=yes".into());
+        sbatch_options(sweep, &overrides, &self.slurm_option)
     }
-    for r in resources {
-        opt(r.clone());
-    }
-    s.push_str("\n# Run index (the array task id) → run id.\ndeclare -A runs=(");
-    for &i in &array.indices {
-        s.push_str(&format!(
-            " [{i}]={}",
-            shell_words(std::slice::from_ref(&sweep.runs[i].id))
-        ));
-    }
-    s.push_str(" )\n");
-    s.push_str("run=${runs[$SLURM_ARRAY_TASK_ID]}\n");
-    s.push_str(&format!("log={}/\"$run\".log\n", q(&logs)));
-    s.push_str(
-        "echo \"$(date '+%F %T') job $SLURM_JOB_ID (${SLURM_ARRAY_JOB_ID}_${SLURM_ARRAY_TASK_ID}, \
-         restart ${SLURM_RESTART_COUNT:-0}) on $(hostname): run $run, output in $log\"\n",
-    );
-    let args = vec![
-        "sweep".to_string(),
-        paths.file.display().to_string(),
-        "--scale".into(),
-        sweep.scale.clone(),
-        "--root".into(),
-        sweep
-            .dir
-            .parent()
-            .unwrap_or(Path::new("."))
-            .display()
-            .to_string(),
-    ];
-    // `exec`: the run is the batch shell, so Slurm's signals reach it.
-    s.push_str(&format!(
-        "exec {} {} --index \"$SLURM_ARRAY_TASK_ID\" --requeue >>\"$log\" 2>&1\n",
-        q(paths.exe),
-        shell_words(&args)
-    ));
-    s
-}
-
-/// The `submit.sh` that submits the arrays in order, each dependent array `afterok` on its
-/// source's task (what `maps sweep --backend slurm` does itself).
-pub fn submit_script(sweep: &Sweep, arrays: &[Array]) -> String {
-    let mut s = format!(
-        "#!/bin/bash\n# Submits the job arrays of maps sweep {} at scale {} (written by `maps sweep \
-         --backend slurm`).\nset -euo pipefail\ncd \"$(dirname \"$0\")\"\n",
-        sweep.name, sweep.scale
-    );
-    let mut var_of: BTreeMap<usize, String> = BTreeMap::new();
-    for (n, array) in arrays.iter().enumerate() {
-        let var = format!("job{n}");
-        let dep = match array.after {
-            Some(source) => format!(
-                " {}",
-                dependency(&format!("${{{}}}", var_of[&source]), source)
-            ),
-            None => String::new(),
-        };
-        s.push_str(&format!(
-            "{var}=$(sbatch --parsable{dep} {})\n{var}=${{{var}%%;*}}\necho \"${var} {} ({} runs)\"\n",
-            script_name(array),
-            array.name,
-            array.indices.len()
-        ));
-        for &i in &array.indices {
-            var_of.insert(i, var.clone());
-        }
-    }
-    s
-}
-
-fn dependency(job: &str, task: usize) -> String {
-    format!("--dependency=afterok:{job}_{task}")
-}
-
-fn script_name(array: &Array) -> String {
-    format!("{}.sbatch", shell_safe(&array.name))
-}
-
-/// `--comment` of the sweep's jobs: its directory, which no other sweep shares.
-fn comment(sweep: &Sweep) -> String {
-    shell_safe(&format!("maps-sweep:{}", sweep.dir.display()))
-}
-
-/// `s` with characters a shell or a file name could trip on replaced by `_`.
-fn shell_safe(s: &str) -> String {
-    s.chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || "-_.+:/=,".contains(c) {
-                c
-            } else {
-                '_'
-            }
-        })
-        .collect()
 }
 
 /// Writes the scripts into `<sweep dir>/slurm/` and, unless `--no-submit`, submits them with
@@ -370,7 +156,7 @@ pub fn submit(sweep: &Sweep, file: &Path, args: &SlurmArgs) -> anyhow::Result<()
         exe: &exe,
         cwd: &cwd,
     };
-    let resources = resources(sweep, args);
+    let options = args.options(sweep);
     let finished = |i: usize| sweep.runs[i].status() == RunStatus::Finished;
     let arrays = arrays(sweep, &finished);
     if arrays.is_empty() {
@@ -382,7 +168,7 @@ pub fn submit(sweep: &Sweep, file: &Path, args: &SlurmArgs) -> anyhow::Result<()
         return Ok(());
     }
     if !args.no_submit {
-        let queued = queued_jobs(sweep)?;
+        let queued = queued_now(sweep)?;
         if !queued.is_empty() {
             return Err(SlurmError::AlreadyQueued { jobs: queued }.into());
         }
@@ -392,7 +178,7 @@ pub fn submit(sweep: &Sweep, file: &Path, args: &SlurmArgs) -> anyhow::Result<()
     std::fs::create_dir_all(sweep.dir.join("logs"))?;
     for array in &arrays {
         let path = dir.join(script_name(array));
-        std::fs::write(&path, script(sweep, array, &paths, &resources))
+        std::fs::write(&path, script(sweep, array, &paths, &options))
             .with_context(|| format!("cannot write {}", path.display()))?;
     }
     let submit_sh = dir.join("submit.sh");
@@ -433,13 +219,7 @@ pub fn submit(sweep: &Sweep, file: &Path, args: &SlurmArgs) -> anyhow::Result<()
             }
             .into());
         }
-        // `--parsable` prints `<job id>` or `<job id>;<cluster>`.
-        let job = String::from_utf8_lossy(&out.stdout)
-            .trim()
-            .split(';')
-            .next()
-            .unwrap_or("")
-            .to_string();
+        let job = parsable_job(&String::from_utf8_lossy(&out.stdout));
         println!(
             "{job} {} ({} runs{})",
             array.name,
@@ -465,7 +245,7 @@ pub fn submit(sweep: &Sweep, file: &Path, args: &SlurmArgs) -> anyhow::Result<()
 }
 
 /// Job ids of this sweep's arrays still in the queue (found by their `--comment`).
-fn queued_jobs(sweep: &Sweep) -> anyhow::Result<Vec<String>> {
+fn queued_now(sweep: &Sweep) -> anyhow::Result<Vec<String>> {
     let out = Command::new("squeue")
         .args(["--noheader", "--format=%A %k"])
         .output()
@@ -479,18 +259,7 @@ fn queued_jobs(sweep: &Sweep) -> anyhow::Result<Vec<String>> {
         }
         .into());
     }
-    let wanted = comment(sweep);
-    let mut jobs: Vec<String> = String::from_utf8_lossy(&out.stdout)
-        .lines()
-        .filter_map(|line| {
-            let (id, comment) = line.trim().split_once(' ')?;
-            (comment.trim() == wanted).then(|| id.to_string())
-        })
-        .collect();
-    // One line per pending array and one per running task, all with the array's job id.
-    jobs.sort();
-    jobs.dedup();
-    Ok(jobs)
+    Ok(queued_jobs(sweep, &String::from_utf8_lossy(&out.stdout)))
 }
 
 /// What `maps sweep --index I --requeue` does when its run stopped on a signal: inside a
@@ -529,26 +298,5 @@ pub fn requeue_stopped_job() {
             eprintln!("Slurm job {job} is {state} (cancelled, or requeued by Slurm): not requeued")
         }
         None => eprintln!("cannot read the state of Slurm job {job} with scontrol: not requeued"),
-    }
-}
-
-/// `JobState=X` of `scontrol show job --oneliner`.
-fn job_state(text: &str) -> Option<String> {
-    text.split_whitespace()
-        .find_map(|w| w.strip_prefix("JobState="))
-        .map(str::to_string)
-}
-
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn job_state_is_read_from_scontrol() {
-        let line = "JobId=12 ArrayJobId=10 ArrayTaskId=1 JobName=x UserId=root(0) \
-                    JobState=RUNNING Reason=None Dependency=(null)";
-        assert_eq!(super::job_state(line).as_deref(), Some("RUNNING"));
-        assert_eq!(
-            super::job_state("slurm_load_jobs error: Invalid job id"),
-            None
-        );
     }
 }

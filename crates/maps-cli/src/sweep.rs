@@ -443,13 +443,13 @@ steps = 120
 
         // Slurm scripts: the source finished, so one array of both fine-tuning runs; with the
         // source unfinished, the fine-tuning array waits for its task.
-        let arrays = crate::slurm::arrays(&sweep, &|i| i == 0);
+        let arrays = maps_experiment::sweep::slurm::arrays(&sweep, &|i| i == 0);
         assert_eq!(arrays.len(), 1);
         assert_eq!(
             (arrays[0].indices.clone(), arrays[0].after),
             (vec![1, 2], None)
         );
-        let arrays = crate::slurm::arrays(&sweep, &|_| false);
+        let arrays = maps_experiment::sweep::slurm::arrays(&sweep, &|_| false);
         assert_eq!(arrays.len(), 2);
         assert_eq!(
             (arrays[1].indices.clone(), arrays[1].after),

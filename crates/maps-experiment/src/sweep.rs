@@ -49,12 +49,13 @@
 //! (`PerScale`). A value that does not have its field's type is kept as written (`Written`),
 //! so that the message names the run, shows the value and gives the field written right
 //! (`FieldType`). A run's status comes from its directory (`status.rs`); the listing quotes
-//! its command line for a shell (`quoting.rs`).
+//! its command line for a shell (`quoting.rs`); [`slurm`] writes its job arrays as scripts.
 
 mod each;
 mod expansion;
 mod quoting;
 mod schema;
+pub mod slurm;
 mod status;
 #[cfg(test)]
 mod tests;

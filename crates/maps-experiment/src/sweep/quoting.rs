@@ -16,3 +16,16 @@ pub fn shell_words(args: &[String]) -> String {
         .collect::<Vec<_>>()
         .join(" ")
 }
+
+/// `s` with characters a shell or a file name could trip on replaced by `_`.
+pub(super) fn shell_safe(s: &str) -> String {
+    s.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || "-_.+:/=,".contains(c) {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
