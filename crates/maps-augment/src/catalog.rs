@@ -244,7 +244,8 @@ impl AugId {
     }
 
     /// The members of this augmentation's family, in catalog order (itself included).
-    pub fn family_members(self) -> Vec<AugId> {
+    #[cfg(test)]
+    pub(crate) fn family_members(self) -> Vec<AugId> {
         AugId::ALL
             .iter()
             .copied()

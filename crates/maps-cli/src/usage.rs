@@ -218,7 +218,7 @@ pub fn report(err: &anyhow::Error) -> ExitCode {
 
 /// The text `maps` prints for `err` when it is a usage error (exit code 2), else `None`.
 #[cfg(test)]
-pub fn usage_text(err: &anyhow::Error) -> Option<String> {
+pub(crate) fn usage_text(err: &anyhow::Error) -> Option<String> {
     let described = describe(err);
     (described.class == ExitClass::Usage).then(|| described.render())
 }

@@ -56,7 +56,8 @@ pub enum EnvError {
 
 impl EnvError {
     /// True when the environment broke ([`EnvError::Failed`]) rather than refused a call.
-    pub fn is_failure(&self) -> bool {
+    #[cfg(test)]
+    pub(crate) fn is_failure(&self) -> bool {
         matches!(self, EnvError::Failed { .. })
     }
 }

@@ -128,7 +128,8 @@ impl NpRandom {
     }
 
     /// The raw 128-bit LCG state and increment (numpy's `bit_generator.state['state']`).
-    pub fn pcg_state(&self) -> (u128, u128) {
+    #[cfg(test)]
+    pub(crate) fn pcg_state(&self) -> (u128, u128) {
         (self.state, self.inc)
     }
 

@@ -37,7 +37,8 @@ impl Curve {
     }
 
     /// A curve from (step, value) points in increasing step order.
-    pub fn from_points(points: &[(u64, f64)]) -> Self {
+    #[cfg(test)]
+    pub(crate) fn from_points(points: &[(u64, f64)]) -> Self {
         Curve {
             steps: points.iter().map(|p| p.0).collect(),
             values: points.iter().map(|p| p.1).collect(),

@@ -157,8 +157,9 @@ fn scalar_event(step: u64, wall_time: f64, values: &[(String, f64)]) -> Vec<u8> 
     e
 }
 
-/// Reads the records of an event file back (tests, and checking a file's integrity).
-pub fn read_records(bytes: &[u8]) -> Result<Vec<Vec<u8>>, String> {
+/// Reads the records of an event file back, checking every checksum.
+#[cfg(test)]
+pub(crate) fn read_records(bytes: &[u8]) -> Result<Vec<Vec<u8>>, String> {
     let mut out = Vec::new();
     let mut at = 0usize;
     while at < bytes.len() {
