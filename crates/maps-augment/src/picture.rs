@@ -13,9 +13,11 @@ use crate::sprites::{FrameSpec, Layer, Painter, TileSpec};
 pub const CELL: usize = 8;
 
 /// An observation as an RGB picture: RGB unchanged, grayscale repeated into three channels,
-/// symbolic views drawn with MiniGrid's sprites at 8 pixels a cell (the observing agent at
-/// the view's bottom centre facing up, seen cells highlighted, unseen ones dark; an empty cell
-/// given a colour code by `floor-noise` is drawn as floor of that colour).
+/// symbolic views drawn with MiniGrid's sprites at [`CELL`] pixels a cell (the observing agent
+/// at the view's bottom centre facing up, seen cells highlighted, unseen ones dark; an empty
+/// cell given a colour code by `floor-noise` is drawn as floor of that colour). A symbolic
+/// observation of other than MiniGrid's three codes a cell is drawn cell by cell too, each
+/// cell gray as its first code.
 pub fn display(obs: &Observation, painter: &mut Painter) -> Observation {
     match obs.kind {
         ObsKind::Rgb => obs.clone(),
@@ -24,6 +26,10 @@ pub fn display(obs: &Observation, painter: &mut Painter) -> Observation {
             [obs.shape[0], obs.shape[1], 3],
             obs.data.iter().flat_map(|&v| [v, v, v]).collect(),
         ),
+        ObsKind::Symbolic if obs.shape[2] != 3 => cell_picture(obs, |cell| {
+            let v = cell[0];
+            [v, v, v]
+        }),
         ObsKind::Symbolic => {
             let [w, h, _] = obs.shape;
             let mut tiles = Vec::with_capacity(w * h);
@@ -66,24 +72,38 @@ pub fn display(obs: &Observation, painter: &mut Painter) -> Observation {
 }
 
 /// Where two symbolic views of one shape differ, as a picture of their cells ([`CELL`] pixels
-/// each, like [`display`]): black where all three codes agree, red in proportion to how many
-/// differ.
+/// each, like [`display`]): black where all of a cell's codes agree, red in proportion to how
+/// many differ.
 ///
 /// # Panics
 /// When the two views have other shapes.
 pub fn cell_difference(a: &Observation, b: &Observation) -> Observation {
     assert_eq!(a.shape, b.shape, "views of one shape");
-    let [w, h, _] = a.shape;
+    let codes = a.shape[2];
+    let mut i = 0;
+    cell_picture(a, |cell| {
+        let other = &b.data[i..i + codes];
+        i += codes;
+        let differ = cell.iter().zip(other).filter(|(p, q)| p != q).count();
+        let of = |full: usize| (full * differ / codes.max(1)) as u8;
+        [of(255), of(60), of(60)]
+    })
+}
+
+/// A symbolic observation `[w, h, codes]` (column-major) as an RGB picture of [`CELL`] ×
+/// [`CELL`] blocks, each cell the colour `color` gives its codes. Cells are visited column by
+/// column, in the order of the observation's bytes.
+fn cell_picture(obs: &Observation, mut color: impl FnMut(&[u8]) -> [u8; 3]) -> Observation {
+    let [w, h, codes] = obs.shape;
     let mut data = vec![0u8; h * CELL * w * CELL * 3];
-    for y in 0..h {
-        for x in 0..w {
-            let i = (x * h + y) * 3;
-            let differ = (0..3).filter(|c| a.data[i + c] != b.data[i + c]).count() as u32;
-            let color = [255 * differ / 3, 60 * differ / 3, 60 * differ / 3].map(|v| v as u8);
+    for x in 0..w {
+        for y in 0..h {
+            let i = (x * h + y) * codes;
+            let rgb = color(&obs.data[i..i + codes]);
             for py in y * CELL..(y + 1) * CELL {
                 for px in x * CELL..(x + 1) * CELL {
                     let at = (py * w * CELL + px) * 3;
-                    data[at..at + 3].copy_from_slice(&color);
+                    data[at..at + 3].copy_from_slice(&rgb);
                 }
             }
         }
@@ -158,6 +178,25 @@ mod tests {
         assert_eq!(pixel(0, 0), [0, 0, 0]);
         assert_eq!(pixel(CELL + 3, 5), [85, 20, 20]);
         assert_eq!(pixel(2 * CELL + 7, 7), [255, 60, 60]);
+    }
+
+    /// A symbolic observation that is no MiniGrid view (one code a cell) is drawn cell by cell
+    /// in gray, and its differences as the share of its codes that differ.
+    #[test]
+    fn other_symbolic_observations_are_drawn_cell_by_cell() {
+        let a = Observation::new(ObsKind::Symbolic, [1, 2, 1], vec![0, 200]);
+        let b = Observation::new(ObsKind::Symbolic, [1, 2, 1], vec![0, 100]);
+        let picture = display(&a, &mut Painter::new());
+        assert_eq!(
+            (picture.kind, picture.shape),
+            (ObsKind::Rgb, [2 * CELL, CELL, 3])
+        );
+        assert_eq!(&picture.data[..3], [0, 0, 0]);
+        assert_eq!(picture.data[(CELL * CELL) * 3..][..3], [200, 200, 200]);
+        let d = cell_difference(&a, &b);
+        assert_eq!(d.shape, picture.shape);
+        assert_eq!(&d.data[..3], [0, 0, 0]);
+        assert_eq!(d.data[(CELL * CELL) * 3..][..3], [255, 60, 60]);
     }
 
     #[test]

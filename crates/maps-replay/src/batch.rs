@@ -40,6 +40,29 @@ impl SequenceBatch {
     pub fn steps(&self) -> usize {
         self.batch * self.length
     }
+
+    /// Sequence `i` alone, as a batch of one.
+    ///
+    /// # Panics
+    /// When the batch has no sequence `i`.
+    pub fn sequence(&self, i: usize) -> SequenceBatch {
+        assert!(i < self.batch, "sequence {i} of a batch of {}", self.batch);
+        let steps = i * self.length..(i + 1) * self.length;
+        let n = self.obs_len();
+        SequenceBatch {
+            batch: 1,
+            length: self.length,
+            obs_kind: self.obs_kind,
+            obs_shape: self.obs_shape,
+            obs: self.obs[steps.start * n..steps.end * n].to_vec(),
+            action: self.action[steps.clone()].to_vec(),
+            reward: self.reward[steps.clone()].to_vec(),
+            is_first: self.is_first[steps.clone()].to_vec(),
+            is_last: self.is_last[steps.clone()].to_vec(),
+            is_terminal: self.is_terminal[steps].to_vec(),
+            task: vec![self.task[i]],
+        }
+    }
 }
 
 impl SequenceBatch {
@@ -109,5 +132,34 @@ impl SequenceBatch {
         self.is_last.extend_from_slice(&seq.is_last);
         self.is_terminal.extend_from_slice(&seq.is_terminal);
         self.task.push(seq.task);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two sequences of two steps of two-byte observations: the second alone is its slice of
+    /// every array.
+    #[test]
+    fn a_sequence_alone_is_its_slice_of_the_batch() {
+        let mut batch = SequenceBatch::empty(ObsKind::Symbolic, [1, 2, 1], 2);
+        batch.grow(2);
+        batch.obs = (0..8).collect();
+        batch.action = vec![0, 1, 2, 3];
+        batch.reward = vec![0.0, 0.5, 1.0, 1.5];
+        batch.is_first = vec![true, false, true, false];
+        batch.is_terminal = vec![false, false, false, true];
+        batch.task = vec![4, 7];
+        let second = batch.sequence(1);
+        assert_eq!((second.batch, second.length), (1, 2));
+        assert_eq!(second.obs, [4, 5, 6, 7]);
+        assert_eq!(second.action, [2, 3]);
+        assert_eq!(second.reward, [1.0, 1.5]);
+        assert_eq!(second.is_first, [true, false]);
+        assert_eq!(second.is_terminal, [false, true]);
+        assert_eq!(second.is_last, [false, false]);
+        assert_eq!(second.task, [7]);
+        assert_eq!(batch.sequence(0).obs, [0, 1, 2, 3]);
     }
 }
