@@ -1,5 +1,6 @@
 //! The run's record: `metrics.jsonl` (the source of truth), `episodes.csv`, TensorBoard events
-//! and `log.txt`, each appended to as the run goes.
+//! (the scalars, and images such as the open-loop predictions) and `log.txt`, each appended to
+//! as the run goes.
 //!
 //! A checkpoint stores how long each file was when it was written ([`FileOffsets`]); a resumed
 //! run cuts the files back to those lengths, so nothing written after the checkpoint appears
@@ -160,6 +161,20 @@ impl Recorder {
         let path = self.events.path().to_path_buf();
         self.events
             .scalars(step, time, scalars)
+            .map_err(io_err("cannot write", path))
+    }
+
+    /// Appends an image event to the TensorBoard file (images go there alone: metrics.jsonl
+    /// holds numbers).
+    pub fn image(
+        &mut self,
+        step: u64,
+        tag: &str,
+        picture: &maps_env::Observation,
+    ) -> Result<(), ExperimentError> {
+        let path = self.events.path().to_path_buf();
+        self.events
+            .image(step, unix_seconds(), tag, picture)
             .map_err(io_err("cannot write", path))
     }
 

@@ -1,14 +1,18 @@
 //! TensorBoard event files, written natively: TFRecord framing around hand-encoded `Event`
-//! protocol buffers holding scalar summaries. No TensorFlow or protobuf dependency.
+//! protocol buffers holding scalar and image summaries. No TensorFlow or protobuf dependency.
 //!
 //! A record is `u64 length (LE) · u32 masked CRC-32C of the length · data · u32 masked CRC-32C
 //! of the data`. The first record of a file is an `Event { wall_time, file_version:
 //! "brain.Event:2" }`; every later one an `Event { wall_time, step, summary { value { tag,
-//! simple_value } … } }`.
+//! simple_value } … } }` of scalars, or an `Event { wall_time, step, summary { value { tag,
+//! image { height, width, colorspace, encoded_image_string } } } }` of one image, encoded as
+//! PNG (TensorBoard's images tab).
 
 use std::fs::{File, OpenOptions};
 use std::io::{self, Write};
 use std::path::{Path, PathBuf};
+
+use maps_env::{ObsKind, Observation};
 
 use crate::crc32c::masked_crc32c;
 
@@ -77,6 +81,20 @@ impl EventWriter {
             return Ok(());
         }
         self.write_record(&scalar_event(step, wall_time, values))
+    }
+
+    /// Writes one event holding the image `picture` (RGB or grayscale) as `tag` at `step`.
+    ///
+    /// # Panics
+    /// When `picture` is a symbolic observation: draw it first (`maps_augment::picture`).
+    pub fn image(
+        &mut self,
+        step: u64,
+        wall_time: f64,
+        tag: &str,
+        picture: &Observation,
+    ) -> io::Result<()> {
+        self.write_record(&image_event(step, wall_time, tag, picture))
     }
 
     /// Flushes to the operating system (and to disk with `sync`).
@@ -157,6 +175,60 @@ fn scalar_event(step: u64, wall_time: f64, values: &[(String, f64)]) -> Vec<u8> 
     e
 }
 
+/// `Event { wall_time = 1, step = 2, summary = 5 { value = 1 { tag = 1, image = 4 { height =
+/// 1 (int32), width = 2 (int32), colorspace = 3 (int32: 1 grayscale, 3 RGB),
+/// encoded_image_string = 4 (PNG bytes) } } } }`.
+fn image_event(step: u64, wall_time: f64, tag: &str, picture: &Observation) -> Vec<u8> {
+    let [height, width, _] = picture.shape;
+    let colorspace = match picture.kind {
+        ObsKind::Rgb => 3,
+        ObsKind::Gray => 1,
+        ObsKind::Symbolic => panic!("a symbolic observation is not an image; draw it first"),
+    };
+    let mut image = Vec::new();
+    for (field, v) in [(1, height as u64), (2, width as u64), (3, colorspace)] {
+        key(&mut image, field, 0);
+        varint(&mut image, v);
+    }
+    bytes_field(&mut image, 4, &png_bytes(picture));
+    let mut value = Vec::new();
+    bytes_field(&mut value, 1, tag.as_bytes());
+    bytes_field(&mut value, 4, &image);
+    let mut summary = Vec::new();
+    bytes_field(&mut summary, 1, &value);
+    let mut e = Vec::new();
+    key(&mut e, 1, 1);
+    e.extend_from_slice(&wall_time.to_le_bytes());
+    key(&mut e, 2, 0);
+    varint(&mut e, step);
+    bytes_field(&mut e, 5, &summary);
+    e
+}
+
+/// An RGB or grayscale picture as an 8-bit PNG.
+fn png_bytes(picture: &Observation) -> Vec<u8> {
+    let [height, width, _] = picture.shape;
+    let color = match picture.kind {
+        ObsKind::Gray => png::ColorType::Grayscale,
+        ObsKind::Rgb | ObsKind::Symbolic => png::ColorType::Rgb,
+    };
+    let mut out = Vec::new();
+    let mut encoder = png::Encoder::new(&mut out, width as u32, height as u32);
+    encoder.set_color(color);
+    encoder.set_depth(png::BitDepth::Eight);
+    // Figures of flat colours: the strongest deflate and adaptive filters make them about 20×
+    // smaller than the defaults (a 2,900 × 1,046 open-loop image of MiniGrid views: 2.9 MB
+    // against about 0.15 MB), for a few tens of milliseconds.
+    encoder.set_compression(png::Compression::Best);
+    encoder.set_adaptive_filter(png::AdaptiveFilterType::Adaptive);
+    let mut writer = encoder.write_header().expect("a PNG header into memory");
+    writer
+        .write_image_data(&picture.data)
+        .expect("the picture's bytes are its shape's");
+    writer.finish().expect("a PNG into memory");
+    out
+}
+
 /// Reads the records of an event file back, checking every checksum.
 #[cfg(test)]
 pub(crate) fn read_records(bytes: &[u8]) -> Result<Vec<Vec<u8>>, String> {
@@ -224,6 +296,84 @@ mod tests {
         expected.push(0x15);
         expected.extend_from_slice(&0.5f32.to_le_bytes());
         assert_eq!(e, expected);
+    }
+
+    /// The protocol-buffer fields one by one, as TensorBoard's reader decodes them.
+    fn fields(mut bytes: &[u8]) -> Vec<(u64, Vec<u8>)> {
+        let varint = |b: &mut &[u8]| -> u64 {
+            let (mut v, mut shift) = (0u64, 0);
+            loop {
+                let byte = b[0];
+                *b = &b[1..];
+                v |= u64::from(byte & 0x7f) << shift;
+                shift += 7;
+                if byte < 0x80 {
+                    return v;
+                }
+            }
+        };
+        let mut out = Vec::new();
+        while !bytes.is_empty() {
+            let k = varint(&mut bytes);
+            let (field, wire) = (k >> 3, k & 7);
+            let value = match wire {
+                0 => varint(&mut bytes).to_le_bytes().to_vec(),
+                1 => {
+                    let (v, rest) = bytes.split_at(8);
+                    bytes = rest;
+                    v.to_vec()
+                }
+                2 => {
+                    let len = varint(&mut bytes) as usize;
+                    let (v, rest) = bytes.split_at(len);
+                    bytes = rest;
+                    v.to_vec()
+                }
+                _ => panic!("wire type {wire}"),
+            };
+            out.push((field, value));
+        }
+        out
+    }
+
+    fn field(fields: &[(u64, Vec<u8>)], n: u64) -> &[u8] {
+        &fields.iter().find(|(f, _)| *f == n).unwrap().1
+    }
+
+    fn int(bytes: &[u8]) -> u64 {
+        u64::from_le_bytes(bytes.try_into().unwrap())
+    }
+
+    /// An image event holds the step, the tag and `Summary.Image`'s height, width, colorspace
+    /// and a PNG of the picture's size and pixels.
+    #[test]
+    fn image_event_encodes_size_colorspace_and_png() {
+        let data: Vec<u8> = (0..2 * 3 * 3).map(|v| v as u8 * 10).collect();
+        let picture = Observation::new(ObsKind::Rgb, [2, 3, 3], data.clone());
+        let event = fields(&image_event(7, 1.5, "train/openl_image", &picture));
+        assert_eq!(int(field(&event, 2)), 7);
+        let summary = fields(field(&event, 5));
+        let value = fields(field(&summary, 1));
+        assert_eq!(field(&value, 1), b"train/openl_image");
+        let image = fields(field(&value, 4));
+        let (height, width, colorspace) = (
+            int(field(&image, 1)),
+            int(field(&image, 2)),
+            int(field(&image, 3)),
+        );
+        assert_eq!((height, width, colorspace), (2, 3, 3));
+        let mut reader = png::Decoder::new(std::io::Cursor::new(field(&image, 4).to_vec()))
+            .read_info()
+            .unwrap();
+        let mut pixels = vec![0; reader.output_buffer_size()];
+        let info = reader.next_frame(&mut pixels).unwrap();
+        assert_eq!((info.width, info.height), (3, 2));
+        assert_eq!(info.color_type, png::ColorType::Rgb);
+        assert_eq!(pixels, data);
+        let gray = Observation::new(ObsKind::Gray, [1, 2, 1], vec![0, 255]);
+        let event = fields(&image_event(0, 0.0, "g", &gray));
+        let image = fields(field(&fields(field(&fields(field(&event, 5)), 1)), 4));
+        assert_eq!(int(field(&image, 3)), 1);
     }
 
     #[test]
