@@ -7,6 +7,7 @@ use std::path::Path;
 use maps_config::AgentConfig;
 use maps_env::{Action, ActionSpace, ObsKind, Observation, ObservationSpace};
 use maps_error::{Diagnostic, DynError, ExitClass};
+use maps_experiment::reconstruction::Reconstruction;
 use maps_experiment::{ActMode, Agent, UpdateKind, UpdateReport};
 use maps_replay::SequenceBatch;
 use tch::nn::VarStore;
@@ -745,6 +746,10 @@ impl Agent for Dreamer {
                 .collect()
         });
         self.snapshot = Some(pairs);
+    }
+
+    fn reconstruct(&self, batch: &SequenceBatch, context: usize) -> Option<Vec<Reconstruction>> {
+        Some(crate::reconstruct::reconstruct(self, batch, context))
     }
 
     /// Reptile's outer step from the snapshot θ to the parameters now θ':

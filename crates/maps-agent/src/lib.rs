@@ -11,7 +11,7 @@ pub mod device;
 pub mod dist;
 pub mod nets;
 pub mod optim;
-pub mod reconstruct;
+mod reconstruct;
 pub mod rssm;
 pub mod transfer;
 pub mod world_model;

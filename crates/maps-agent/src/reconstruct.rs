@@ -1,8 +1,12 @@
-//! What the world model makes of a sequence it has never seen: the zero-shot reconstruction
-//! figure of thesis Appendix A.3. The posterior reconstruction decodes the states filtered
-//! from every observation; the open-loop prediction observes the first `context` steps, then
-//! imagines the rest from the prior with the sequence's own actions and decodes that.
+//! What the world model makes of sequences: [`Agent::reconstruct`] for DreamerV2 (the zero-shot
+//! reconstruction figure of thesis Appendix A.3, TensorBoard's open-loop image). The posterior
+//! reconstruction decodes the states filtered from every observation; the open-loop prediction
+//! observes the first `context` steps, then imagines the rest from the prior with the
+//! sequence's own actions and decodes that ([`Reconstruction`]).
+//!
+//! [`Agent::reconstruct`]: maps_experiment::Agent::reconstruct
 
+use maps_experiment::reconstruction::Reconstruction;
 use maps_replay::SequenceBatch;
 use tch::{Kind, Tensor};
 
@@ -10,66 +14,24 @@ use crate::agent::{derive_seed, scale_symbolic, Dreamer, PURPOSE_RECONSTRUCT, SY
 use crate::rssm::State;
 use crate::world_model::{ObsLayout, WorldModelBatch};
 
-/// The decoded observations of one sequence, as u8 observations of the batch's kind and shape.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Reconstruction {
-    /// `[T, obs_len]`: the decoder's mean on the posterior state of each step.
-    pub posterior: Vec<u8>,
-    /// `[T, obs_len]`: the first `context` steps as `posterior`, then the decoder's mean on
-    /// the prior's most likely states, imagined with the sequence's actions.
-    pub open_loop: Vec<u8>,
-    pub context: usize,
-}
-
-/// How far a [`Reconstruction`] is from the observations it was made from, as mean squared
-/// errors in observation bytes (symbolic codes for symbolic views, 0–255 pixel values for
-/// images): the squared difference of every byte of every frame counted, averaged over the
-/// bytes and frames named below.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ReconstructionMse {
-    /// Over all `T` frames of `posterior`.
-    pub posterior: f64,
-    /// Over the imagined frames `context..T` of `open_loop` only (the observed first
-    /// `context` are the posterior's); `None` when every frame was observed.
-    pub open_loop: Option<f64>,
-}
-
-impl Reconstruction {
-    /// The mean squared errors of this reconstruction against `observed`, the `[T, obs_len]`
-    /// bytes of the sequence it was made from (see [`ReconstructionMse`]).
-    ///
-    /// # Panics
-    /// When `observed` is not as long as `posterior` (another sequence), or not a whole
-    /// number of `obs_len` frames.
-    pub fn mse(&self, observed: &[u8], obs_len: usize) -> ReconstructionMse {
-        assert_eq!(observed.len(), self.posterior.len(), "another sequence");
-        assert_eq!(observed.len(), self.open_loop.len(), "another sequence");
-        assert!(
-            obs_len > 0 && observed.len().is_multiple_of(obs_len),
-            "whole frames"
-        );
-        let mse = |a: &[u8], b: &[u8]| -> f64 {
-            let sum: f64 = a
-                .iter()
-                .zip(b)
-                .map(|(&x, &y)| (f64::from(x) - f64::from(y)).powi(2))
-                .sum();
-            sum / a.len() as f64
-        };
-        let from = self.context * obs_len;
-        ReconstructionMse {
-            posterior: mse(observed, &self.posterior),
-            open_loop: (from < observed.len())
-                .then(|| mse(&observed[from..], &self.open_loop[from..])),
-        }
-    }
+/// Every sequence of `batch` reconstructed alone (see the module docs), so that a sequence's
+/// reconstruction does not depend on the others. Deterministic given the agent's seed: the
+/// posterior samples are drawn after libtorch's generator is seeded from (seed, reconstruct),
+/// the prior's states are its modes. Acting and updates reseed the generator before they
+/// draw, so nothing that trains the agent sees that this ran.
+pub(crate) fn reconstruct(
+    agent: &Dreamer,
+    batch: &SequenceBatch,
+    context: usize,
+) -> Vec<Reconstruction> {
+    (0..batch.batch)
+        .map(|i| agent.reconstruct_one(&batch.sequence(i), context))
+        .collect()
 }
 
 impl Dreamer {
-    /// Reconstructs sequence 0 of `batch` (see the module docs). Deterministic given the
-    /// agent's seed: the posterior samples are drawn from a generator of their own, the
-    /// prior's states are its modes.
-    pub fn reconstruct(&self, batch: &SequenceBatch, context: usize) -> Reconstruction {
+    /// Reconstructs sequence 0 of `batch`.
+    fn reconstruct_one(&self, batch: &SequenceBatch, context: usize) -> Reconstruction {
         let t_len = batch.length as i64;
         let context = context.clamp(1, batch.length);
         let mut one = batch.clone();
@@ -139,27 +101,5 @@ impl Dreamer {
         let values = values.round().clamp(0.0, 255.0).to_kind(Kind::Uint8);
         Vec::<u8>::try_from(values.flatten(0, -1).to_device(tch::Device::Cpu))
             .expect("u8 observations")
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::Reconstruction;
-
-    /// Two frames of two bytes, the first observed: the posterior is off by 1 in every byte of
-    /// frame 0 and by 2 in one byte of frame 1; the open loop's frame 0 (observed) is far off
-    /// but not counted, its frame 1 is off by 3 in both bytes.
-    #[test]
-    fn mse_counts_every_byte_and_only_imagined_frames_open_loop() {
-        let rec = Reconstruction {
-            posterior: vec![1, 1, 2, 0],
-            open_loop: vec![200, 200, 3, 3],
-            context: 1,
-        };
-        let mse = rec.mse(&[0, 0, 0, 0], 2);
-        assert_eq!(mse.posterior, (1.0 + 1.0 + 4.0 + 0.0) / 4.0);
-        assert_eq!(mse.open_loop, Some(9.0));
-        let all_observed = Reconstruction { context: 2, ..rec };
-        assert_eq!(all_observed.mse(&[0, 0, 0, 0], 2).open_loop, None);
     }
 }

@@ -15,13 +15,13 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use clap::Args;
 use maps_agent::agent::Dreamer;
-use maps_agent::reconstruct::Reconstruction;
 use maps_augment::gallery::{mosaic, GalleryRow};
 use maps_augment::picture::{difference_of, display, upscale};
 use maps_augment::sprites::Painter;
 use maps_env::seed::{derive_seed, purpose, Rng};
 use maps_env::{Env, ObsKind, Observation};
 use maps_eval::stats::MeanSd;
+use maps_experiment::reconstruction::Reconstruction;
 use maps_experiment::transfer::{Reader, Spaces};
 use maps_experiment::{Agent, Source};
 use maps_replay::SequenceBatch;
@@ -329,7 +329,8 @@ trait Reconstructs {
 
 impl Reconstructs for Dreamer {
     fn reconstruct(&self, batch: &SequenceBatch, context: usize) -> Reconstruction {
-        Dreamer::reconstruct(self, batch, context)
+        let mut one = Agent::reconstruct(self, batch, context).expect("DreamerV2 reconstructs");
+        one.swap_remove(0)
     }
 }
 
@@ -342,7 +343,7 @@ struct Scored {
 }
 
 /// Reconstructs every clip and summarises the MSEs
-/// ([`maps_agent::reconstruct::ReconstructionMse`]).
+/// ([`maps_experiment::reconstruction::ReconstructionMse`]).
 fn score(model: &dyn Reconstructs, clips: &[Clip], context: usize) -> Scored {
     let mut first = None;
     let (mut posterior, mut open_loop) = (Vec::new(), Vec::new());

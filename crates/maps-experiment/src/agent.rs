@@ -7,6 +7,8 @@ use maps_error::DynError;
 use maps_replay::SequenceBatch;
 use serde::{Deserialize, Serialize};
 
+use crate::reconstruction::Reconstruction;
+
 /// How an agent chooses actions.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum ActMode {
@@ -58,4 +60,13 @@ pub trait Agent {
     /// Reptile's outer step: with θ the snapshot and θ' the parameters now,
     /// `θ ← θ + ε (θ' − θ)`; the snapshot is then dropped. An error when there is none.
     fn interpolate(&mut self, epsilon: f64) -> Result<(), DynError>;
+    /// What the world model makes of each sequence of `batch`, in order: its posterior
+    /// reconstruction and its open-loop prediction from the first `context` steps
+    /// ([`Reconstruction`]). It changes nothing that the agent's acting or training reads, so a
+    /// run that asks is the run that does not. `None` (the default) for an agent without a
+    /// world model to ask, such as the loops' fakes: the loop then draws nothing.
+    fn reconstruct(&self, batch: &SequenceBatch, context: usize) -> Option<Vec<Reconstruction>> {
+        let _ = (batch, context);
+        None
+    }
 }

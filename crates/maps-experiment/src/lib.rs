@@ -20,6 +20,7 @@ mod meter;
 pub mod metrics;
 pub mod pool;
 pub mod pretrain;
+pub mod reconstruction;
 pub mod replay_log;
 pub mod run_dir;
 pub mod session;
