@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Installs what maps needs beside the Rust toolchain, all pinned: the Python reference
 # packages the differential tests compare against (minigrid), PyTorch 2.13.0 (whose libtorch
-# the agent links, and the reference of the parity tests), gymnasium + ale-py (Atari), and
-# rliable (the reference of maps-eval's statistics).
+# the agent links, and the reference of the parity tests), gymnasium + ale-py (Atari),
+# rliable (the reference of maps-eval's statistics), and tensorboard (whose event reader the
+# live test of the TensorBoard events reads them with).
 # Idempotent: re-running it installs nothing that is already there.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -25,7 +26,8 @@ for line in open(sys.argv[1]):
 PY
 }
 
-for req in python/requirements-minigrid.txt python/requirements-atari.txt python/requirements-report.txt; do
+for req in python/requirements-minigrid.txt python/requirements-atari.txt python/requirements-report.txt \
+  python/requirements-tensorboard.txt; do
   if need_install "$req"; then
     echo "setup: pip install -r $req" >&2
     "$PYTHON" -m pip install --quiet --disable-pip-version-check -r "$req"

@@ -5,8 +5,11 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 
-# The packages are installed, so a test that finds them missing must fail rather than skip.
+# The packages are installed, so a test that finds them missing must fail rather than skip
+# (ale-py for the Atari bridge; tensorboard for tests/open_loop.rs, which reads the events a
+# training run wrote with TensorBoard's own reader).
 export MAPS_REQUIRE_ALE=1
+export MAPS_REQUIRE_TENSORBOARD=1
 
 # Every cargo command selects the whole workspace, so that features unify the same way each
 # time and nothing is compiled twice.

@@ -70,8 +70,9 @@ pub fn spaces(config: &Config) -> anyhow::Result<(ObservationSpace, ActionSpace)
 mod tests {
     use crate::test_support::parse;
 
-    /// The whole command with the real agent at smoke-test scale: train, re-run (a finished
-    /// run does nothing more), a changed configuration refused as a usage error, then eval.
+    /// The whole command with the real agent at smoke-test scale: train (with one open-loop
+    /// image of DreamerV2's world model in the TensorBoard file), re-run (a finished run does
+    /// nothing more), a changed configuration refused as a usage error, then eval.
     #[test]
     fn train_resume_refuse_and_eval_at_tiny_scale() {
         let dir = std::env::temp_dir().join(format!("maps-cli-train-{}", std::process::id()));
@@ -86,10 +87,23 @@ mod tests {
             "150",
             "--set",
             "train.eval_every=0",
+            "--set",
+            "train.video_every=120",
             "--run-dir",
             d,
         ];
         super::run(parse(&args)).unwrap();
+        // One image event (at step 120): the tag once, and a PNG.
+        let events = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .find(|p| p.to_string_lossy().contains("events.out.tfevents."))
+            .unwrap();
+        let bytes = std::fs::read(events).unwrap();
+        let count = |needle: &[u8]| bytes.windows(needle.len()).filter(|w| *w == needle).count();
+        let tag = maps_experiment::reconstruction::OPEN_LOOP_TAG;
+        assert_eq!(count(tag.as_bytes()), 1);
+        assert_eq!(count(b"\x89PNG\r\n"), 1);
         for f in [
             "config.toml",
             "run.json",

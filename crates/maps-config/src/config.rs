@@ -110,6 +110,8 @@ pub struct TrainConfig {
     pub eval_episodes: u64,
     /// Agent steps between metric lines.
     pub log_every: u64,
+    /// Agent steps between open-loop images in the TensorBoard file (0: none).
+    pub video_every: u64,
     /// Agent steps between checkpoints (0: only at the end).
     pub save_every: u64,
     /// Environments stepped side by side.

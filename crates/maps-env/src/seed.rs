@@ -51,6 +51,9 @@ pub mod purpose {
     pub const PREFILL_ACTION: &str = "prefill-action";
     /// Replay batch `k` of DreamerV2 training.
     pub const REPLAY_SAMPLE: &str = "replay-sample";
+    /// The replay sequences of the open-loop image at step `k` (TensorBoard's
+    /// `train/openl_image`).
+    pub const OPEN_LOOP_SAMPLE: &str = "open-loop-sample";
     /// MAPS batch `k`; sequence `b` of a batch draws from (batch seed, [`SEQUENCE`], b).
     pub const MAPS_BATCH: &str = "maps-batch";
     /// One sequence of a MAPS batch.

@@ -50,6 +50,7 @@ pub fn pretrain<'a>(
             eval: Every::new(p.eval_every, 0, false),
             log: Every::new(p.log_every, p.log_every, false),
             save: Every::new(p.save_every, p.save_every, false),
+            video: None,
         },
         total: p.updates,
         unit: Unit::Updates,

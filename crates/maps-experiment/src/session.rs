@@ -22,7 +22,7 @@ use std::time::Instant;
 use maps_config::Config;
 use maps_env::seed::{derive_seed, purpose};
 use maps_env::{Action, Observation, ObservationSpace};
-use maps_replay::{Replay, ReplayConfig, Rng, StepRecord, StreamKey, TaskSampling};
+use maps_replay::{Replay, ReplayConfig, ReplayError, Rng, StepRecord, StreamKey, TaskSampling};
 use serde::{Deserialize, Serialize};
 
 use crate::agent::{ActMode, Agent, UpdateKind};
@@ -34,6 +34,9 @@ use crate::eval::{evaluate, ReturnStats};
 use crate::meter::Meter;
 use crate::metrics::Recorder;
 use crate::pool::{EnvFactory, EnvPool};
+use crate::reconstruction::{
+    open_loop_image, OPEN_LOOP_CONTEXT, OPEN_LOOP_SEQUENCES, OPEN_LOOP_TAG,
+};
 use crate::replay_log::ReplayLog;
 use crate::run_dir::RunDir;
 use crate::state::{Clocks, LoopState, Pending};
@@ -514,6 +517,42 @@ impl<'a> Session<'a> {
         Ok(())
     }
 
+    /// The open-loop image of a few replay sequences, `train/openl_image` in the TensorBoard
+    /// file, when the video clock fires at `at`: [`OPEN_LOOP_SEQUENCES`] sequences drawn from
+    /// (run seed, [`purpose::OPEN_LOOP_SAMPLE`], step), each with the agent's prediction from
+    /// its first [`OPEN_LOOP_CONTEXT`] steps ([`open_loop_image`]). Nothing is drawn while the
+    /// replay holds no full sequence, or for an agent without a world model; the batches of
+    /// the updates and the agent's randomness are untouched, and its time is left out of the
+    /// rates.
+    pub fn maybe_open_loop_image(&mut self, at: u64) -> Result<(), ExperimentError> {
+        let Some(clock) = self.state.clocks.video.as_mut() else {
+            return Ok(());
+        };
+        if !clock.fire(at) {
+            return Ok(());
+        }
+        let started = Instant::now();
+        let length = self.config.train.length;
+        let mut rng = Rng::derive(self.config.seed, purpose::OPEN_LOOP_SAMPLE, self.state.step);
+        let batch = match self
+            .store
+            .replay
+            .sample_batch(OPEN_LOOP_SEQUENCES, length, &mut rng)
+        {
+            Ok(batch) => batch,
+            Err(ReplayError::NotEnoughData { .. }) => return Ok(()),
+            Err(e) => return Err(e.into()),
+        };
+        let context = OPEN_LOOP_CONTEXT.min(length.saturating_sub(1)).max(1);
+        let Some(reconstructions) = self.agent.reconstruct(&batch, context) else {
+            return Ok(());
+        };
+        let image = open_loop_image(&batch, &reconstructions);
+        self.rec.image(self.state.step, OPEN_LOOP_TAG, &image)?;
+        self.meter.exclude(started.elapsed());
+        Ok(())
+    }
+
     /// The clocks of a loop iteration at `at`: a metrics line, a checkpoint, a progress
     /// report as they fall due; then the stop request. Returns true when the phase must stop
     /// (a checkpoint has been written).
@@ -952,6 +991,10 @@ fn resume(
     let mut state = LoopState::read(&ckpt)?;
     // Going on again: only `finish` marks the run finished.
     state.finished = false;
+    // A checkpoint of a build before the video clock: the phase's own, from here on.
+    if state.clocks.video.is_none() {
+        state.clocks.video = spec.clocks.video.clone();
+    }
     if state.phase != spec.phase || state.tasks != spec.tasks {
         return Err(ExperimentError::BadCheckpoint {
             path: ckpt,

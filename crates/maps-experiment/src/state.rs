@@ -25,6 +25,10 @@ pub struct Clocks {
     pub eval: Every,
     pub log: Every,
     pub save: Every,
+    /// Training's open-loop image (`train.video_every`); `None` for a phase without one, and
+    /// in checkpoints written before it existed (a resumed run then takes its phase's).
+    #[serde(default)]
+    pub video: Option<Every>,
 }
 
 /// Running sums of named values: name → (sum, count).
@@ -172,6 +176,7 @@ mod tests {
             eval: never.clone(),
             log: never.clone(),
             save: never,
+            video: None,
         }
     }
 

@@ -1,6 +1,6 @@
 //! `maps train`: DreamerV2 on one task. A random prefill, then the agent acts, every
-//! `train_every` steps `train_steps` updates, evaluations, metric lines and checkpoints on
-//! named clocks. Re-running it on the same run directory resumes from the last checkpoint and
+//! `train_every` steps `train_steps` updates, evaluations, metric lines, open-loop images and
+//! checkpoints on named clocks. Re-running it on the same run directory resumes from the last checkpoint and
 //! continues exactly as an uninterrupted run would (same episodes, same batches, same files).
 //! Fine-tuning (`maps finetune`) is this loop with an agent that starts from transferred
 //! components.
@@ -41,6 +41,7 @@ pub fn train<'a>(
             eval: Every::new(t.eval_every, 0, false),
             log: Every::new(t.log_every, t.log_every, false),
             save: Every::new(t.save_every, t.save_every, false),
+            video: Some(Every::new(t.video_every, t.video_every, false)),
         },
         total: t.steps,
         unit: Unit::Steps,
@@ -74,6 +75,9 @@ pub fn train<'a>(
                 s.update(&mut batches, UpdateKind::Full)?;
             }
         }
+
+        // What the world model makes of a few replay sequences, for TensorBoard.
+        s.maybe_open_loop_image(s.step())?;
 
         let phase = if prefill {
             Phase::Prefill
