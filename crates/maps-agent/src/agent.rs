@@ -749,7 +749,7 @@ impl Agent for Dreamer {
     }
 
     fn reconstruct(&self, batch: &SequenceBatch, context: usize) -> Option<Vec<Reconstruction>> {
-        Some(crate::reconstruct::reconstruct(self, batch, context))
+        Some(self.reconstructions(batch, context))
     }
 
     /// Reptile's outer step from the snapshot θ to the parameters now θ':

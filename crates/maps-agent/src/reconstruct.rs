@@ -14,22 +14,25 @@ use crate::agent::{derive_seed, scale_symbolic, Dreamer, PURPOSE_RECONSTRUCT, SY
 use crate::rssm::State;
 use crate::world_model::{ObsLayout, WorldModelBatch};
 
-/// Every sequence of `batch` reconstructed alone (see the module docs), so that a sequence's
-/// reconstruction does not depend on the others. Deterministic given the agent's seed: the
-/// posterior samples are drawn after libtorch's generator is seeded from (seed, reconstruct),
-/// the prior's states are its modes. Acting and updates reseed the generator before they
-/// draw, so nothing that trains the agent sees that this ran.
-pub(crate) fn reconstruct(
-    agent: &Dreamer,
-    batch: &SequenceBatch,
-    context: usize,
-) -> Vec<Reconstruction> {
-    (0..batch.batch)
-        .map(|i| agent.reconstruct_one(&batch.sequence(i), context))
-        .collect()
-}
-
 impl Dreamer {
+    /// Every sequence of `batch` reconstructed alone (see the module docs), so that a
+    /// sequence's reconstruction does not depend on the others: [`Agent::reconstruct`]'s body.
+    /// Deterministic given the agent's seed: the posterior samples are drawn after libtorch's
+    /// generator is seeded from (seed, reconstruct), the prior's states are its modes. Acting
+    /// and updates reseed the generator before they draw, so nothing that trains the agent
+    /// sees that this ran.
+    ///
+    /// [`Agent::reconstruct`]: maps_experiment::Agent::reconstruct
+    pub(crate) fn reconstructions(
+        &self,
+        batch: &SequenceBatch,
+        context: usize,
+    ) -> Vec<Reconstruction> {
+        (0..batch.batch)
+            .map(|i| self.reconstruct_one(&batch.sequence(i), context))
+            .collect()
+    }
+
     /// Reconstructs sequence 0 of `batch`.
     fn reconstruct_one(&self, batch: &SequenceBatch, context: usize) -> Reconstruction {
         let t_len = batch.length as i64;
