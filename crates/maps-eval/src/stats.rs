@@ -51,7 +51,7 @@ pub fn median(xs: &[f64]) -> f64 {
 }
 
 /// Some values with their mean and sample standard deviation (none for a single value), as
-/// [`mean`] and [`std`] compute them: `maps reconstruct`'s mean squared errors over episodes.
+/// [`mean`] and [`std()`] compute them: `maps reconstruct`'s mean squared errors over episodes.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MeanSd {
     pub mean: f64,

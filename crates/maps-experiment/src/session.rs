@@ -2,7 +2,8 @@
 //! [`Driver`] per task), its replay and the replay's copy on disk, the record files, the loop
 //! state with its clocks, and the rate meter. A phase (`train`, `pretrain`, Reptile) is a
 //! short loop over the session's steps — [`Session::collect`], [`Session::update`],
-//! [`Session::evaluate`], [`Session::tick`] — and [`Session::finish`].
+//! [`Session::evaluate`], [`Session::maybe_open_loop_image`], [`Session::tick`] — and
+//! [`Session::finish`].
 //!
 //! Opening a session on a run directory with a checkpoint resumes it: the agent, the replay,
 //! the record files, the environments' running episodes and every counter and clock come back
