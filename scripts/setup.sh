@@ -2,7 +2,8 @@
 # Installs what maps needs beside the Rust toolchain, all pinned: the Python reference
 # packages the differential tests compare against (minigrid), PyTorch 2.13.0 (whose libtorch
 # the agent links, and the reference of the parity tests), gymnasium + ale-py (Atari),
-# rliable (the reference of maps-eval's statistics), and the Python package `maps-rl`
+# rliable (the reference of maps-eval's statistics), tensorboard (whose event reader the
+# live test of the TensorBoard events reads them with), and the Python package `maps-rl`
 # (import `maps`, crates/maps-py, docs/python.md) with maturin and pytest.
 # Idempotent: re-running it installs nothing that is already there, and rebuilds the maps-rl
 # wheel only when its sources changed.
@@ -27,7 +28,8 @@ for line in open(sys.argv[1]):
 PY
 }
 
-for req in python/requirements-minigrid.txt python/requirements-atari.txt python/requirements-report.txt python/requirements-py.txt; do
+for req in python/requirements-minigrid.txt python/requirements-atari.txt python/requirements-report.txt \
+  python/requirements-tensorboard.txt python/requirements-py.txt; do
   if need_install "$req"; then
     echo "setup: pip install -r $req" >&2
     "$PYTHON" -m pip install --quiet --disable-pip-version-check -r "$req"

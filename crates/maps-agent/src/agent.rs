@@ -7,6 +7,7 @@ use std::path::Path;
 use maps_config::AgentConfig;
 use maps_env::{Action, ActionSpace, ObsKind, Observation, ObservationSpace};
 use maps_error::{Diagnostic, DynError, ExitClass};
+use maps_experiment::reconstruction::Reconstruction;
 use maps_experiment::{ActMode, Agent, UpdateKind, UpdateReport};
 use maps_replay::SequenceBatch;
 use tch::nn::VarStore;
@@ -530,7 +531,7 @@ impl Dreamer {
         Ok(())
     }
 
-    /// Loads the parameters under `prefixes` (see [`checkpoint::Component::prefixes`]) from a
+    /// Loads the parameters under `prefixes` (see [`checkpoint::ComponentPrefixes`]) from a
     /// checkpoint written by [`Self::save_to`] into this (fresh) agent; optimizer moments and
     /// counters stay fresh.
     pub fn load_components(
@@ -749,6 +750,10 @@ impl Agent for Dreamer {
                 .collect()
         });
         self.snapshot = Some(pairs);
+    }
+
+    fn reconstruct(&self, batch: &SequenceBatch, context: usize) -> Option<Vec<Reconstruction>> {
+        Some(self.reconstructions(batch, context))
     }
 
     /// Reptile's outer step from the snapshot θ to the parameters now θ':

@@ -4,6 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::component::Component;
 use crate::error::ConfigError;
 
 /// A whole run's configuration.
@@ -109,6 +110,8 @@ pub struct TrainConfig {
     pub eval_episodes: u64,
     /// Agent steps between metric lines.
     pub log_every: u64,
+    /// Agent steps between open-loop images in the TensorBoard file (0: none).
+    pub video_every: u64,
     /// Agent steps between checkpoints (0: only at the end).
     pub save_every: u64,
     /// Environments stepped side by side.
@@ -173,8 +176,9 @@ pub struct PretrainConfig {
 pub struct ReptileConfig {
     /// Inner Adam updates on one (task, augmentation) before each outer step.
     pub inner_steps: u64,
-    /// Outer step size ε at the first outer step, annealed linearly to `epsilon_end` at the
-    /// last.
+    /// Outer step size ε at the first outer step (k = 0 of n), annealed linearly towards
+    /// `epsilon_end`: step k takes `epsilon_start + (epsilon_end − epsilon_start)·k/n`, so
+    /// `epsilon_end` itself is reached only after the last step.
     pub epsilon_start: f64,
     pub epsilon_end: f64,
 }
@@ -185,10 +189,14 @@ pub struct ReptileConfig {
 pub struct FinetuneConfig {
     /// The source run directory; empty for a run that starts from scratch.
     pub from: String,
-    /// Components loaded from the source (`S`, `P`, `R`, `decoder`, …).
-    pub components: Vec<String>,
-    /// Components that are not trained.
-    pub freeze: Vec<String>,
+    /// Components loaded from the source, in the order of [`Component::ALL`] (written as
+    /// their labels, `S`, `P`, `R`, `decoder`, …; read as any list
+    /// [`Component::parse_list`] takes).
+    #[serde(deserialize_with = "crate::component::deserialize_list")]
+    pub components: Vec<Component>,
+    /// Components that are not trained, in the same form.
+    #[serde(deserialize_with = "crate::component::deserialize_list")]
+    pub freeze: Vec<Component>,
 }
 
 /// `[agent]`: DreamerV2's networks, losses and optimisers.
