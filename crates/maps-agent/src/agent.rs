@@ -597,15 +597,6 @@ impl Dreamer {
 }
 
 /// How this task's observations enter the networks.
-/// (kernel, stride) per conv layer, from the config's two lists (validated to be as long).
-pub(crate) fn layers(kernels: &[usize], strides: &[usize]) -> Vec<(usize, usize)> {
-    kernels
-        .iter()
-        .copied()
-        .zip(strides.iter().copied())
-        .collect()
-}
-
 fn obs_layout(config: &AgentConfig, space: &ObservationSpace) -> Result<ObsLayout, AgentError> {
     let [d0, d1, d2] = space.shape;
     match config.encoder.kind {
@@ -624,9 +615,9 @@ fn obs_layout(config: &AgentConfig, space: &ObservationSpace) -> Result<ObsLayou
                 let (enc, dec) = (&config.encoder, &config.decoder);
                 crate::nets::conv::check_geometry(
                     d0 as i64,
-                    &layers(&enc.conv_kernels, &enc.conv_strides),
+                    &crate::nets::conv::layers(&enc.conv_kernels, &enc.conv_strides),
                     dec.conv_start_size as i64,
-                    &layers(&dec.conv_kernels, &dec.conv_strides),
+                    &crate::nets::conv::layers(&dec.conv_kernels, &dec.conv_strides),
                 )
                 .map_err(|reason| AgentError::ConvGeometry {
                     shape: space.shape,

@@ -216,7 +216,7 @@ impl WorldModel {
                     channels,
                     height,
                     c.encoder.conv_depth as i64,
-                    &crate::agent::layers(&c.encoder.conv_kernels, &c.encoder.conv_strides),
+                    &crate::nets::conv::layers(&c.encoder.conv_kernels, &c.encoder.conv_strides),
                     compute,
                 );
                 let size = e.embed_size();
@@ -265,7 +265,7 @@ impl WorldModel {
                             n => n as i64,
                         },
                     ),
-                    &crate::agent::layers(&c.decoder.conv_kernels, &c.decoder.conv_strides),
+                    &crate::nets::conv::layers(&c.decoder.conv_kernels, &c.decoder.conv_strides),
                     compute,
                 ))
             }

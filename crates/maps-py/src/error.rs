@@ -20,11 +20,12 @@ pub enum ApiError {
     /// A `gym:` task: the package wraps the native worlds only.
     #[error("`{task}` is a Gymnasium task, which the maps package does not wrap")]
     GymTask { task: String },
-    /// An observation mode that is not one of [`crate::task::OBS_MODES`].
+    /// An observation mode that is not one of `known` (the task module's modes).
     #[error("unknown observation `{name}`{}", .suggestion.map(|s| format!("; did you mean `{s}`?")).unwrap_or_default())]
     UnknownObs {
         name: String,
         suggestion: Option<&'static str>,
+        known: &'static [&'static str],
     },
     /// A vector environment of no environments.
     #[error("num_envs must be at least 1, not {0}")]
@@ -95,9 +96,9 @@ impl Diagnostic for ApiError {
                     .unwrap_or_default(),
                 maps_env::registry::ids().join(", ")
             ),
-            ApiError::UnknownObs { .. } => format!(
+            ApiError::UnknownObs { known, .. } => format!(
                 "use one of {} (or None for the task's own)",
-                crate::task::OBS_MODES.join(", ")
+                known.join(", ")
             ),
             ApiError::NoEnvs(_) => "ask for one environment or more, e.g. num_envs=16".into(),
             ApiError::Action { n, .. } => {

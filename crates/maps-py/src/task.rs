@@ -25,6 +25,7 @@ pub fn parse_obs(name: &str) -> Result<GridObs, ApiError> {
             return Err(ApiError::UnknownObs {
                 name: name.to_string(),
                 suggestion: maps_env::suggest::closest(name, OBS_MODES),
+                known: &OBS_MODES,
             })
         }
     })

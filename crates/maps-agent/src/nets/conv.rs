@@ -16,6 +16,15 @@ struct Conv {
     compute: Compute,
 }
 
+/// (kernel, stride) per conv layer, from the config's two lists (validated to be as long).
+pub(crate) fn layers(kernels: &[usize], strides: &[usize]) -> Vec<(usize, usize)> {
+    kernels
+        .iter()
+        .copied()
+        .zip(strides.iter().copied())
+        .collect()
+}
+
 /// The side of a "valid" convolution's output, or `None` when the kernel does not fit.
 pub fn conv_out(size: i64, kernel: i64, stride: i64) -> Option<i64> {
     (size >= kernel).then(|| (size - kernel) / stride + 1)
