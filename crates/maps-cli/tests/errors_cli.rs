@@ -192,8 +192,8 @@ fn bad_input_is_one_line_with_the_hint_of_its_layer_and_exit_2() {
                 run,
             ],
             "error: unknown environment id `microgird` (hint: did you mean `microgrid`? Known \
-             ids: microgrid, macrogrid, MiniGrid-DoorKey-5x5-v0, MiniGrid-DoorKey-6x6-v0, \
-             MiniGrid-DoorKey-8x8-v0, MiniGrid-DoorKey-16x16-v0)"
+             ids: microgrid, macrogrid, macrogrid-6x6, macrogrid-5x5, MiniGrid-DoorKey-5x5-v0, \
+             MiniGrid-DoorKey-6x6-v0, MiniGrid-DoorKey-8x8-v0, MiniGrid-DoorKey-16x16-v0)"
                 .into(),
         ),
         (
