@@ -14,6 +14,8 @@ import maps
 NATIVE = {
     "microgrid": ("MiniGrid-DoorKey-5x5-v0", "symbolic"),
     "macrogrid": ("MiniGrid-DoorKey-8x8-v0", "rgb"),
+    "macrogrid-6x6": ("MiniGrid-DoorKey-6x6-v0", "rgb"),
+    "macrogrid-5x5": ("MiniGrid-DoorKey-5x5-v0", "rgb"),
     "MiniGrid-DoorKey-5x5-v0": ("MiniGrid-DoorKey-5x5-v0", "symbolic"),
     "MiniGrid-DoorKey-6x6-v0": ("MiniGrid-DoorKey-6x6-v0", "symbolic"),
     "MiniGrid-DoorKey-8x8-v0": ("MiniGrid-DoorKey-8x8-v0", "symbolic"),

@@ -11,6 +11,8 @@ GYMNASIUM_IDS = {
     "maps/DoorKey-16x16-v0": "MiniGrid-DoorKey-16x16-v0",
     "maps/MicroGrid-v0": "microgrid",
     "maps/MacroGrid-v0": "macrogrid",
+    "maps/MacroGrid-6x6-v0": "macrogrid-6x6",
+    "maps/MacroGrid-5x5-v0": "macrogrid-5x5",
 }
 
 
