@@ -534,34 +534,6 @@ impl Config {
                 "must not be empty".into(),
             ),
             (
-                "agent.encoder.conv_strides",
-                a.encoder.conv_strides.len() == a.encoder.conv_kernels.len(),
-                format!(
-                    "needs one stride per kernel: agent.encoder.conv_kernels has {}, conv_strides {}",
-                    a.encoder.conv_kernels.len(),
-                    a.encoder.conv_strides.len()
-                ),
-            ),
-            (
-                "agent.decoder.conv_strides",
-                a.decoder.conv_strides.len() == a.decoder.conv_kernels.len(),
-                format!(
-                    "needs one stride per kernel: agent.decoder.conv_kernels has {}, conv_strides {}",
-                    a.decoder.conv_kernels.len(),
-                    a.decoder.conv_strides.len()
-                ),
-            ),
-            (
-                "agent.encoder.conv_strides",
-                a.encoder.conv_strides.iter().chain(&a.encoder.conv_kernels).all(|&v| v >= 1),
-                "strides and kernels must be at least 1".into(),
-            ),
-            (
-                "agent.decoder.conv_strides",
-                a.decoder.conv_strides.iter().chain(&a.decoder.conv_kernels).all(|&v| v >= 1),
-                "strides and kernels must be at least 1".into(),
-            ),
-            (
                 "agent.decoder.conv_start_size",
                 a.decoder.conv_start_size >= 1,
                 "must be at least 1".into(),
@@ -572,6 +544,33 @@ impl Config {
                 "must be positive".into(),
             ),
         ]);
+        for (key, kernels, strides) in [
+            (
+                "agent.encoder.conv_strides",
+                &a.encoder.conv_kernels,
+                &a.encoder.conv_strides,
+            ),
+            (
+                "agent.decoder.conv_strides",
+                &a.decoder.conv_kernels,
+                &a.decoder.conv_strides,
+            ),
+        ] {
+            checks.push((
+                key,
+                strides.len() == kernels.len(),
+                format!(
+                    "needs one stride per kernel: {} kernels, {} strides",
+                    kernels.len(),
+                    strides.len()
+                ),
+            ));
+            checks.push((
+                key,
+                strides.iter().chain(kernels).all(|&v| v >= 1),
+                "strides and kernels must be at least 1".into(),
+            ));
+        }
         for (key, name, lr) in [
             ("agent.optim.model_lr", "model", a.optim.model_lr),
             ("agent.optim.actor_lr", "actor", a.optim.actor_lr),

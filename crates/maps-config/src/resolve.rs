@@ -736,6 +736,30 @@ mod tests {
     }
 
     #[test]
+    fn conv_layers_need_one_stride_per_kernel() {
+        let e = resolve(&["macrogrid"], &sets(&["agent.encoder.conv_kernels=[8]"])).unwrap_err();
+        match &e {
+            ConfigError::InvalidValue { key, message } => {
+                assert_eq!(key, "agent.encoder.conv_strides");
+                assert_eq!(message, "needs one stride per kernel: 1 kernels, 4 strides");
+            }
+            other => panic!("{other:?}"),
+        }
+        let e = resolve(
+            &["macrogrid"],
+            &sets(&["agent.decoder.conv_strides=[2, 2, 0, 2]"]),
+        )
+        .unwrap_err();
+        assert!(
+            matches!(&e, ConfigError::InvalidValue { key, message }
+                if key == "agent.decoder.conv_strides" && message.contains("at least 1")),
+            "{e}"
+        );
+        let (c, _) = resolve(&["macrogrid-cpu"], &[]).unwrap();
+        assert_eq!(c.agent.encoder.conv_strides, [8]);
+    }
+
+    #[test]
     fn malformed_sets_are_explained() {
         assert!(matches!(
             resolve(&[], &sets(&["train.steps"])),

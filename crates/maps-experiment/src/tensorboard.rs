@@ -157,6 +157,17 @@ fn file_version_event(wall_time: f64) -> Vec<u8> {
 
 /// `Event { wall_time = 1, step = 2 (int64), summary = 5 { value = 1 { tag = 1 (string),
 /// simple_value = 2 (float) } … } }`.
+/// `Event { wall_time = 1 (double), step = 2 (int64), summary = 5 }` around a summary's bytes.
+fn event(step: u64, wall_time: f64, summary: &[u8]) -> Vec<u8> {
+    let mut e = Vec::new();
+    key(&mut e, 1, 1);
+    e.extend_from_slice(&wall_time.to_le_bytes());
+    key(&mut e, 2, 0);
+    varint(&mut e, step);
+    bytes_field(&mut e, 5, summary);
+    e
+}
+
 fn scalar_event(step: u64, wall_time: f64, values: &[(String, f64)]) -> Vec<u8> {
     let mut summary = Vec::new();
     for (tag, v) in values {
@@ -166,13 +177,7 @@ fn scalar_event(step: u64, wall_time: f64, values: &[(String, f64)]) -> Vec<u8> 
         value.extend_from_slice(&(*v as f32).to_le_bytes());
         bytes_field(&mut summary, 1, &value);
     }
-    let mut e = Vec::new();
-    key(&mut e, 1, 1);
-    e.extend_from_slice(&wall_time.to_le_bytes());
-    key(&mut e, 2, 0);
-    varint(&mut e, step);
-    bytes_field(&mut e, 5, &summary);
-    e
+    event(step, wall_time, &summary)
 }
 
 /// `Event { wall_time = 1, step = 2, summary = 5 { value = 1 { tag = 1, image = 4 { height =
@@ -196,13 +201,7 @@ fn image_event(step: u64, wall_time: f64, tag: &str, picture: &Observation) -> V
     bytes_field(&mut value, 4, &image);
     let mut summary = Vec::new();
     bytes_field(&mut summary, 1, &value);
-    let mut e = Vec::new();
-    key(&mut e, 1, 1);
-    e.extend_from_slice(&wall_time.to_le_bytes());
-    key(&mut e, 2, 0);
-    varint(&mut e, step);
-    bytes_field(&mut e, 5, &summary);
-    e
+    event(step, wall_time, &summary)
 }
 
 /// An RGB or grayscale picture as an 8-bit PNG.
