@@ -218,7 +218,7 @@ pub(super) fn encoder_tile_grads(
     let g_pre = g_pre.contiguous();
     let g = cpu::floats(&g_pre)?;
     let cout = weight.size()[0] as usize;
-    let d = (weight.numel() / cout.max(1)) as usize;
+    let d = weight.numel() / cout.max(1);
     if d == 0 || x.len() % d != 0 || g.len() != x.len() / d * cout {
         return None;
     }
@@ -388,7 +388,7 @@ impl Pass<'_> {
             && self.weight.len() == cin * cols
             && self.bias.len() == cols
             && self.per_frame > 0
-            && rows % self.per_frame == 0;
+            && rows.is_multiple_of(self.per_frame);
         if !fits {
             return None;
         }
