@@ -48,7 +48,7 @@ def main():
     print("|---:|---:|---:|---:|---:|---|")
     for step, minutes, ret, n, wins, pred in curve(run, every):
         head = f"{pred[0]:.3f} ({pred[1]:.3f})" if pred else "-"
-        print(f"| {step // 1000}k | {minutes:.0f} | {ret:.2f} | {n} | {wins} | {head} |")
+        print(f"| {step / 1000:g}k | {minutes:.0f} | {ret:.2f} | {n} | {wins} | {head} |")
 
 
 if __name__ == "__main__":
