@@ -211,7 +211,7 @@ impl Dreamer {
             actions,
             rssm: config.rssm.clone(),
             encoder: config.encoder.clone(),
-            decoder: config.decoder.clone(),
+            decoder: decoder_for(config, obs, obs_space.shape)?,
             heads: config.heads.clone(),
         };
         tch::manual_seed(derive_seed(seed, PURPOSE_INIT, 0));
@@ -597,6 +597,41 @@ impl Dreamer {
 }
 
 /// How this task's observations enter the networks.
+/// The decoder's settings for these observations, the conv layers' geometry checked against
+/// the image's side: `conv_start_size = 0` becomes the side the decoder's transposed
+/// convolutions must start from to end at the image's (so one preset fits several grid sizes).
+fn decoder_for(
+    config: &AgentConfig,
+    obs: ObsLayout,
+    shape: [usize; 3],
+) -> Result<maps_config::DecoderConfig, AgentError> {
+    use crate::nets::conv::{check_geometry, layers, start_side};
+    let mut dec = config.decoder.clone();
+    let ObsLayout::Image { height: side, .. } = obs else {
+        return Ok(dec);
+    };
+    let geometry = |reason| AgentError::ConvGeometry { shape, reason };
+    let dec_layers = layers(&dec.conv_kernels, &dec.conv_strides);
+    if dec.conv_start_size == 0 {
+        let start = start_side(side, &dec_layers).ok_or_else(|| {
+            geometry(format!(
+                "no start size (agent.decoder.conv_start_size = 0 asks for one) makes the \
+                 decoder's layers {dec_layers:?} (kernel, stride) end at {side}×{side}"
+            ))
+        })?;
+        dec.conv_start_size = start as usize;
+    }
+    let enc = &config.encoder;
+    check_geometry(
+        side,
+        &layers(&enc.conv_kernels, &enc.conv_strides),
+        dec.conv_start_size as i64,
+        &dec_layers,
+    )
+    .map_err(geometry)?;
+    Ok(dec)
+}
+
 fn obs_layout(config: &AgentConfig, space: &ObservationSpace) -> Result<ObsLayout, AgentError> {
     let [d0, d1, d2] = space.shape;
     match config.encoder.kind {
@@ -612,17 +647,6 @@ fn obs_layout(config: &AgentConfig, space: &ObservationSpace) -> Result<ObsLayou
                 if d0 != d1 {
                     return Err(AgentError::ImageSize { shape: space.shape });
                 }
-                let (enc, dec) = (&config.encoder, &config.decoder);
-                crate::nets::conv::check_geometry(
-                    d0 as i64,
-                    &crate::nets::conv::layers(&enc.conv_kernels, &enc.conv_strides),
-                    dec.conv_start_size as i64,
-                    &crate::nets::conv::layers(&dec.conv_kernels, &dec.conv_strides),
-                )
-                .map_err(|reason| AgentError::ConvGeometry {
-                    shape: space.shape,
-                    reason,
-                })?;
                 Ok(ObsLayout::Image {
                     height: d0 as i64,
                     width: d1 as i64,
@@ -800,5 +824,38 @@ mod tests {
         assert!(pick_starts(&start, &terminal, 0).is_none());
         assert!(pick_starts(&start, &terminal, 20).is_none());
         assert!(pick_starts(&start, &terminal, 25).is_none());
+    }
+
+    /// `conv_start_size = 0` fits the tile decoder to each MacroGrid size; a side no start
+    /// reaches is a geometry error naming the layers; a set start size is kept and checked.
+    #[test]
+    fn decoder_start_size_zero_is_derived_from_the_image() {
+        let (mut config, _) = maps_config::resolve(&["macrogrid-cpu"], &[]).unwrap();
+        config.agent.decoder.conv_start_size = 0;
+        let image = |side: i64| ObsLayout::Image {
+            height: side,
+            width: side,
+            channels: 3,
+        };
+        for (side, grid) in [(64, 8), (48, 6), (40, 5)] {
+            let shape = [side as usize, side as usize, 3];
+            let dec = decoder_for(&config.agent, image(side), shape).unwrap();
+            assert_eq!(dec.conv_start_size, grid);
+        }
+        let e = decoder_for(&config.agent, image(44), [44, 44, 3]).unwrap_err();
+        assert!(
+            e.to_string().contains("no start size") && e.to_string().contains("(8, 8)"),
+            "{e}"
+        );
+        config.agent.decoder.conv_start_size = 6;
+        let e = decoder_for(&config.agent, image(40), [40, 40, 3]).unwrap_err();
+        assert!(e.to_string().contains("makes 48×48 images"), "{e}");
+        let flat = ObsLayout::Flat { len: 147 };
+        assert_eq!(
+            decoder_for(&config.agent, flat, [7, 7, 3])
+                .unwrap()
+                .conv_start_size,
+            6
+        );
     }
 }

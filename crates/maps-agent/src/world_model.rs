@@ -766,7 +766,8 @@ mod tests {
                 "decoder.conv_depth=4",
             ];
             if model == Model::Tiles {
-                sets.push("decoder.conv_start_channels=5");
+                // The preset derives its start from the image (8 at 64×64) in `Dreamer::new`.
+                sets.extend(["decoder.conv_start_channels=5", "decoder.conv_start_size=8"]);
             }
             let sets: Vec<String> = sets.iter().map(|k| format!("agent.{k}")).collect();
             let obs = ObsLayout::Image {

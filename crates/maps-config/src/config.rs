@@ -284,7 +284,8 @@ pub struct DecoderConfig {
     pub conv_kernels: Vec<usize>,
     /// Stride of each transposed convolution, one per kernel (DreamerV2: 2 everywhere).
     pub conv_strides: Vec<usize>,
-    /// Side of the image the first linear layer makes (DreamerV2: 1, a 1×1 image).
+    /// Side of the image the first linear layer makes (DreamerV2: 1, a 1×1 image); 0 means
+    /// the side from which the transposed convolutions end at the observation's side.
     pub conv_start_size: usize,
     /// Channels of that image; 0 means `32 · conv_depth`, DreamerV2's.
     pub conv_start_channels: usize,
@@ -532,11 +533,6 @@ impl Config {
                 "agent.decoder.conv_kernels",
                 !a.decoder.conv_kernels.is_empty(),
                 "must not be empty".into(),
-            ),
-            (
-                "agent.decoder.conv_start_size",
-                a.decoder.conv_start_size >= 1,
-                "must be at least 1".into(),
             ),
             (
                 "agent.optim.eps",

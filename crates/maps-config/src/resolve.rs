@@ -486,7 +486,7 @@ mod tests {
         // MacroGrid on one CPU core: tile layers (kernel = stride = 8) and microgrid-cpu's
         // small RSSM and heads.
         let (mc, _) = resolve(&["macrogrid-cpu"], &[]).unwrap();
-        assert_eq!(mc.env.task, "macrogrid");
+        assert_eq!(mc.env.task, "macrogrid-5x5");
         assert_eq!((mc.agent.device, mc.agent.threads), (crate::Device::Cpu, 1));
         assert_eq!(
             (
@@ -496,7 +496,7 @@ mod tests {
                 mc.train.batch,
                 mc.train.length
             ),
-            (150_000, 5_000, 5, 16, 50)
+            (80_000, 5_000, 5, 16, 50)
         );
         let (enc, dec) = (&mc.agent.encoder, &mc.agent.decoder);
         assert_eq!(enc.kind, crate::EncoderKind::Conv);
@@ -508,7 +508,7 @@ mod tests {
             (dec.conv_depth, &dec.conv_kernels[..], &dec.conv_strides[..]),
             (16, &[1, 8][..], &[1, 8][..])
         );
-        assert_eq!((dec.conv_start_size, dec.conv_start_channels), (8, 16));
+        assert_eq!((dec.conv_start_size, dec.conv_start_channels), (0, 16));
         assert_eq!(
             (
                 mc.agent.rssm.hidden,

@@ -35,6 +35,15 @@ pub fn deconv_out(size: i64, kernel: i64, stride: i64) -> i64 {
     (size - 1) * stride + kernel
 }
 
+/// The side a transposed-conv decoder must start from to end exactly at `image`: its layers
+/// (kernel, stride) walked back from the image, `None` where no whole side does.
+pub fn start_side(image: i64, decoder: &[(usize, usize)]) -> Option<i64> {
+    decoder.iter().rev().try_fold(image, |side, &(k, s)| {
+        let (k, s) = (k as i64, s as i64);
+        (side >= k && (side - k) % s == 0).then(|| (side - k) / s + 1)
+    })
+}
+
 /// Whether the encoder's layers (kernel, stride) fit a square image of side `image` and the
 /// decoder's, from a `start`-sided image, end exactly at that side; the error names the layer
 /// and the sides.
@@ -392,5 +401,21 @@ mod tests {
             check_geometry(48, &[(8, 8)], 1, &dreamer_dec),
             Err("the decoder makes 64×64 images (1 → 5 → 13 → 30 → 64), not 48×48".into())
         );
+    }
+
+    /// The start side walked back from the image: DreamerV2's 1 at 64, the tile decoder's grid
+    /// side at each MacroGrid size, none where a layer does not divide.
+    #[test]
+    fn start_side_is_the_grid_the_decoder_paints_from() {
+        let dreamer_dec = [(5, 2), (5, 2), (6, 2), (6, 2)];
+        let tiles = [(1, 1), (8, 8)];
+        assert_eq!(start_side(64, &dreamer_dec), Some(1));
+        for (image, grid) in [(64, 8), (48, 6), (40, 5)] {
+            assert_eq!(start_side(image, &tiles), Some(grid));
+            assert_eq!(check_geometry(image, &[(8, 8)], grid, &tiles), Ok(()));
+        }
+        assert_eq!(start_side(44, &tiles), None);
+        assert_eq!(start_side(48, &dreamer_dec), None);
+        assert_eq!(start_side(4, &tiles), None);
     }
 }
