@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Learning check (docs/learning-check.md): trains a CPU preset (default `microgrid-cpu`) on
-# its task (the preset's env.task: MicroGrid, DoorKey-5x5, for microgrid-cpu; MacroGrid for
-# macrogrid-cpu) for one or more seeds, evaluates each final agent greedily on 20 episodes,
+# its task (the preset's env.task: MicroGrid, DoorKey-5x5, for microgrid-cpu; DoorKey-5x5 in
+# MacroGrid's render for macrogrid-cpu) for one or more seeds, evaluates each final agent greedily on 20 episodes,
 # prints one row per seed (steps and minutes to the first in-training evaluation at the
 # threshold, the final return) and fails unless every final mean return is at least 0.9.
 # Not part of the fast test suite: each run takes minutes.
