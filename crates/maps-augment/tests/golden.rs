@@ -122,3 +122,37 @@ fn gallery_has_a_row_per_fitting_augmentation_and_changes_each() {
         assert!(&r.frames != original, "{} looks like the original", r.name);
     }
 }
+
+/// The `macrogrid-cpu` preset's size, DoorKey-5x5 in MacroGrid's render (40×40): the sprite
+/// augmentations still redraw whole objects. The 8×8 tiles that differ from the original's
+/// first frame: `sprite-set` redraws the agent, key, door and goal (4 tiles), `sprite-swap`
+/// permutes the agent's, key's and door's sprites (this seed's draw is a 3-cycle: 3 tiles);
+/// every other pixel stays.
+#[test]
+fn sprite_augmentations_redraw_whole_tiles_at_the_macrogrid_cpu_size() {
+    let rows = gallery(
+        &mut || common::doorkey(5, maps_env::doorkey::GridObs::Rgb, 3),
+        3,
+        2,
+        &AugmentParams::default(),
+    )
+    .unwrap();
+    let frame = |name: &str| {
+        let row = rows.iter().find(|r| r.name == name).expect(name);
+        assert_eq!(row.frames[0].shape, [40, 40, 3]);
+        row.frames[0].data.clone()
+    };
+    let original = frame("original");
+    let changed_tiles = |data: &[u8]| {
+        let mut tiles = std::collections::BTreeSet::new();
+        for (i, (a, b)) in data.iter().zip(&original).enumerate() {
+            if a != b {
+                let (y, x) = (i / (40 * 3), (i / 3) % 40);
+                tiles.insert((y / 8, x / 8));
+            }
+        }
+        tiles.len()
+    };
+    assert_eq!(changed_tiles(&frame("sprite-set")), 4);
+    assert_eq!(changed_tiles(&frame("sprite-swap")), 3);
+}
