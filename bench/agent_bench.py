@@ -1,15 +1,15 @@
 #!/usr/bin/env python3
 """Times the same DreamerV2 update in maps (Rust, tch) and in PyTorch, side by side.
 
-For each case (microgrid-cpu, microgrid, release, macrogrid, macrogrid-cpu) and precision (f32,
-bf16) it runs, each in its own process so that peak RSS is per case:
+For each case (microgrid-cpu, microgrid, release, macrogrid, macrogrid-cpu, macrogrid-cpu-5x5)
+and precision (f32, bf16) it runs, each in its own process so that peak RSS is per case:
   * the PyTorch implementation of python/dreamer_reference.py with a Keras-style Adam built
     from torch._foreach ops (bf16: torch.autocast on the CPU);
   * the Rust bench, crates/maps-agent/benches/update.rs (`--json`),
 and prints milliseconds per world-model update, imagination + actor-critic update and full
 training update, the speed-up, and the peak RSS of each process.
 
-  python3 bench/agent_bench.py [--cases microgrid-cpu,microgrid,release,macrogrid,macrogrid-cpu]
+  python3 bench/agent_bench.py [--cases microgrid-cpu,microgrid,release,macrogrid,macrogrid-cpu,macrogrid-cpu-5x5]
                                [--precisions f32,bf16] [--threads 2] [--iters 5] [--warmup 2]
 
 Needs the full torch install (python/install_torch.sh) and builds the Rust bench in the
@@ -57,6 +57,14 @@ CASES = {
                           dec_conv=dict(conv_depth=16, conv_kernels=[1, 8], conv_strides=[1, 8], conv_start_size=8,
                                         conv_start_channels=16),
                           heads=(1, 100), clip=(100, 100, 100), horizon=15),
+    # The same network at the preset's own task, DoorKey-5x5 in MacroGrid's render: 40x40 frames,
+    # the decoder from a 5x5 image (the preset derives it: conv_start_size = 0).
+    "macrogrid-cpu-5x5": dict(batch=16, length=50, obs_shape=[40, 40, 3], kind="conv",
+                              rssm=dict(hidden=64, deter=64, stoch=8, classes=8), enc=(1, 50), dec=(1, 100),
+                              enc_conv=dict(conv_depth=16, conv_kernels=[8], conv_strides=[8]),
+                              dec_conv=dict(conv_depth=16, conv_kernels=[1, 8], conv_strides=[1, 8],
+                                            conv_start_size=5, conv_start_channels=16),
+                              heads=(1, 100), clip=(100, 100, 100), horizon=15),
 }
 
 
@@ -217,7 +225,7 @@ def best_of(a, b):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--cases", default="microgrid-cpu,microgrid,release,macrogrid,macrogrid-cpu")
+    ap.add_argument("--cases", default="microgrid-cpu,microgrid,release,macrogrid,macrogrid-cpu,macrogrid-cpu-5x5")
     ap.add_argument("--precisions", default="f32,bf16")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--iters", type=int, default=5)

@@ -4,7 +4,7 @@ actor-critic, full update) and size, the FLOPs counted from the shapes of every 
 product (convolutions as the products they are), the GFLOP/s maps and PyTorch achieve, and the
 share of the GEMM ceiling measured at those same shapes in the same sitting, f32 and bf16.
 
-    python3 bench/roofline.py [--cases microgrid-cpu,release,microgrid,macrogrid-cpu]
+    python3 bench/roofline.py [--cases microgrid-cpu,release,microgrid,macrogrid-cpu,macrogrid-cpu-5x5]
                               [--precisions f32,bf16] [--threads 1] [--iters 5] [--warmup 2]
 
 --cases takes any case of bench/agent_bench.py (macrogrid's DreamerV2 convolutions too, slowly).
@@ -169,7 +169,7 @@ def worker(case, precision, threads, reps):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--cases", default="microgrid-cpu,release,microgrid,macrogrid-cpu")
+    ap.add_argument("--cases", default="microgrid-cpu,release,microgrid,macrogrid-cpu,macrogrid-cpu-5x5")
     ap.add_argument("--precisions", default="f32,bf16")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--iters", type=int, default=5)

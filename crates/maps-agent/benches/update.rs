@@ -102,6 +102,22 @@ fn cases() -> Vec<Case> {
             actions: 7,
             on_request: false,
         },
+        // The same network at the preset's own task, DoorKey-5x5 in MacroGrid's render: 40×40
+        // frames, 25 tiles (the decoder's start, 5×5, derived from the image).
+        Case {
+            name: "macrogrid-cpu-5x5",
+            preset: "macrogrid-cpu",
+            sets: &["agent.behavior.starts=0"],
+            batch: 16,
+            length: 50,
+            obs: ObservationSpace {
+                kind: ObsKind::Rgb,
+                shape: [40, 40, 3],
+                high: 255,
+            },
+            actions: 7,
+            on_request: false,
+        },
         // The Atari preset at its own batch of 50×50 (thesis Table C.1: conv 48, RSSM
         // 600/600/32×32, heads 4×400) and ALE's full action set of 18: a GPU's case.
         Case {
