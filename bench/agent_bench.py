@@ -57,15 +57,11 @@ CASES = {
                           dec_conv=dict(conv_depth=16, conv_kernels=[1, 8], conv_strides=[1, 8], conv_start_size=8,
                                         conv_start_channels=16),
                           heads=(1, 100), clip=(100, 100, 100), horizon=15),
-    # The same network at the preset's own task, DoorKey-5x5 in MacroGrid's render: 40x40 frames,
-    # the decoder from a 5x5 image (the preset derives it: conv_start_size = 0).
-    "macrogrid-cpu-5x5": dict(batch=16, length=50, obs_shape=[40, 40, 3], kind="conv",
-                              rssm=dict(hidden=64, deter=64, stoch=8, classes=8), enc=(1, 50), dec=(1, 100),
-                              enc_conv=dict(conv_depth=16, conv_kernels=[8], conv_strides=[8]),
-                              dec_conv=dict(conv_depth=16, conv_kernels=[1, 8], conv_strides=[1, 8],
-                                            conv_start_size=5, conv_start_channels=16),
-                              heads=(1, 100), clip=(100, 100, 100), horizon=15),
 }
+# The same network at the preset's own task, DoorKey-5x5 in MacroGrid's render: 40x40 frames,
+# the decoder from a 5x5 image (the preset derives it: conv_start_size = 0).
+CASES["macrogrid-cpu-5x5"] = dict(CASES["macrogrid-cpu"], obs_shape=[40, 40, 3],
+                                  dec_conv=dict(CASES["macrogrid-cpu"]["dec_conv"], conv_start_size=5))
 
 
 def reference_config(case):

@@ -596,7 +596,6 @@ impl Dreamer {
     }
 }
 
-/// How this task's observations enter the networks.
 /// The decoder's settings for these observations, the conv layers' geometry checked against
 /// the image's side: `conv_start_size = 0` becomes the side the decoder's transposed
 /// convolutions must start from to end at the image's (so one preset fits several grid sizes).
@@ -632,6 +631,7 @@ fn decoder_for(
     Ok(dec)
 }
 
+/// How this task's observations enter the networks.
 fn obs_layout(config: &AgentConfig, space: &ObservationSpace) -> Result<ObsLayout, AgentError> {
     let [d0, d1, d2] = space.shape;
     match config.encoder.kind {

@@ -155,8 +155,6 @@ fn file_version_event(wall_time: f64) -> Vec<u8> {
     e
 }
 
-/// `Event { wall_time = 1, step = 2 (int64), summary = 5 { value = 1 { tag = 1 (string),
-/// simple_value = 2 (float) } … } }`.
 /// `Event { wall_time = 1 (double), step = 2 (int64), summary = 5 }` around a summary's bytes.
 fn event(step: u64, wall_time: f64, summary: &[u8]) -> Vec<u8> {
     let mut e = Vec::new();
@@ -168,6 +166,8 @@ fn event(step: u64, wall_time: f64, summary: &[u8]) -> Vec<u8> {
     e
 }
 
+/// `Event { wall_time = 1, step = 2 (int64), summary = 5 { value = 1 { tag = 1 (string),
+/// simple_value = 2 (float) } … } }`.
 fn scalar_event(step: u64, wall_time: f64, values: &[(String, f64)]) -> Vec<u8> {
     let mut summary = Vec::new();
     for (tag, v) in values {
